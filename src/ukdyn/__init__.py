@@ -1,0 +1,72 @@
+"""ukdyn: forward and inverse dynamics of constrained, underactuated mechanical
+systems by the Udwadia–Kalaba equations and the Underactuation Equivalence
+Principle (Pappalardo & Guida, 2018)."""
+
+from .constraints import (
+    AccelerationConstraint,
+    Constraint,
+    HolonomicConstraint,
+    IndexOneForm,
+    VelocityConstraint,
+    index_one_form,
+)
+from .coordinates import Coordinates, coordinates
+from .dynamics import forward_dynamics, state_function
+from .errors import (
+    ConstraintError,
+    ExpressionError,
+    InconsistentConstraintsError,
+    MassMatrixError,
+    ModelError,
+    NonFiniteError,
+    NotLinearInAccelerationError,
+    ParameterError,
+    PlanningError,
+    ShapeError,
+    SingularConfigurationError,
+    UkdynError,
+    UnrealizableTrajectoryError,
+)
+from .integrators import RK4, ButcherTableau, integrate_fixed_step, rk_step
+from .inverse import TrackingLaw
+from .model import MechanicalSystem, NumericSystem, SystemTerms
+from .planning import (
+    Path,
+    Plan,
+    TimeLaw,
+    eight_path,
+    ellipse_path,
+    linear_time_law,
+    paper_eight,
+    paper_ellipse,
+    quadratic_time_law,
+)
+from .simulate import SimulationResult, simulate
+from .symbolic import SymbolicUK, symbolic_udwadia_kalaba
+from .udwadia_kalaba import UKResult, udwadia_kalaba
+from .underactuation import (
+    InputRecovery,
+    input_null_space,
+    input_null_space_numeric,
+    ratio_constraint,
+    recover_inputs,
+    underactuation_constraint,
+    underactuation_terms,
+)
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "AccelerationConstraint", "ButcherTableau", "Constraint", "ConstraintError", "Coordinates",
+    "ExpressionError", "HolonomicConstraint", "InconsistentConstraintsError", "IndexOneForm",
+    "InputRecovery", "MassMatrixError", "MechanicalSystem", "ModelError", "NonFiniteError",
+    "NotLinearInAccelerationError", "NumericSystem", "ParameterError", "Path", "Plan",
+    "PlanningError", "RK4", "ShapeError", "SimulationResult", "SingularConfigurationError",
+    "SymbolicUK", "SystemTerms", "TimeLaw", "TrackingLaw", "UKResult", "UkdynError",
+    "UnrealizableTrajectoryError", "VelocityConstraint", "coordinates", "eight_path",
+    "ellipse_path", "forward_dynamics", "index_one_form", "input_null_space",
+    "input_null_space_numeric", "integrate_fixed_step", "linear_time_law", "paper_eight",
+    "paper_ellipse", "quadratic_time_law", "ratio_constraint", "recover_inputs", "rk_step",
+    "simulate", "state_function", "symbolic_udwadia_kalaba", "udwadia_kalaba",
+    "underactuation_constraint", "underactuation_terms", "__version__",
+]

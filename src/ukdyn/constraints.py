@@ -1,0 +1,174 @@
+"""Holonomic, velocity and acceleration constraints and their index-one form.
+
+Every constraint is brought to the acceleration level A q'' = b:
+
+* holonomic f(q, t) = 0:   A_f = f_q,  b_f = -(f_q q')_q q' - 2 f_qt q' - f_tt   (Eqs. 13–14)
+* velocity g(q, q', t) = 0: A_g = g_q', b_g = -g_q q' - g_t                      (Eqs. 15–16)
+* acceleration h = A_h q'' - b_h = 0, linear in q''                               (Eq. 12)
+
+and the groups are stacked in that order (Eq. 18).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Iterable, Literal, Sequence
+
+import sympy as sp
+
+from .coordinates import Coordinates
+from .errors import ConstraintError, NotLinearInAccelerationError
+
+__all__ = [
+    "Constraint",
+    "HolonomicConstraint",
+    "VelocityConstraint",
+    "AccelerationConstraint",
+    "IndexOneForm",
+    "index_one_form",
+    "stack_index_one",
+]
+
+Kind = Literal["holonomic", "velocity", "acceleration"]
+_ORDER = {"holonomic": 0, "velocity": 1, "acceleration": 2}
+
+
+def _as_column(exprs: object, what: str) -> sp.Matrix:
+    if isinstance(exprs, sp.MatrixBase):
+        mat = sp.Matrix(exprs)
+        if mat.shape[1] != 1:
+            if mat.shape[0] == 1:
+                mat = mat.T
+            else:
+                raise ConstraintError(f"{what} must be a vector of expressions, got a {mat.shape} matrix")
+        return mat
+    if isinstance(exprs, (list, tuple)):
+        return sp.Matrix([sp.sympify(e) if not isinstance(e, sp.Basic) else e for e in exprs])
+    if isinstance(exprs, sp.Basic):
+        return sp.Matrix([exprs])
+    raise ConstraintError(f"{what} must be a SymPy expression or a list of them, got {type(exprs).__name__}")
+
+
+@dataclass(frozen=True)
+class IndexOneForm:
+    """A q'' = b for a group of constraints (Eq. 17).
+
+    Attributes
+    ----------
+    A : sympy.Matrix, shape (m, n)
+    b : sympy.Matrix, shape (m, 1)
+    groups : tuple of (str, int)
+        Name and number of rows of each stacked group.
+    """
+
+    A: sp.Matrix
+    b: sp.Matrix
+    groups: tuple[tuple[str, int], ...]
+
+    @property
+    def n_constraints(self) -> int:
+        return int(self.A.shape[0])
+
+
+@dataclass(frozen=True)
+class Constraint:
+    """Base of the three constraint kinds; use the concrete subclasses."""
+
+    exprs: sp.Matrix
+    name: str
+    kind: Kind = "holonomic"
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "exprs", _as_column(self.exprs, f"constraint {self.name!r}"))
+
+    @property
+    def size(self) -> int:
+        return int(self.exprs.shape[0])
+
+    def check_variables(self, coords: Coordinates) -> list[str]:
+        """Problems with the variables this constraint uses (empty if none)."""
+        free = self.exprs.free_symbols
+        problems = []
+        if self.kind == "holonomic":
+            bad = free & (set(coords.qd) | set(coords.qdd))
+            if bad:
+                problems.append(
+                    f"holonomic constraint {self.name!r} (Eq. 2) depends on velocities or "
+                    f"accelerations {sorted(map(str, bad))}; declare it as a VelocityConstraint "
+                    "or AccelerationConstraint"
+                )
+        elif self.kind == "velocity":
+            bad = free & set(coords.qdd)
+            if bad:
+                problems.append(
+                    f"velocity constraint {self.name!r} (Eq. 3) depends on accelerations "
+                    f"{sorted(map(str, bad))}; declare it as an AccelerationConstraint"
+                )
+        return problems
+
+    def index_one(self, coords: Coordinates) -> IndexOneForm:
+        """A and b of this constraint at the acceleration level (Eqs. 12–16)."""
+        problems = self.check_variables(coords)
+        if problems:
+            raise ConstraintError("; ".join(problems))
+        q, qd, qdd, t = coords.q_vec, coords.qd_vec, coords.qdd_vec, coords.t
+        e = self.exprs
+        if self.kind == "holonomic":
+            f_q = e.jacobian(q)
+            A = f_q
+            b = -(f_q * qd).jacobian(q) * qd - 2 * f_q.diff(t) * qd - e.diff(t, 2)  # Eq. (14)
+        elif self.kind == "velocity":
+            A = e.jacobian(qd)
+            b = -e.jacobian(q) * qd - e.diff(t)  # Eq. (16)
+        else:
+            A = e.jacobian(qdd)
+            second = A.jacobian(qdd)
+            nonlinear = [s for s in second if sp.simplify(s) != 0]
+            if nonlinear:
+                raise NotLinearInAccelerationError(
+                    f"acceleration constraint {self.name!r} is not linear in q'' "
+                    f"(Eq. 12 requires h = A_h q'' - b_h); e.g. d²h/dq''² contains {nonlinear[0]}. "
+                    "Rewrite it so that q'' appears only linearly"
+                )
+            zero = {s: 0 for s in coords.qdd}
+            b = -e.subs(zero)  # h = A_h q'' - b_h
+        return IndexOneForm(A=sp.Matrix(A), b=sp.Matrix(b), groups=((self.name, self.size),))
+
+
+def HolonomicConstraint(f: object, name: str = "f") -> Constraint:
+    """Holonomic constraint f(q, t) = 0, Eq. (2); rheonomic when f depends on t."""
+    return Constraint(exprs=f, name=name, kind="holonomic")  # type: ignore[arg-type]
+
+
+def VelocityConstraint(g: object, name: str = "g") -> Constraint:
+    """Velocity (nonholonomic) constraint g(q, q', t) = 0, Eq. (3); may be nonlinear in q'."""
+    return Constraint(exprs=g, name=name, kind="velocity")  # type: ignore[arg-type]
+
+
+def AccelerationConstraint(h: object, name: str = "h") -> Constraint:
+    """Acceleration constraint h(q, q', q'', t) = 0 linear in q'', Eqs. (4), (12)."""
+    return Constraint(exprs=h, name=name, kind="acceleration")  # type: ignore[arg-type]
+
+
+def stack_index_one(forms: Sequence[IndexOneForm], n: int) -> IndexOneForm:
+    """Stack index-one forms into one A q'' = b (Eq. 18)."""
+    if not forms:
+        return IndexOneForm(A=sp.zeros(0, n), b=sp.zeros(0, 1), groups=())
+    A = sp.Matrix.vstack(*[f.A for f in forms])
+    b = sp.Matrix.vstack(*[f.b for f in forms])
+    groups = tuple(g for f in forms for g in f.groups)
+    return IndexOneForm(A=A, b=b, groups=groups)
+
+
+def index_one_form(constraints: Iterable[Constraint], coords: Coordinates) -> IndexOneForm:
+    """Index-one form of a list of constraints, ordered f, g, h as in Eq. (18).
+
+    Constraints of the same kind keep their given order.  Group names must be
+    unique.
+    """
+    cons = sorted(constraints, key=lambda c: _ORDER[c.kind])
+    names = [c.name for c in cons]
+    dup = {n for n in names if names.count(n) > 1}
+    if dup:
+        raise ConstraintError(f"constraint names must be unique, repeated: {sorted(dup)}")
+    return stack_index_one([c.index_one(coords) for c in cons], coords.n)

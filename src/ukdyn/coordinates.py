@@ -1,0 +1,91 @@
+"""Generalized coordinates q, velocities q' and accelerations q'' as SymPy symbols."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Sequence
+
+import sympy as sp
+
+from .errors import ModelError
+
+__all__ = ["Coordinates", "coordinates"]
+
+
+@dataclass(frozen=True)
+class Coordinates:
+    """The symbols of one model: q, q', q'' (each shape (n,)) and time t.
+
+    Attributes
+    ----------
+    q, qd, qdd : tuple of sympy.Symbol
+        Coordinates (Eq. (41) for the unicycle), velocities and accelerations.
+    t : sympy.Symbol
+        Time.
+    """
+
+    q: tuple[sp.Symbol, ...]
+    qd: tuple[sp.Symbol, ...]
+    qdd: tuple[sp.Symbol, ...]
+    t: sp.Symbol
+
+    @property
+    def n(self) -> int:
+        """Number of generalized coordinates."""
+        return len(self.q)
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        """Coordinate names, in order."""
+        return tuple(s.name for s in self.q)
+
+    @property
+    def q_vec(self) -> sp.Matrix:
+        return sp.Matrix(self.q)
+
+    @property
+    def qd_vec(self) -> sp.Matrix:
+        return sp.Matrix(self.qd)
+
+    @property
+    def qdd_vec(self) -> sp.Matrix:
+        return sp.Matrix(self.qdd)
+
+    def all_symbols(self) -> set[sp.Symbol]:
+        return set(self.q) | set(self.qd) | set(self.qdd) | {self.t}
+
+
+def coordinates(names: str | Sequence[str], *, time: str = "t") -> Coordinates:
+    """Create the symbols of n generalized coordinates.
+
+    Parameters
+    ----------
+    names : str or sequence of str
+        Coordinate names, e.g. ``"x y theta"``.  Velocities are named
+        ``<name>dot`` and accelerations ``<name>ddot`` (LaTeX: ẋ, ẍ).
+    time : str
+        Name of the time symbol.
+
+    Returns
+    -------
+    Coordinates
+    """
+    if isinstance(names, str):
+        names = names.replace(",", " ").split()
+    names = [str(n) for n in names]
+    problems = []
+    if not names:
+        problems.append("at least one coordinate name is needed")
+    if len(set(names)) != len(names):
+        problems.append(f"coordinate names repeat: {names}")
+    for n in names:
+        if not n.isidentifier():
+            problems.append(f"coordinate name {n!r} is not an identifier")
+    if time in names:
+        problems.append(f"time symbol {time!r} is also a coordinate name")
+    if problems:
+        raise ModelError("invalid coordinates: " + "; ".join(problems))
+    q = tuple(sp.Symbol(n, real=True) for n in names)
+    qd = tuple(sp.Symbol(n + "dot", real=True) for n in names)
+    qdd = tuple(sp.Symbol(n + "ddot", real=True) for n in names)
+    return Coordinates(q=q, qd=qd, qdd=qdd, t=sp.Symbol(time, real=True))

@@ -1,0 +1,110 @@
+"""Forward dynamics of a constrained system and its explicit ODE, Eqs. (19)–(27), (89)–(92)."""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import numpy as np
+
+from .errors import NonFiniteError, ShapeError
+from .model import MechanicalSystem, NumericSystem, as_numeric
+from .udwadia_kalaba import InconsistencyPolicy, UKResult, udwadia_kalaba
+
+__all__ = ["forward_dynamics", "state_function", "Controller"]
+
+Controller = Callable[[float, np.ndarray, np.ndarray], np.ndarray]
+"""A control law ``u = controller(t, q, qd)`` returning the n_u inputs of Eq. (29)."""
+
+
+def _state(system: NumericSystem, q: object, qd: object) -> tuple[np.ndarray, np.ndarray]:
+    q = np.asarray(q, dtype=float).reshape(-1)
+    qd = np.asarray(qd, dtype=float).reshape(-1)
+    n = system.n
+    if q.shape != (n,) or qd.shape != (n,):
+        raise ShapeError(f"{system.name}: q and qd must have shape ({n},), got {q.shape} and {qd.shape}")
+    if not (np.all(np.isfinite(q)) and np.all(np.isfinite(qd))):
+        raise NonFiniteError(f"{system.name}: state contains NaN or inf: q = {q}, qd = {qd}")
+    return q, qd
+
+
+def forward_dynamics(
+    system: MechanicalSystem | NumericSystem,
+    t: float,
+    q: np.ndarray,
+    qd: np.ndarray,
+    *,
+    u: np.ndarray | None = None,
+    extra_force: np.ndarray | None = None,
+    rtol: float | None = None,
+    on_inconsistent: InconsistencyPolicy = "raise",
+) -> UKResult:
+    """Constrained acceleration and constraint forces at one state.
+
+    Solves M q'' = Q_b + B_u u + Q_extra + Q_c with the physical constraints of
+    ``system`` by the Udwadia–Kalaba equations (22)–(27).
+
+    Parameters
+    ----------
+    system : MechanicalSystem or NumericSystem
+    t : float
+    q, qd : ndarray, shape (n,)
+    u : ndarray, shape (n_u,), optional
+        Actuator inputs; adds Q_u = B_u u (Eq. (29), (59)).
+    extra_force : ndarray, shape (n,), optional
+        Any further generalized force.
+    rtol, on_inconsistent
+        Passed to :func:`ukdyn.udwadia_kalaba`.
+
+    Returns
+    -------
+    UKResult
+    """
+    sysn = as_numeric(system)
+    q, qd = _state(sysn, q, qd)
+    terms = sysn.evaluate(t, q, qd)
+    Q = terms.Q
+    if u is not None:
+        B = sysn.input_influence(t, q)
+        u = np.asarray(u, dtype=float).reshape(-1)
+        if u.shape != (B.shape[1],):
+            raise ShapeError(f"{sysn.name}: u must have shape ({B.shape[1]},), got {u.shape}")
+        Q = Q + B @ u
+    if extra_force is not None:
+        ef = np.asarray(extra_force, dtype=float).reshape(-1)
+        if ef.shape != (sysn.n,):
+            raise ShapeError(f"extra_force must have shape ({sysn.n},), got {ef.shape}")
+        Q = Q + ef
+    return udwadia_kalaba(terms.M, Q, terms.A, terms.b, rtol=rtol, groups=terms.groups,
+                          on_inconsistent=on_inconsistent)
+
+
+def state_function(
+    system: MechanicalSystem | NumericSystem,
+    *,
+    controller: Controller | None = None,
+    rtol: float | None = None,
+) -> Callable[[float, np.ndarray], np.ndarray]:
+    """The explicit first-order ODE z' = N(z, t) of Eqs. (91)–(92).
+
+    Parameters
+    ----------
+    system : MechanicalSystem or NumericSystem
+    controller : callable ``(t, q, qd) -> u``, optional
+        Inputs fed back through B_u at every evaluation (every RK stage).
+    rtol : float, optional
+        Pseudoinverse tolerance of the Udwadia–Kalaba solve.
+
+    Returns
+    -------
+    callable ``N(t, z) -> ndarray (2n,)``
+    """
+    sysn = as_numeric(system)
+    n = sysn.n
+
+    def N(t: float, z: np.ndarray) -> np.ndarray:
+        q, qd = z[:n], z[n:]
+        u = controller(t, q, qd) if controller is not None else None
+        res = forward_dynamics(sysn, t, q, qd, u=u, rtol=rtol)
+        return np.concatenate([qd, res.qdd])
+
+    return N

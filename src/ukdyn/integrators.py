@@ -1,0 +1,116 @@
+"""Explicit Runge–Kutta integration from checked Butcher tableaux, Eqs. (93)–(95)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+__all__ = ["ButcherTableau", "RK4", "rk_step", "integrate_fixed_step"]
+
+
+@dataclass(frozen=True, eq=False)
+class ButcherTableau:
+    """Coefficients (c, a, b) of an explicit Runge–Kutta method.
+
+    The invariants Σ b = 1, row sums of a equal c, and a strictly lower
+    triangular are checked on construction.
+
+    Parameters
+    ----------
+    c : ndarray, shape (s,)
+    a : ndarray, shape (s, s)
+    b : ndarray, shape (s,)
+    order : int
+        Classical order of accuracy.
+    name : str
+    """
+
+    c: np.ndarray
+    a: np.ndarray
+    b: np.ndarray
+    order: int
+    name: str = "rk"
+
+    def __post_init__(self) -> None:
+        c = np.asarray(self.c, dtype=float)
+        a = np.asarray(self.a, dtype=float)
+        b = np.asarray(self.b, dtype=float)
+        s = b.shape[0]
+        problems = []
+        if c.shape != (s,) or a.shape != (s, s):
+            problems.append(f"shapes c {c.shape}, a {a.shape}, b {b.shape} do not agree")
+        else:
+            if not np.isclose(b.sum(), 1.0, rtol=0, atol=1e-14):
+                problems.append(f"sum of b is {b.sum()!r}, must be 1")
+            if not np.allclose(a.sum(axis=1), c, rtol=0, atol=1e-14):
+                problems.append(f"row sums of a {a.sum(axis=1)} differ from c {c}")
+            if np.any(np.triu(a) != 0):
+                problems.append("a must be strictly lower triangular for an explicit method")
+        if problems:
+            raise ValueError(f"invalid Butcher tableau {self.name!r}: " + "; ".join(problems))
+        for k, v in (("c", c), ("a", a), ("b", b)):
+            v.setflags(write=False)
+            object.__setattr__(self, k, v)
+
+    @property
+    def stages(self) -> int:
+        return int(self.b.shape[0])
+
+
+RK4 = ButcherTableau(
+    c=np.array([0.0, 0.5, 0.5, 1.0]),
+    a=np.array([[0, 0, 0, 0], [0.5, 0, 0, 0], [0, 0.5, 0, 0], [0, 0, 1.0, 0]], dtype=float),
+    b=np.array([1, 2, 2, 1], dtype=float) / 6.0,
+    order=4,
+    name="classical RK4",
+)
+"""The classical fourth-order Runge–Kutta method of Eqs. (94)–(95)."""
+
+
+def rk_step(f: Callable[[float, np.ndarray], np.ndarray], t: float, z: np.ndarray, dt: float,
+            tableau: ButcherTableau = RK4) -> np.ndarray:
+    """One explicit Runge–Kutta step z^{i+1} from z^i (Eq. (94) for RK4)."""
+    k = []
+    for i in range(tableau.stages):
+        zi = z
+        for j in range(i):
+            if tableau.a[i, j] != 0.0:
+                zi = zi + dt * tableau.a[i, j] * k[j]
+        k.append(f(t + tableau.c[i] * dt, zi))
+    out = z
+    for i in range(tableau.stages):
+        if tableau.b[i] != 0.0:
+            out = out + dt * tableau.b[i] * k[i]
+    return out
+
+
+def integrate_fixed_step(
+    f: Callable[[float, np.ndarray], np.ndarray],
+    z0: np.ndarray,
+    *,
+    t0: float,
+    dt: float,
+    n_steps: int,
+    tableau: ButcherTableau = RK4,
+    progress: Callable[[int, int], None] | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Integrate z' = f(t, z) on the grid t^i = t0 + i Δt, Eq. (93).
+
+    Returns
+    -------
+    t : ndarray, shape (n_steps + 1,)
+    z : ndarray, shape (n_steps + 1, len(z0))
+        Time-major trajectory.
+    """
+    z0 = np.asarray(z0, dtype=float)
+    Z = np.empty((n_steps + 1, z0.shape[0]))
+    Z[0] = z0
+    t = t0 + dt * np.arange(n_steps + 1)
+    every = max(1, n_steps // 100)
+    for i in range(n_steps):
+        Z[i + 1] = rk_step(f, t[i], Z[i], dt, tableau)
+        if progress is not None and (i + 1) % every == 0:
+            progress(i + 1, n_steps)
+    return t, Z

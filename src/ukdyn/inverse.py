@@ -1,0 +1,237 @@
+"""Inverse dynamics: prescribed motion as virtual constraints, control as constraint force.
+
+Section 2.3 and 3.5 of the paper.  The physical constraints of the plant are
+first replaced by their Udwadia–Kalaba force Q_r (Eq. (51)), so that the total
+applied force is Q_b = Q_σ + Q_r (Eq. (69)).  The underactuation becomes the UEP
+constraint N_uᵀ (M q'' - Q_b) = 0 (Eqs. (33)–(35)), the prescribed motion the
+virtual constraints f_t(q, t) = 0 (Eq. (76)).  Together A_t q'' = b_t
+(Eqs. (78)–(80)), and the Udwadia–Kalaba constraint force is the control
+Q_t (Eq. (81)); the inputs follow from B_u u = Q_t (Eq. (84)).
+
+This elimination of the physical constraints is exact when the actuators do no
+work against them, A_p M⁻¹ B_u = 0 (then Q_r does not depend on u, as for the
+rolling unicycle); :class:`TrackingLaw` checks it.
+
+Singular configurations
+-----------------------
+The numeric law never divides by a configuration-dependent quantity: it solves
+A_t q'' = b_t by the pseudoinverse of Eq. (25) with tolerance
+``singular_rtol`` on the singular values of K.  Where K loses rank and the
+constraints stay consistent (a removable 0/0, e.g. cos θ = 0 on the unicycle's
+reference), the Gauss-minimal solution is used: no force is applied along the
+direction the constraints no longer determine.  Where they become inconsistent
+(a genuine singularity: the required force is unbounded),
+:class:`~ukdyn.errors.SingularConfigurationError` is raised with t and the state.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+from typing import Callable, Mapping, Sequence
+
+import numpy as np
+import sympy as sp
+
+from .compile import compile_kernel, reference_signals
+from .constraints import Constraint, IndexOneForm, stack_index_one
+from .errors import (
+    ConstraintError,
+    InconsistentConstraintsError,
+    ModelError,
+    SingularConfigurationError,
+)
+from .model import MechanicalSystem
+from .symbolic import simplify_matrix, symbolic_udwadia_kalaba
+from .udwadia_kalaba import udwadia_kalaba
+from .underactuation import input_null_space, recover_inputs, underactuation_constraint
+
+__all__ = ["TrackingLaw", "Reference"]
+
+Reference = Callable[[float], Mapping[str, Sequence[float]]]
+"""``reference(t) -> {name: [value, d/dt, d²/dt², ...]}`` for every prescribed function."""
+
+
+@dataclass(frozen=True, eq=False)
+class TrackingLaw:
+    """UEP + Udwadia–Kalaba inverse-dynamics tracking law (Eqs. (67)–(88)).
+
+    Parameters
+    ----------
+    system : MechanicalSystem
+        The plant with physical constraints and an input matrix B_u.
+    trajectory : sequence of Constraint
+        Virtual constraints of the prescribed motion, e.g.
+        ``HolonomicConstraint([x - xi(t), theta - phi(t)])`` (Eq. (77)), with
+        the prescribed functions written as undefined SymPy functions of t.
+    null_space : sympy.Matrix, optional
+        Basis of ker(B_uᵀ) to use (default :func:`input_null_space`, Eq. (72)).
+    singular_rtol : float
+        Pseudoinverse tolerance on the singular values of the row-equilibrated
+        K (see module docstring).
+    input_rtol : float
+        Relative residual allowed in B_u u = Q_t.
+    on_manifold : bool
+        Write Q_r in its on-manifold form (terms that vanish where the
+        physical constraints hold are dropped), as the paper's Eq. (51).
+    """
+
+    system: MechanicalSystem
+    trajectory: tuple[Constraint, ...]
+    null_space: sp.Matrix | None = None
+    singular_rtol: float = 1e-12
+    input_rtol: float = 1e-8
+    on_manifold: bool = True
+
+    def __post_init__(self) -> None:
+        sysm = self.system
+        problems = []
+        if sysm.input_matrix is None:
+            problems.append(f"system {sysm.name!r} has no input_matrix B_u; inverse dynamics needs actuators")
+        traj = tuple(self.trajectory) if not isinstance(self.trajectory, Constraint) else (self.trajectory,)
+        for c in traj:
+            if not isinstance(c, Constraint):
+                problems.append(f"trajectory items must be Constraint objects, got {type(c).__name__}")
+            else:
+                problems.extend(c.check_variables(sysm.coords))
+        if problems:
+            raise ModelError("invalid tracking problem:\n  - " + "\n  - ".join(problems))
+        object.__setattr__(self, "trajectory", traj)
+        if sysm.constraints:
+            Ap = sysm.index_one.A
+            work = simplify_matrix(Ap * sysm.mass_matrix.inv() * sysm.input_matrix)
+            if any(e != 0 for e in work):
+                raise ModelError(
+                    "the actuators act against the physical constraints (A_p M⁻¹ B_u ≠ 0: "
+                    f"{list(work)}), so the constraint force depends on u and the elimination "
+                    "of Eq. (69) does not apply; model the constraint as part of the inputs"
+                )
+
+    # ---------------------------------------------------------------- symbolic
+    @cached_property
+    def physical_constraint_force(self) -> sp.Matrix:
+        """Q_r: Udwadia–Kalaba force of the physical constraints, Eq. (51)."""
+        return self.system.constraint_force(on_manifold=self.on_manifold)
+
+    @cached_property
+    def total_force(self) -> sp.Matrix:
+        """Q_b = applied forces + Q_r, Eq. (69)."""
+        return simplify_matrix(self.system.forces + self.physical_constraint_force)
+
+    @cached_property
+    def kernel(self) -> sp.Matrix:
+        """N_u = ker(B_uᵀ), Eq. (72)."""
+        return input_null_space(self.system.input_matrix) if self.null_space is None else sp.Matrix(self.null_space)
+
+    @cached_property
+    def underactuation(self) -> Constraint | None:
+        """UEP constraint h_t = N_uᵀ (M q'' - Q_b) = 0, Eq. (75); None if fully actuated."""
+        if self.kernel.shape[1] == 0:
+            return None
+        s = self.system
+        return underactuation_constraint(s.mass_matrix, self.total_force, s.input_matrix, s.coords,
+                                         name="uep", null_space=self.kernel)
+
+    @cached_property
+    def index_one(self) -> IndexOneForm:
+        """A_t q'' = b_t: UEP rows then trajectory rows, Eqs. (78)–(80)."""
+        c = self.system.coords
+        forms = ([self.underactuation.index_one(c)] if self.underactuation is not None else [])
+        forms += [tc.index_one(c) for tc in self.trajectory]
+        return stack_index_one(forms, c.n)
+
+    @cached_property
+    def control_force(self) -> sp.Matrix:
+        """Closed-form Q_t = A_tᵀ K⁺ (b_t - A_t M⁻¹ Q_b), Eq. (81)."""
+        form = self.index_one
+        return symbolic_udwadia_kalaba(self.system.mass_matrix, self.total_force, form.A, form.b).Qc
+
+    @cached_property
+    def inputs(self) -> sp.Matrix:
+        """Closed-form inputs u_t with B_u u_t = Q_t (least squares), Eq. (87)."""
+        B = self.system.input_matrix
+        u = (B.T * B).inv() * B.T * self.control_force
+        return simplify_matrix(u)
+
+    def closed_forms(self) -> dict[str, sp.Basic]:
+        """The derived closed forms keyed by the paper's equation labels."""
+        form = self.index_one
+        out = {"Q_r (51)": self.physical_constraint_force, "Q_b (69)": self.total_force,
+               "N_u (72)": self.kernel}
+        if self.underactuation is not None:
+            out["h_t (75)"] = self.underactuation.exprs
+        out.update({"A_t (79)": form.A, "b_t (80)": form.b, "Q_t (81)": self.control_force,
+                    "u_t (87)": self.inputs})
+        return out
+
+    # ---------------------------------------------------------------- numeric
+    @cached_property
+    def signals(self) -> tuple[tuple[str, int], ...]:
+        """Reference signals (function name, derivative order) the law needs."""
+        f = self.index_one
+        return reference_signals([*f.A, *f.b], self.system.coords.t)
+
+    @cached_property
+    def _kernels(self) -> dict:
+        s = self.system
+        c, p = s.coords, s.parameters
+        f = self.index_one
+        return {
+            "A": compile_kernel(f.A, c, p, signals=self.signals),
+            "b": compile_kernel(f.b, c, p, signals=self.signals),
+            "Q": compile_kernel(self.total_force, c, p),
+        }
+
+    def reference_vector(self, reference: Reference, t: float) -> np.ndarray:
+        """Values of :attr:`signals` at t from a reference provider."""
+        vals = reference(t)
+        out = np.empty(len(self.signals))
+        for i, (name, k) in enumerate(self.signals):
+            try:
+                out[i] = vals[name][k]
+            except (KeyError, IndexError) as exc:
+                raise ConstraintError(
+                    f"the reference gives no value for d^{k} {name}/dt^{k} (has {sorted(vals)})"
+                ) from exc
+        return out
+
+    def control(self, t: float, q: np.ndarray, qd: np.ndarray, reference: Reference) -> tuple[np.ndarray, np.ndarray]:
+        """Numeric Q_t and u at (t, q, q'), Eqs. (81), (84).
+
+        Returns
+        -------
+        Q_t : ndarray, shape (n,)
+        u : ndarray, shape (n_u,)
+
+        Raises
+        ------
+        SingularConfigurationError
+            Where A_t q'' = b_t is inconsistent (unbounded control force).
+        """
+        k = self._kernels
+        s = self.system
+        r = self.reference_vector(reference, t)
+        A = k["A"](t, q, qd, r)
+        b = k["b"](t, q, qd, r).reshape(-1)
+        M = s.numeric.mass_matrix(t, q)
+        Qb = k["Q"](t, q, qd).reshape(-1)
+        try:
+            res = udwadia_kalaba(M, Qb, A, b, rtol=self.singular_rtol, equilibrate=True)
+        except InconsistentConstraintsError as exc:
+            raise SingularConfigurationError(
+                f"the tracking constraints are singular at t = {t:.6g}, q = {np.asarray(q).tolist()}, "
+                f"qd = {np.asarray(qd).tolist()}: the prescribed motion needs an unbounded control force "
+                f"there ({exc}). Choose a trajectory that avoids this configuration or a regular "
+                "formulation of the virtual constraints"
+            ) from exc
+        B = s.numeric.input_influence(t, q)
+        rec = recover_inputs(B, res.Qc, rtol=self.input_rtol)
+        return res.Qc, rec.u
+
+    def controller(self, reference: Reference) -> Callable[[float, np.ndarray, np.ndarray], np.ndarray]:
+        """A controller ``u = law(t, q, qd)`` for :func:`ukdyn.simulate`."""
+
+        def law(t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+            return self.control(t, q, qd, reference)[1]
+
+        return law

@@ -1,0 +1,391 @@
+"""Mechanical system descriptions: symbolic (SymPy) and numeric (callables).
+
+A model is a frozen description (convention 2 of the style guide): it never
+stores a state.  Both kinds expose the same numeric evaluation
+``evaluate(t, q, qd) -> SystemTerms``, which is what the Udwadia–Kalaba solve,
+the simulator and the controllers consume.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from functools import cached_property
+from typing import Callable, Mapping
+
+import numpy as np
+import sympy as sp
+
+from .compile import Kernel, compile_kernel, resolve_parameters
+from .constraints import Constraint, IndexOneForm, index_one_form
+from .coordinates import Coordinates
+from .errors import ModelError, ShapeError
+
+__all__ = ["MechanicalSystem", "NumericSystem", "SystemTerms", "as_numeric"]
+
+
+@dataclass(frozen=True, eq=False)
+class SystemTerms:
+    """Numeric terms of Eq. (19) at one (t, q, q').
+
+    Attributes
+    ----------
+    M : ndarray, shape (n, n)
+        Mass matrix.
+    Q : ndarray, shape (n,)
+        Applied generalized force Q_b.
+    A : ndarray, shape (n_c, n)
+    b : ndarray, shape (n_c,)
+        Index-one constraints A q'' = b (Eq. 17).
+    groups : tuple of (str, int)
+        Row groups of A.
+    """
+
+    M: np.ndarray
+    Q: np.ndarray
+    A: np.ndarray
+    b: np.ndarray
+    groups: tuple[tuple[str, int], ...]
+
+
+@dataclass(frozen=True, eq=False)
+class NumericSystem:
+    """A mechanical system given by plain numeric callables.
+
+    Parameters
+    ----------
+    n : int
+        Number of generalized coordinates.
+    mass_matrix : callable ``(t, q) -> ndarray (n, n)``
+        M(q, t).
+    forces : callable ``(t, q, qd) -> ndarray (n,)``
+        Applied generalized force Q_b(q, q', t).
+    constraints : callable ``(t, q, qd) -> (A, b)``, optional
+        Index-one constraints A (n_c, n), b (n_c,), Eq. (17).
+    groups : sequence of (str, int), optional
+        Names and row counts of the constraint groups returned by ``constraints``.
+    input_matrix : callable ``(t, q) -> ndarray (n, n_u)``, optional
+        Input influence matrix B_u(q, t) of Eq. (29).
+    position_residual : callable ``(t, q) -> ndarray``, optional
+        f(q, t) for drift monitoring.
+    velocity_residual : callable ``(t, q, qd) -> ndarray``, optional
+        g(q, q', t) for drift monitoring (holonomic f_q q' + f_t included if wanted).
+    coordinate_names : sequence of str, optional
+    input_names : sequence of str, optional
+    name : str
+    """
+
+    n: int
+    mass_matrix: Callable[[float, np.ndarray], np.ndarray]
+    forces: Callable[[float, np.ndarray, np.ndarray], np.ndarray]
+    constraints: Callable[[float, np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]] | None = None
+    groups: tuple[tuple[str, int], ...] = ()
+    input_matrix: Callable[[float, np.ndarray], np.ndarray] | None = None
+    position_residual: Callable[[float, np.ndarray], np.ndarray] | None = None
+    velocity_residual: Callable[[float, np.ndarray, np.ndarray], np.ndarray] | None = None
+    coordinate_names: tuple[str, ...] = ()
+    input_names: tuple[str, ...] = ()
+    name: str = "system"
+
+    def __post_init__(self) -> None:
+        problems = []
+        if not isinstance(self.n, (int, np.integer)) or self.n < 1:
+            problems.append(f"n must be a positive integer, got {self.n!r}")
+        for attr in ("mass_matrix", "forces"):
+            if not callable(getattr(self, attr)):
+                problems.append(f"{attr} must be callable")
+        for attr in ("constraints", "input_matrix", "position_residual", "velocity_residual"):
+            v = getattr(self, attr)
+            if v is not None and not callable(v):
+                problems.append(f"{attr} must be callable or None")
+        if self.constraints is None and self.groups:
+            problems.append("groups given but no constraints callable")
+        names = tuple(self.coordinate_names) or tuple(f"q{i}" for i in range(int(self.n) if isinstance(self.n, (int, np.integer)) else 0))
+        if len(names) != self.n:
+            problems.append(f"{len(names)} coordinate names for n = {self.n}")
+        if problems:
+            raise ModelError(f"invalid NumericSystem {self.name!r}: " + "; ".join(problems))
+        object.__setattr__(self, "coordinate_names", names)
+        object.__setattr__(self, "groups", tuple((str(a), int(b)) for a, b in self.groups))
+
+    @property
+    def n_inputs(self) -> int:
+        return len(self.input_names) if self.input_names else 0
+
+    def evaluate(self, t: float, q: np.ndarray, qd: np.ndarray) -> SystemTerms:
+        """M, Q_b, A, b at (t, q, q'), with shapes checked."""
+        n = self.n
+        M = np.asarray(self.mass_matrix(t, q), dtype=float)
+        Q = np.asarray(self.forces(t, q, qd), dtype=float).reshape(-1)
+        if M.shape != (n, n):
+            raise ShapeError(f"{self.name}: mass_matrix returned shape {M.shape}, expected ({n}, {n})")
+        if Q.shape != (n,):
+            raise ShapeError(f"{self.name}: forces returned shape {Q.shape}, expected ({n},)")
+        if self.constraints is None:
+            A, b = np.zeros((0, n)), np.zeros(0)
+        else:
+            A, b = self.constraints(t, q, qd)
+            A = np.asarray(A, dtype=float)
+            b = np.asarray(b, dtype=float).reshape(-1)
+            if A.ndim != 2 or A.shape[1] != n or b.shape != (A.shape[0],):
+                raise ShapeError(f"{self.name}: constraints returned A {A.shape}, b {b.shape}; expected (n_c, {n}) and (n_c,)")
+        groups = self.groups or ((("constraints", A.shape[0]),) if A.shape[0] else ())
+        return SystemTerms(M=M, Q=Q, A=A, b=b, groups=groups)
+
+    def input_influence(self, t: float, q: np.ndarray) -> np.ndarray:
+        """B_u(q, t), shape (n, n_u), Eq. (29)."""
+        if self.input_matrix is None:
+            raise ModelError(f"{self.name}: no input_matrix (B_u) was given, the system has no actuators")
+        B = np.asarray(self.input_matrix(t, q), dtype=float)
+        if B.ndim != 2 or B.shape[0] != self.n:
+            raise ShapeError(f"{self.name}: input_matrix returned shape {B.shape}, expected ({self.n}, n_u)")
+        return B
+
+
+@dataclass(frozen=True, eq=False)
+class MechanicalSystem:
+    """A symbolic mechanical system M(q,t) q'' = Q_b(q,q',t) + Q_c (+ B_u u).
+
+    Parameters
+    ----------
+    coords : Coordinates
+        q, q', q'', t (see :func:`ukdyn.coordinates`).
+    mass_matrix : sympy.Matrix, shape (n, n)
+        M(q, t), Eq. (1).
+    forces : sympy.Matrix, shape (n, 1)
+        Applied generalized force Q_b(q, q', t), Eq. (1).
+    parameters : mapping of Symbol or str to float
+        Values of every other symbol.  Unknown names are rejected.
+    constraints : sequence of Constraint
+        Physical constraints of the three kinds, Eqs. (2)–(4).
+    input_matrix : sympy.Matrix, shape (n, n_u), optional
+        Input influence matrix B_u(q, t), Eq. (29).
+    input_names : sequence of str, optional
+        Names of the n_u inputs (default u1, u2, ...).
+    name : str
+    monitored : sequence of Constraint
+        Constraints that are not enforced but whose residuals a simulation
+        records (set by :meth:`eliminate_constraints`).
+    """
+
+    coords: Coordinates
+    mass_matrix: sp.Matrix
+    forces: sp.Matrix
+    parameters: Mapping[sp.Symbol | str, float] = field(default_factory=dict)
+    constraints: tuple[Constraint, ...] = ()
+    input_matrix: sp.Matrix | None = None
+    input_names: tuple[str, ...] = ()
+    name: str = "system"
+    monitored: tuple[Constraint, ...] = ()
+
+    def __post_init__(self) -> None:
+        c = self.coords
+        n = c.n
+        problems: list[str] = []
+        M = sp.Matrix(self.mass_matrix)
+        Q = sp.Matrix(self.forces)
+        if Q.shape == (1, n) and n > 1:
+            Q = Q.T
+        if M.shape != (n, n):
+            problems.append(f"mass_matrix has shape {M.shape}, expected ({n}, {n}) for coordinates {c.names}")
+        if Q.shape != (n, 1):
+            problems.append(f"forces has shape {Q.shape}, expected ({n}, 1)")
+        if M.shape == (n, n):
+            asym = [(i, j) for i in range(n) for j in range(i + 1, n) if sp.simplify(M[i, j] - M[j, i]) != 0]
+            if asym:
+                problems.append(f"mass_matrix is not symmetric at entries {asym}")
+            bad = M.free_symbols & (set(c.qd) | set(c.qdd))
+            if bad:
+                problems.append(f"mass_matrix may depend on q and t only, found {sorted(map(str, bad))}")
+        bad = Q.free_symbols & set(c.qdd)
+        if bad:
+            problems.append(f"forces may not depend on accelerations, found {sorted(map(str, bad))}")
+        cons = tuple(self.constraints)
+        mons = tuple(self.monitored)
+        for con in (*cons, *mons):
+            if not isinstance(con, Constraint):
+                problems.append(f"constraints must be Constraint objects, got {type(con).__name__}")
+            else:
+                problems.extend(con.check_variables(c))
+        B = None
+        if self.input_matrix is not None:
+            B = sp.Matrix(self.input_matrix)
+            if B.shape[0] != n:
+                problems.append(f"input_matrix has shape {B.shape}, expected ({n}, n_u)")
+            bad = B.free_symbols & (set(c.qd) | set(c.qdd))
+            if bad:
+                problems.append(f"input_matrix may depend on q and t only, found {sorted(map(str, bad))}")
+        names = tuple(self.input_names)
+        if B is not None and not names:
+            names = tuple(f"u{i + 1}" for i in range(B.shape[1]))
+        if B is not None and len(names) != B.shape[1]:
+            problems.append(f"{len(names)} input names for {B.shape[1]} input columns")
+        if B is None and names:
+            problems.append("input_names given without input_matrix")
+        if problems:
+            raise ModelError(f"invalid model {self.name!r}:\n  - " + "\n  - ".join(problems))
+        object.__setattr__(self, "mass_matrix", M)
+        object.__setattr__(self, "forces", Q)
+        object.__setattr__(self, "constraints", cons)
+        object.__setattr__(self, "monitored", mons)
+        object.__setattr__(self, "input_matrix", B)
+        object.__setattr__(self, "input_names", names)
+        exprs = [*M, *Q, *(e for con in (*cons, *mons) for e in con.exprs), *(B if B is not None else [])]
+        resolved = resolve_parameters(exprs, self.parameters, c.all_symbols())
+        object.__setattr__(self, "parameters", resolved)
+
+    # ------------------------------------------------------------------ symbolic
+    @property
+    def n(self) -> int:
+        return self.coords.n
+
+    @property
+    def n_inputs(self) -> int:
+        return 0 if self.input_matrix is None else int(self.input_matrix.shape[1])
+
+    @cached_property
+    def index_one(self) -> IndexOneForm:
+        """Stacked A q'' = b of the physical constraints, Eqs. (13)–(18)."""
+        return index_one_form(self.constraints, self.coords)
+
+    def velocity_level_constraints(self) -> list[sp.Expr]:
+        """Physical constraints at the velocity level: f_q q' + f_t and g."""
+        c = self.coords
+        out: list[sp.Expr] = []
+        for con in self.constraints:
+            if con.kind == "holonomic":
+                out.extend(con.exprs.jacobian(c.q_vec) * c.qd_vec + con.exprs.diff(c.t))
+            elif con.kind == "velocity":
+                out.extend(con.exprs)
+        return out
+
+    def constraint_force(self, *, on_manifold: bool = False, simplify: bool = True) -> sp.Matrix:
+        """Closed-form force of the physical constraints Q_c, Eq. (26) (Eq. (51)).
+
+        Parameters
+        ----------
+        on_manifold : bool
+            Drop the terms of the acceleration error that vanish where the
+            velocity-level constraints hold (the form printed in the paper, see
+            :func:`ukdyn.symbolic.drop_manifold_terms`).
+        simplify : bool
+        """
+        from .symbolic import symbolic_udwadia_kalaba
+
+        form = self.index_one
+        if form.n_constraints == 0:
+            return sp.zeros(self.n, 1)
+        om = (self.velocity_level_constraints(), self.coords.qd) if on_manifold else None
+        return symbolic_udwadia_kalaba(self.mass_matrix, self.forces, form.A, form.b,
+                                       simplify=simplify, on_manifold=om).Qc
+
+    def eliminate_constraints(self, *, on_manifold: bool = False) -> "MechanicalSystem":
+        """The explicit-ODE form M q'' = Q_b + Q_c with Q_c in closed form (Sect. 3.3).
+
+        The returned system has no enforced constraints; the original ones are
+        kept in ``monitored`` so that simulations record their drift.
+        """
+        Qc = self.constraint_force(on_manifold=on_manifold)
+        return replace(self, forces=self.forces + Qc, constraints=(),
+                       monitored=self.monitored + self.constraints,
+                       parameters={k.name: v for k, v in self.parameters.items()},
+                       name=f"{self.name} (constraints eliminated)")
+
+    def with_(self, **changes: object) -> "MechanicalSystem":
+        """A copy with some fields replaced (e.g. ``parameters``, ``constraints``)."""
+        if "parameters" in changes:
+            changes["parameters"] = {**{k.name: v for k, v in self.parameters.items()},
+                                     **{(k.name if isinstance(k, sp.Symbol) else k): v
+                                        for k, v in dict(changes["parameters"]).items()}}  # type: ignore[arg-type]
+        return replace(self, **changes)  # type: ignore[arg-type]
+
+    def symbol(self, name: str) -> sp.Symbol:
+        """The parameter symbol called ``name``."""
+        for s in self.parameters:
+            if s.name == name:
+                return s
+        raise KeyError(f"no parameter named {name!r}; parameters are {sorted(s.name for s in self.parameters)}")
+
+    # ------------------------------------------------------------------ numeric
+    @cached_property
+    def _kernels(self) -> dict[str, Kernel]:
+        c, p = self.coords, self.parameters
+        form = self.index_one
+        k = {
+            "M": compile_kernel(self.mass_matrix, c, p, velocities=False),
+            "Q": compile_kernel(self.forces, c, p),
+            "A": compile_kernel(form.A, c, p),
+            "b": compile_kernel(form.b, c, p),
+        }
+        if self.input_matrix is not None:
+            k["B"] = compile_kernel(self.input_matrix, c, p, velocities=False)
+        allc = (*self.constraints, *self.monitored)
+        hol = [e for con in allc if con.kind == "holonomic" for e in con.exprs]
+        vel = [e for con in allc if con.kind == "velocity" for e in con.exprs]
+        if hol:
+            k["f"] = compile_kernel(sp.Matrix(hol), c, p, velocities=False)
+            fm = sp.Matrix(hol)
+            k["fdot"] = compile_kernel(fm.jacobian(c.q_vec) * c.qd_vec + fm.diff(c.t), c, p)
+        if vel:
+            k["g"] = compile_kernel(sp.Matrix(vel), c, p)
+        for name, kern in k.items():
+            if kern.signals:
+                raise ModelError(
+                    f"model {self.name!r}: {name} contains prescribed functions of time {kern.signals}; "
+                    "those belong in virtual constraints of inverse dynamics, not in the physical model"
+                )
+        return k
+
+    @cached_property
+    def numeric(self) -> NumericSystem:
+        """The same system as a :class:`NumericSystem` of compiled NumPy kernels."""
+        k = self._kernels
+        n = self.n
+        A_k, b_k = k["A"], k["b"]
+        f_k, fd_k, g_k = k.get("f"), k.get("fdot"), k.get("g")
+
+        def constraints(t: float, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            return A_k(t, q, qd), b_k(t, q, qd).reshape(-1)
+
+        def pos_res(t: float, q: np.ndarray) -> np.ndarray:
+            return f_k(t, q).reshape(-1)  # type: ignore[union-attr]
+
+        def vel_res(t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+            parts = []
+            if fd_k is not None:
+                parts.append(fd_k(t, q, qd).reshape(-1))
+            if g_k is not None:
+                parts.append(g_k(t, q, qd).reshape(-1))
+            return np.concatenate(parts)
+
+        M_k, Q_k = k["M"], k["Q"]
+        B_k = k.get("B")
+        return NumericSystem(
+            n=n,
+            mass_matrix=lambda t, q: M_k(t, q),
+            forces=lambda t, q, qd: Q_k(t, q, qd).reshape(-1),
+            constraints=constraints if self.index_one.n_constraints else None,
+            groups=self.index_one.groups,
+            input_matrix=(lambda t, q: B_k(t, q)) if B_k is not None else None,
+            position_residual=pos_res if f_k is not None else None,
+            velocity_residual=vel_res if (fd_k is not None or g_k is not None) else None,
+            coordinate_names=self.coords.names,
+            input_names=self.input_names,
+            name=self.name,
+        )
+
+    def evaluate(self, t: float, q: np.ndarray, qd: np.ndarray) -> SystemTerms:
+        """Numeric M, Q_b, A, b at (t, q, q')."""
+        return self.numeric.evaluate(t, q, qd)
+
+    def input_influence(self, t: float, q: np.ndarray) -> np.ndarray:
+        """Numeric B_u(q, t)."""
+        return self.numeric.input_influence(t, q)
+
+
+def as_numeric(system: "MechanicalSystem | NumericSystem") -> NumericSystem:
+    """The numeric view of a symbolic or numeric system."""
+    if isinstance(system, MechanicalSystem):
+        return system.numeric
+    if isinstance(system, NumericSystem):
+        return system
+    raise TypeError(f"expected a MechanicalSystem or NumericSystem, got {type(system).__name__}")

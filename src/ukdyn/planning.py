@@ -1,0 +1,288 @@
+"""Motion planning of Section 3.4: a path r(γ), a time law γ(t), and the heading
+that pure rolling imposes (Eqs. (52)–(57)).
+
+The heading of Eq. (55) is returned as a *continuous* angle: φ(t) = ψ(t) + c,
+where ψ = atan2(η', ξ') is unwrapped in time and the constant offset c (a
+multiple of π) picks the branch at t0 (``heading="arctan"`` is the paper's
+branch: the one-sided limit of arctan(η'/ξ') at t0⁺; ``"forward"``, the
+default, heads along ṙ; the paper's plans give θ0 of Tables 2–3 explicitly).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+import sympy as sp
+
+from .errors import PlanningError
+
+__all__ = [
+    "Path",
+    "TimeLaw",
+    "Plan",
+    "ellipse_path",
+    "eight_path",
+    "linear_time_law",
+    "quadratic_time_law",
+    "paper_ellipse",
+    "paper_eight",
+]
+
+GAMMA = sp.Symbol("gamma", real=True)
+T = sp.Symbol("t", real=True)
+
+
+@dataclass(frozen=True)
+class Path:
+    """Planar path r(γ) = [ξ(γ), η(γ)] of a dimensionless parameter γ, Eq. (53)."""
+
+    xi: sp.Expr
+    eta: sp.Expr
+    gamma: sp.Symbol = GAMMA
+    name: str = "path"
+
+    def __post_init__(self) -> None:
+        for nm in ("xi", "eta"):
+            e = sp.sympify(getattr(self, nm))
+            extra = e.free_symbols - {self.gamma}
+            if extra:
+                raise PlanningError(f"path component {nm} may depend on {self.gamma} only, found {sorted(map(str, extra))}; substitute the path constants")
+            object.__setattr__(self, nm, e)
+
+
+@dataclass(frozen=True)
+class TimeLaw:
+    """Time law γ(t), any SymPy expression of t (Eqs. (97), (99))."""
+
+    gamma: sp.Expr
+    t: sp.Symbol = T
+    name: str = "time law"
+
+    def __post_init__(self) -> None:
+        e = sp.sympify(self.gamma)
+        extra = e.free_symbols - {self.t}
+        if extra:
+            raise PlanningError(f"time law may depend on {self.t} only, found {sorted(map(str, extra))}")
+        object.__setattr__(self, "gamma", e)
+
+
+def ellipse_path(C: float = 0.0, D: float = 0.0, a: float = 1.5, b: float = 0.5) -> Path:
+    """Ellipse ξ = C + a cos γ, η = D + b sin γ, Eq. (96) (paper constants by default)."""
+    g = GAMMA
+    return Path(xi=sp.Float(C) + sp.Float(a) * sp.cos(g), eta=sp.Float(D) + sp.Float(b) * sp.sin(g), name="ellipse")
+
+
+def eight_path(C: float = 0.0, D: float = 0.0, a: float = 2.0, b: float = 1.0) -> Path:
+    """Eight-shaped path ξ = C + a cos 2πγ, η = D + b sin 4πγ, Eq. (98)."""
+    g = GAMMA
+    return Path(xi=sp.Float(C) + sp.Float(a) * sp.cos(2 * sp.pi * g),
+                eta=sp.Float(D) + sp.Float(b) * sp.sin(4 * sp.pi * g), name="eight")
+
+
+def linear_time_law(beta: float = 2.0, delta: float = 0.0) -> TimeLaw:
+    """γ = β t + δ, Eq. (97)."""
+    return TimeLaw(gamma=sp.Float(beta) * T + sp.Float(delta), name="linear")
+
+
+def quadratic_time_law(alpha: float = -0.15, beta: float = -0.01, delta: float = 0.0) -> TimeLaw:
+    """γ = ½ α t² + β t + δ, Eq. (99)."""
+    return TimeLaw(gamma=sp.Rational(1, 2) * sp.Float(alpha) * T**2 + sp.Float(beta) * T + sp.Float(delta),
+                   name="quadratic")
+
+
+HeadingChoice = Literal["arctan", "forward", "backward"]
+
+
+class Plan:
+    """A path with a time law: reference signals for tracking (Eqs. (52)–(57)).
+
+    Parameters
+    ----------
+    path : Path
+    law : TimeLaw
+    heading : {"arctan", "forward", "backward"} or float
+        Branch of the heading at t0: the paper's arctan branch (limit of
+        arctan(η'/ξ') at t0⁺), along the velocity ṙ, against it, or the branch
+        nearest to a given angle in rad.
+    t0 : float
+        Initial time.
+
+    Notes
+    -----
+    All derivatives are derived symbolically from the given expressions.
+    """
+
+    def __init__(self, path: Path, law: TimeLaw, *, heading: HeadingChoice | float = "forward",
+                 t0: float = 0.0, name: str | None = None) -> None:
+        self.path, self.law, self.t0 = path, law, float(t0)
+        self.name = name or f"{path.name} / {law.name}"
+        g, t = path.gamma, law.t
+        gt = law.gamma
+        xi_p, eta_p = sp.diff(path.xi, g), sp.diff(path.eta, g)
+        xi_pp, eta_pp = sp.diff(xi_p, g), sp.diff(eta_p, g)
+        xi_ppp, eta_ppp = sp.diff(xi_pp, g), sp.diff(eta_pp, g)
+        self.r_prime = sp.Matrix([xi_p, eta_p])  # r'
+        self.r_second = sp.Matrix([xi_pp, eta_pp])  # r''
+        self.r_third = sp.Matrix([xi_ppp, eta_ppp])  # r'''
+        gd, gdd = sp.diff(gt, t), sp.diff(gt, t, 2)
+        on = {g: gt}
+        # Eq. (54): ṙ = r' γ̇, r̈ = r'' γ̇² + r' γ̈
+        self.rdot = sp.Matrix([xi_p * gd, eta_p * gd]).subs(on)
+        self.rddot = sp.Matrix([xi_pp * gd**2 + xi_p * gdd, eta_pp * gd**2 + eta_p * gdd]).subs(on)
+        # Eq. (56)
+        self.phidot = (gd * (xi_p * eta_pp - xi_pp * eta_p) / (xi_p**2 + eta_p**2)).subs(on)
+        # Eq. (57) is the time derivative of Eq. (56); derived here, checked in the tests
+        self.phiddot = sp.diff(self.phidot, t)
+        exprs = [path.xi.subs(on), self.rdot[0], self.rddot[0],
+                 path.eta.subs(on), self.rdot[1], self.rddot[1],
+                 self.phidot, self.phiddot,
+                 sp.atan2(eta_p, xi_p).subs(on), sp.sqrt(xi_p**2 + eta_p**2).subs(on),
+                 gt, gd, gdd]
+        self._fn = sp.lambdify(t, exprs, modules="numpy", cse=True)
+        self._speed = sp.lambdify(g, sp.sqrt(xi_p**2 + eta_p**2), modules="numpy")
+        self._arctan_ratio = sp.lambdify(t, (eta_p / xi_p).subs(on), modules="numpy")
+        self._table: tuple[np.ndarray, np.ndarray] | None = None
+        self._offset = self._branch_offset(heading)
+
+    # ---------------------------------------------------------------- helpers
+    def _raw(self, t: np.ndarray | float) -> list[np.ndarray]:
+        if isinstance(t, (float, int)):
+            with np.errstate(divide="ignore", invalid="ignore"):
+                return [float(v) for v in self._fn(float(t))]
+        tt = np.asarray(t, dtype=float)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            vals = self._fn(tt)
+        return [np.broadcast_to(np.asarray(v, dtype=float), tt.shape).copy() for v in vals]
+
+    def _check_regular(self, t: np.ndarray) -> None:
+        raw = self._raw(t)
+        speed = raw[9]
+        scale = float(np.nanmax(speed)) if speed.size else 0.0
+        bad = ~np.isfinite(speed) | (speed <= 1e-10 * max(scale, 1e-300))
+        if np.any(bad):
+            i = int(np.argmax(bad))
+            raise PlanningError(
+                f"{self.name}: r'(γ) = 0 (a cusp) at t = {t[i]:.6g}, γ = {raw[10][i]:.6g}; the heading "
+                "of Eq. (55) is undefined there. Change the path or the interval so that it avoids the cusp"
+            )
+
+    def _branch_offset(self, heading: HeadingChoice | float) -> float:
+        t0 = self.t0
+        self._check_regular(np.array([t0]))
+        psi0 = float(self._raw(t0)[8])
+        if isinstance(heading, (int, float)) and not isinstance(heading, bool):
+            target = float(heading)
+        elif heading == "arctan":
+            with np.errstate(divide="ignore", invalid="ignore"):
+                ratio = float(self._arctan_ratio(t0))
+                if not np.isfinite(ratio):
+                    ratio = float(self._arctan_ratio(t0 + 1e-9))
+            target = math.atan(ratio)
+        elif heading in ("forward", "backward"):
+            raw = self._raw(t0)
+            vx, vy = float(raw[1]), float(raw[4])
+            if math.hypot(vx, vy) == 0.0:
+                raw = self._raw(t0 + 1e-9)
+                vx, vy = float(raw[1]), float(raw[4])
+            target = math.atan2(vy, vx) + (math.pi if heading == "backward" else 0.0)
+        else:
+            raise PlanningError(f"heading must be 'arctan', 'forward', 'backward' or an angle, got {heading!r}")
+        k = round((target - psi0) / math.pi)
+        return k * math.pi
+
+    def _unwrapped(self, t_max: float) -> tuple[np.ndarray, np.ndarray]:
+        if self._table is None or self._table[0][-1] < t_max:
+            span = max(t_max - self.t0, 1.0)
+            horizon = self.t0 + (span if self._table is None else 2 * span)
+            n = 2001
+            while True:
+                grid = np.linspace(self.t0, horizon, n)
+                self._check_regular(grid)
+                psi = self._raw(grid)[8]
+                if np.max(np.abs(np.diff(np.unwrap(psi)))) < 0.5 or n > 2_000_000:
+                    break
+                n = 2 * n - 1
+            self._table = (grid, np.unwrap(psi))
+        return self._table
+
+    # ---------------------------------------------------------------- public
+    def heading(self, t: np.ndarray | float) -> np.ndarray:
+        """Continuous heading φ(t) consistent with pure rolling, Eq. (55)."""
+        if np.ndim(t) == 0:
+            tf = float(t)
+            if tf < self.t0:
+                raise PlanningError(f"{self.name}: heading asked before t0 = {self.t0}")
+            grid, psi_u = self._unwrapped(tf)
+            psi_s = self._raw(tf)[8]
+            k_s = round((float(np.interp(tf, grid, psi_u)) - psi_s) / (2 * np.pi))
+            return psi_s + 2 * np.pi * k_s + self._offset
+        tt = np.asarray(t, dtype=float)
+        if np.any(tt < self.t0):
+            raise PlanningError(f"{self.name}: heading asked before t0 = {self.t0}")
+        grid, psi_u = self._unwrapped(float(tt.max()))
+        approx = np.interp(tt, grid, psi_u)
+        psi = self._raw(tt)[8]
+        k = np.round((approx - psi) / (2 * np.pi))
+        return psi + 2 * np.pi * k + self._offset
+
+    def evaluate(self, t: np.ndarray | float) -> dict[str, np.ndarray]:
+        """All planned quantities at t (arrays shaped like t).
+
+        Keys: ``xi, xi_d, xi_dd, eta, eta_d, eta_dd`` (Eqs. (53)–(54)),
+        ``phi, phi_d, phi_dd`` (Eqs. (55)–(57)), ``gamma, gamma_d, gamma_dd``,
+        ``speed_gamma`` = ||r'||.
+        """
+        raw = self._raw(float(t) if np.ndim(t) == 0 else t)
+        keys = ["xi", "xi_d", "xi_dd", "eta", "eta_d", "eta_dd", "phi_d", "phi_dd", "psi",
+                "speed_gamma", "gamma", "gamma_d", "gamma_dd"]
+        out = dict(zip(keys, raw))
+        out["phi"] = self.heading(t)
+        del out["psi"]
+        if not np.all(np.isfinite(out["phi_dd"])):
+            self._check_regular(np.atleast_1d(np.asarray(t, float)))
+        return out
+
+    def reference(self, t: float) -> dict[str, list[float]]:
+        """Reference provider for :class:`ukdyn.TrackingLaw`: value, first and
+        second time derivative of ``xi``, ``eta`` and ``phi``."""
+        v = self.evaluate(float(t))
+        return {"xi": [float(v["xi"]), float(v["xi_d"]), float(v["xi_dd"])],
+                "eta": [float(v["eta"]), float(v["eta_d"]), float(v["eta_dd"])],
+                "phi": [float(v["phi"]), float(v["phi_d"]), float(v["phi_dd"])]}
+
+    def initial_state(self) -> tuple[np.ndarray, np.ndarray]:
+        """Consistent initial conditions q0 = [ξ, η, φ], q'0 = [ξ̇, η̇, φ̇] at t0
+        (Eq. (40); Tables 2 and 3 for the paper's plans)."""
+        v = self.evaluate(self.t0)
+        q0 = np.array([v["xi"], v["eta"], v["phi"]], dtype=float).reshape(3)
+        qd0 = np.array([v["xi_d"], v["eta_d"], v["phi_d"]], dtype=float).reshape(3)
+        return q0, qd0
+
+    def arc_length(self, t: np.ndarray | float) -> np.ndarray:
+        """s = ∫_0^γ(t) ||r'(γ̄)|| dγ̄, Eq. (52) (signed: negative where γ < 0)."""
+        from scipy.integrate import quad
+
+        tt = np.atleast_1d(np.asarray(t, dtype=float))
+        gam = self._raw(tt)[10]
+        out = np.array([quad(lambda x: float(self._speed(x)), 0.0, float(gk), limit=200)[0] for gk in gam])
+        return out if np.ndim(t) else out[0]
+
+
+def paper_ellipse() -> Plan:
+    """Trajectory 1 of the paper: ellipse (Eq. 96) with linear time law (Eq. 97).
+
+    The heading branch is θ0 = -π/2 of Table 2: the robot runs the ellipse
+    backwards (its velocity at t = 0 is +y).
+    """
+    return Plan(ellipse_path(), linear_time_law(), heading=-math.pi / 2, name="ellipse")
+
+
+def paper_eight() -> Plan:
+    """Trajectory 2 of the paper: eight (Eq. 98) with quadratic time law (Eq. 99).
+
+    The heading branch is θ0 = -π/2 of Table 3 (forward along ṙ(0) = -0.04π ĵ).
+    """
+    return Plan(eight_path(), quadratic_time_law(), heading=-math.pi / 2, name="eight")

@@ -1,0 +1,210 @@
+"""simulate(...) -> SimulationResult: the constrained ODE of Eq. (92) integrated in time."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from .dynamics import Controller, _state, forward_dynamics, state_function
+from .errors import NonFiniteError, UkdynError
+from .integrators import RK4, ButcherTableau, integrate_fixed_step
+from .model import MechanicalSystem, NumericSystem, as_numeric
+
+__all__ = ["SimulationResult", "simulate", "time_grid"]
+
+_SCIPY_METHODS = ("RK45", "RK23", "DOP853", "Radau", "BDF", "LSODA")
+
+
+@dataclass(frozen=True, eq=False)
+class SimulationResult:
+    """Time histories of one simulation (time-major arrays).
+
+    Attributes
+    ----------
+    t : ndarray, shape (N+1,)
+    q, qd, qdd : ndarray, shape (N+1, n)
+    lam : ndarray, shape (N+1, n_c)
+        Lagrange multipliers of the physical constraints, Eq. (20).
+    Qc : ndarray, shape (N+1, n)
+        Physical constraint force, Eq. (26).
+    u : ndarray, shape (N+1, n_u) or None
+        Inputs applied by the controller.
+    residual_f : ndarray, shape (N+1, n_f) or None
+        Holonomic constraint values f(q, t) (position drift).
+    residual_g : ndarray, shape (N+1, n_v) or None
+        Velocity-level residuals (f_q q' + f_t and g(q, q', t)).
+    residual_acc : ndarray, shape (N+1,)
+        ||A q'' - b|| at each grid point.
+    status : int
+        0 on success, negative on failure.
+    message : str
+        What happened and, on failure, what to try.
+    method : str
+    coordinate_names : tuple of str
+    input_names : tuple of str
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    qdd: np.ndarray
+    lam: np.ndarray
+    Qc: np.ndarray
+    u: np.ndarray | None
+    residual_f: np.ndarray | None
+    residual_g: np.ndarray | None
+    residual_acc: np.ndarray
+    status: int
+    message: str
+    method: str
+    coordinate_names: tuple[str, ...] = ()
+    input_names: tuple[str, ...] = ()
+    info: dict = field(default_factory=dict)
+
+    @property
+    def success(self) -> bool:
+        return self.status == 0
+
+    @property
+    def z(self) -> np.ndarray:
+        """State z = [q; q'] (Eq. (91)), shape (N+1, 2n)."""
+        return np.hstack([self.q, self.qd])
+
+
+def time_grid(t_final: float, dt: float, *, t0: float = 0.0) -> int:
+    """Number of steps N = T/Δt of Eq. (93), checking that T is a multiple of Δt.
+
+    Raises
+    ------
+    ValueError
+        For non-positive or non-finite Δt or T, or T not a multiple of Δt.
+    """
+    if not (math.isfinite(dt) and dt > 0):
+        raise ValueError(f"time step dt must be positive and finite, got {dt}")
+    span = t_final - t0
+    if not (math.isfinite(span) and span > 0):
+        raise ValueError(f"final time T must be finite and greater than t0 = {t0}, got {t_final}")
+    n = round(span / dt)
+    if n < 1 or abs(n * dt - span) > 1e-9 * max(1.0, span):
+        raise ValueError(f"T - t0 = {span} is not an integer multiple of dt = {dt}; choose dt = T/N")
+    return int(n)
+
+
+def simulate(
+    system: MechanicalSystem | NumericSystem,
+    q0: np.ndarray,
+    qd0: np.ndarray,
+    *,
+    t_final: float,
+    dt: float,
+    t0: float = 0.0,
+    method: str | ButcherTableau = "rk4",
+    controller: Controller | None = None,
+    rtol: float | None = None,
+    ode_rtol: float = 1e-9,
+    ode_atol: float = 1e-11,
+    progress: Callable[[int, int], None] | None = None,
+) -> SimulationResult:
+    """Simulate a constrained (and possibly controlled) mechanical system.
+
+    Parameters
+    ----------
+    system : MechanicalSystem or NumericSystem
+    q0, qd0 : ndarray, shape (n,)
+        Initial conditions of Eq. (11).
+    t_final, dt : float
+        Final time T and output step Δt (the fixed step for RK methods), Eq. (93).
+    t0 : float
+    method : {"rk4"} or ButcherTableau or one of scipy's solve_ivp methods
+        ``"rk4"`` is the classical fixed-step RK4 of Eqs. (94)–(95).  scipy
+        methods are adaptive and report on the grid t0 + i Δt.
+    controller : callable ``(t, q, qd) -> u``, optional
+        Evaluated at every stage from the current state.
+    rtol : float, optional
+        Pseudoinverse tolerance of the Udwadia–Kalaba solve.
+    ode_rtol, ode_atol : float
+        Tolerances of adaptive scipy methods.
+    progress : callable ``(done, total)``, optional
+        Called about 100 times during a fixed-step run.
+
+    Returns
+    -------
+    SimulationResult
+
+    Raises
+    ------
+    ukdyn.errors.UkdynError
+        Any model, constraint or controller error, with the time it occurred.
+    """
+    sysn = as_numeric(system)
+    q0, qd0 = _state(sysn, q0, qd0)
+    n_steps = time_grid(t_final, dt, t0=t0)
+    f_raw = state_function(sysn, controller=controller, rtol=rtol)
+
+    def f(t: float, z: np.ndarray) -> np.ndarray:
+        try:
+            return f_raw(t, z)
+        except UkdynError as exc:
+            if str(exc).startswith("at t = "):
+                raise
+            raise type(exc)(f"at t = {t:.6g}: {exc}") from exc
+    z0 = np.concatenate([q0, qd0])
+    status, message = 0, "integration finished"
+    if isinstance(method, ButcherTableau) or (isinstance(method, str) and method.lower() == "rk4"):
+        tab = method if isinstance(method, ButcherTableau) else RK4
+        method_name = tab.name
+        t, Z = integrate_fixed_step(f, z0, t0=t0, dt=dt, n_steps=n_steps, tableau=tab, progress=progress)
+    elif isinstance(method, str) and method in _SCIPY_METHODS:
+        from scipy.integrate import solve_ivp
+
+        method_name = method
+        grid = t0 + dt * np.arange(n_steps + 1)
+        grid[-1] = min(grid[-1], t_final)
+        sol = solve_ivp(f, (t0, grid[-1]), z0, method=method, t_eval=grid, rtol=ode_rtol, atol=ode_atol)
+        t, Z = sol.t, sol.y.T
+        if not sol.success:
+            status = -1
+            message = (f"{method} stopped at t = {t[-1] if t.size else t0:.6g}: {sol.message}. "
+                       "The dynamics may be singular there (check the controller near that time), "
+                       "or try method='rk4' with a smaller dt, or method='Radau' for stiff problems")
+    else:
+        raise ValueError(f"unknown method {method!r}; use 'rk4', a ButcherTableau, or one of {_SCIPY_METHODS}")
+    if not np.all(np.isfinite(Z)):
+        bad = int(np.argmax(~np.all(np.isfinite(Z), axis=1)))
+        raise NonFiniteError(f"state became NaN/inf at t = {t[bad]:.6g}; try a smaller dt")
+    return _record(sysn, t, Z, controller, rtol, status, message, method_name)
+
+
+def _record(sysn: NumericSystem, t: np.ndarray, Z: np.ndarray, controller: Controller | None,
+            rtol: float | None, status: int, message: str, method: str) -> SimulationResult:
+    n = sysn.n
+    N = t.shape[0]
+    q, qd = Z[:, :n], Z[:, n:]
+    qdd = np.empty((N, n))
+    Qc = np.empty((N, n))
+    lam_rows: list[np.ndarray] = []
+    u_rows: list[np.ndarray] = []
+    racc = np.empty(N)
+    for i in range(N):
+        try:
+            u = controller(t[i], q[i], qd[i]) if controller is not None else None
+            res = forward_dynamics(sysn, t[i], q[i], qd[i], u=u, rtol=rtol)
+        except UkdynError as exc:
+            raise type(exc)(f"at t = {t[i]:.6g}: {exc}") from exc
+        qdd[i] = res.qdd
+        Qc[i] = res.Qc
+        lam_rows.append(res.lam)
+        racc[i] = res.residual
+        if u is not None:
+            u_rows.append(np.asarray(u, dtype=float))
+    rf = np.array([sysn.position_residual(t[i], q[i]) for i in range(N)]) if sysn.position_residual else None
+    rg = np.array([sysn.velocity_residual(t[i], q[i], qd[i]) for i in range(N)]) if sysn.velocity_residual else None
+    return SimulationResult(
+        t=t, q=q, qd=qd, qdd=qdd, lam=np.array(lam_rows).reshape(N, -1), Qc=Qc,
+        u=np.array(u_rows) if u_rows else None, residual_f=rf, residual_g=rg, residual_acc=racc,
+        status=status, message=message, method=method, coordinate_names=sysn.coordinate_names,
+        input_names=sysn.input_names,
+    )

@@ -1,0 +1,356 @@
+"""The numeric Udwadia–Kalaba solve, Eqs. (22)–(28), and its diagnostics.
+
+Pseudoinverse policy
+--------------------
+The constraint feedback matrix F = K⁺ of Eq. (25) is the Moore–Penrose
+pseudoinverse of the kinetic matrix K = A M⁻¹ Aᵀ.  It is never formed from an
+explicitly computed K: with the Cholesky factor M = L Lᵀ we take the SVD of the
+scaled constraint matrix G = A L⁻ᵀ = U S Vᵀ, so that K = U S² Uᵀ.  A singular
+value σᵢ(K) = sᵢ² is treated as zero when
+
+    σᵢ(K) <= rtol · σ_max(K),   rtol = max(n_c, n) · ε  by default,
+
+which is the resolution at which K itself is known in double precision.  The
+rank of K is the number of singular values kept.  Redundant constraints
+(repeated or dependent rows, also across the f / g / h levels) therefore give
+exactly the q'' of the non-redundant set, and the minimum-norm λ.
+
+Consistency
+-----------
+When rank(K) < n_c the system A q'' = b may have no solution.  The result always
+reports ``residual = ||A q'' - b||``; when it exceeds
+``consistency_rtol · (||A||·||q''|| + ||b||)`` the constraints are inconsistent
+and, by default, :class:`~ukdyn.errors.InconsistentConstraintsError` is raised.
+
+Singular mass matrix
+--------------------
+A positive semi-definite, singular M is accepted when the constraint control
+matrix C = [M; A] of Eq. (28) has full column rank (Udwadia & Phohomsiri 2006,
+the paper's ref. [55]).  Because A q'' = b, the pair (q'', λ) of Eq. (19) also
+solves the augmented problem with M̃ = M + α AᵀA and Q̃ = Q + α Aᵀb, and M̃ is
+positive definite exactly when C has full column rank; the solve is done with
+(M̃, Q̃).  ``a_b`` and ``K`` then refer to the augmented system.
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass, field
+from functools import cached_property
+from typing import Literal, Mapping, Sequence
+
+import numpy as np
+import scipy.linalg as sla
+
+from .errors import (
+    InconsistentConstraintsError,
+    MassMatrixError,
+    NonFiniteError,
+    ShapeError,
+)
+
+__all__ = ["UKResult", "udwadia_kalaba", "InconsistencyPolicy"]
+
+InconsistencyPolicy = Literal["raise", "warn", "ignore"]
+
+_EPS = np.finfo(float).eps
+
+
+@dataclass(frozen=True, eq=False)
+class UKResult:
+    """Result of one Udwadia–Kalaba solve.
+
+    Attributes
+    ----------
+    qdd : ndarray, shape (n,)
+        Constrained generalized acceleration q'' = a_b + a_c, Eq. (22).
+    lam : ndarray, shape (n_c,)
+        Lagrange multipliers λ = -F e, Eq. (22); Q_c = -Aᵀλ, Eq. (21).
+    Qc : ndarray, shape (n,)
+        Generalized constraint force Q_c = Aᵀ K⁺ (b - A a_b), Eq. (26).
+    a_b : ndarray, shape (n,)
+        Unconstrained acceleration M⁻¹ Q_b, Eq. (23).
+    a_c : ndarray, shape (n,)
+        Acceleration caused by the constraints M⁻¹ Q_c, Eq. (27).
+    e : ndarray, shape (n_c,)
+        Acceleration error b - A a_b, Eq. (24).
+    K : ndarray, shape (n_c, n_c)
+        Kinetic matrix A M⁻¹ Aᵀ, Eq. (25).
+    F : ndarray, shape (n_c, n_c)
+        Constraint feedback matrix K⁺, Eq. (25).
+    rank : int
+        Numerical rank of K under ``rtol``.
+    singular_values : ndarray
+        Singular values of K, largest first (length min(n_c, n); K has
+        n_c - n further zero singular values when n_c > n).
+    residual : float
+        Consistency residual ||A q'' - b||.
+    rtol : float
+        Relative tolerance used for the rank decision on K.
+    groups : dict of str to slice
+        Rows of A (and entries of λ) that belong to each named constraint group,
+        in the order of Eq. (18) / Eq. (20).
+    mass_singular : bool
+        True when M was singular and the augmented solve was used.
+    """
+
+    qdd: np.ndarray
+    lam: np.ndarray
+    Qc: np.ndarray
+    a_b: np.ndarray
+    a_c: np.ndarray
+    e: np.ndarray
+    K: np.ndarray
+    F: np.ndarray
+    rank: int
+    singular_values: np.ndarray
+    residual: float
+    rtol: float
+    groups: Mapping[str, slice] = field(default_factory=dict)
+    mass_singular: bool = False
+    M: np.ndarray = field(default=None, repr=False)  # type: ignore[assignment]
+    A: np.ndarray = field(default=None, repr=False)  # type: ignore[assignment]
+
+    @property
+    def n_constraints(self) -> int:
+        """Number of constraint rows n_c = n_f + n_g + n_h, Eq. (5)."""
+        return int(self.e.shape[0])
+
+    @property
+    def cond(self) -> float:
+        """Condition number of K, σ_max / σ_min (inf when K is singular)."""
+        n_c = self.n_constraints
+        if n_c == 0:
+            return 1.0
+        s = self.singular_values
+        if s.size < n_c or s[-1] <= 0.0:
+            return float("inf")
+        return float(s[0] / s[-1])
+
+    @cached_property
+    def rank_C(self) -> int:
+        """Rank of the constraint control matrix C = [M; A], Eq. (28)."""
+        C = np.vstack([self.M, self.A]) if self.A.size else self.M
+        s = np.linalg.svd(C, compute_uv=False)
+        tol = max(C.shape) * _EPS * (s[0] if s.size else 0.0)
+        return int(np.sum(s > tol))
+
+    def lam_group(self, name: str) -> np.ndarray:
+        """λ of one constraint group (λ_f, λ_g or λ_h of Eq. (20))."""
+        return self.lam[self.groups[name]]
+
+    @cached_property
+    def Qc_groups(self) -> dict[str, np.ndarray]:
+        """Split Q_c = Σ_group -A_groupᵀ λ_group, Eq. (6)-(8)."""
+        return {k: -self.A[s].T @ self.lam[s] for k, s in self.groups.items()}
+
+
+def _as_float_array(x: object, name: str, ndim: int) -> np.ndarray:
+    a = np.asarray(x, dtype=float)
+    if a.ndim != ndim:
+        raise ShapeError(f"{name} must be a {ndim}-D array, got shape {a.shape}")
+    return a
+
+
+def _check_finite(a: np.ndarray, name: str) -> None:
+    if not np.all(np.isfinite(a)):
+        bad = np.argwhere(~np.isfinite(a))[:5].tolist()
+        raise NonFiniteError(
+            f"{name} contains NaN or inf at index/indices {bad}; check the state "
+            "and the model functions that produced it"
+        )
+
+
+def _groups_to_slices(groups: Mapping[str, int] | Sequence[tuple[str, int]] | None,
+                      m: int) -> dict[str, slice]:
+    if groups is None:
+        return {"constraints": slice(0, m)} if m else {}
+    items = list(groups.items()) if isinstance(groups, Mapping) else list(groups)
+    out: dict[str, slice] = {}
+    start = 0
+    for name, size in items:
+        out[str(name)] = slice(start, start + int(size))
+        start += int(size)
+    if start != m:
+        raise ShapeError(f"constraint groups cover {start} rows but A has {m} rows: {items}")
+    return out
+
+
+def _factor_mass(M: np.ndarray, symmetry_rtol: float) -> np.ndarray | None:
+    """Lower Cholesky factor of M, or None when M is singular PSD."""
+    n = M.shape[0]
+    scale = float(np.max(np.abs(M))) if M.size else 0.0
+    if scale == 0.0:
+        return None
+    asym = float(np.max(np.abs(M - M.T)))
+    if asym > symmetry_rtol * scale:
+        raise MassMatrixError(
+            f"mass matrix M is not symmetric: max |M - Mᵀ| = {asym:.3e} "
+            f"(relative {asym / scale:.3e} > {symmetry_rtol:.1e}); a mass matrix "
+            "comes from a kinetic energy ½ q'ᵀ M q' and must be symmetric"
+        )
+    try:
+        L = np.linalg.cholesky(M)
+    except np.linalg.LinAlgError:
+        L = None
+    if L is not None:
+        d = np.abs(np.diag(L))
+        # a factor with a tiny pivot means M is singular to working precision
+        if d.min() > np.sqrt(n * _EPS) * np.sqrt(scale):
+            return L
+    w = np.linalg.eigvalsh(0.5 * (M + M.T))
+    if w[0] < -n * _EPS * scale * 1e3:
+        raise MassMatrixError(
+            f"mass matrix M is indefinite: smallest eigenvalue {w[0]:.3e}, largest "
+            f"{w[-1]:.3e}; a kinetic energy cannot be negative, check signs and units"
+        )
+    return None
+
+
+def udwadia_kalaba(
+    M: np.ndarray,
+    Q: np.ndarray,
+    A: np.ndarray,
+    b: np.ndarray,
+    *,
+    rtol: float | None = None,
+    groups: Mapping[str, int] | Sequence[tuple[str, int]] | None = None,
+    on_inconsistent: InconsistencyPolicy = "raise",
+    consistency_rtol: float = 1e-8,
+    symmetry_rtol: float = 1e-10,
+    equilibrate: bool = False,
+) -> UKResult:
+    """Constrained acceleration and constraint force by Udwadia–Kalaba.
+
+    Solves the index-one problem of Eq. (19), M q'' = Q - Aᵀλ, A q'' = b, in the
+    closed form of Eqs. (22)–(27).
+
+    Parameters
+    ----------
+    M : array_like, shape (n, n)
+        Mass matrix, symmetric positive definite, or positive semi-definite with
+        C = [M; A] of full column rank (Eq. (28)).
+    Q : array_like, shape (n,)
+        Total applied generalized force Q_b (Eq. (1)).
+    A : array_like, shape (n_c, n)
+        Constraint matrix of A q'' = b, Eq. (17).  ``n_c = 0`` is allowed.
+    b : array_like, shape (n_c,)
+        Right-hand side of Eq. (17).
+    rtol : float, optional
+        Relative tolerance on the singular values of K for the pseudoinverse
+        (see module docstring).  Default ``max(n_c, n) * eps``.
+    groups : mapping or sequence of (name, size), optional
+        Names and sizes of consecutive row groups of A (e.g. ``{"f": 2, "g": 1}``)
+        used to split λ and Q_c as in Eqs. (6) and (20).
+    on_inconsistent : {"raise", "warn", "ignore"}
+        What to do when no q'' satisfies A q'' = b.
+    consistency_rtol : float
+        Relative residual above which the constraints count as inconsistent.
+    symmetry_rtol : float
+        Relative tolerance of the symmetry check of M.
+    equilibrate : bool
+        Scale every row of (A, b) to unit norm in the M⁻¹ metric before the
+        rank decision, so that ``rtol`` does not depend on how each constraint
+        happens to be scaled (e.g. a row multiplied by tan θ).  q'' and Q_c are
+        invariant under row scaling; λ is returned for the original rows.
+
+    Returns
+    -------
+    UKResult
+        q'', λ, Q_c, a_b, a_c, e, K, F and the diagnostics rank(K), cond(K),
+        rank(C) and the residual ||A q'' - b||.
+
+    Raises
+    ------
+    ShapeError, NonFiniteError, MassMatrixError, InconsistentConstraintsError
+    """
+    M = _as_float_array(M, "mass matrix M", 2)
+    Q = _as_float_array(Q, "force vector Q", 1)
+    n = Q.shape[0]
+    if M.shape != (n, n):
+        raise ShapeError(f"mass matrix M must have shape ({n}, {n}) to match Q of shape ({n},), got {M.shape}")
+    A = np.asarray(A, dtype=float)
+    b = np.asarray(b, dtype=float)
+    if A.size == 0 and b.size == 0:
+        A = np.zeros((0, n))
+        b = np.zeros(0)
+    if A.ndim != 2 or A.shape[1] != n:
+        raise ShapeError(f"constraint matrix A must have shape (n_c, {n}), got {A.shape}")
+    if b.shape != (A.shape[0],):
+        raise ShapeError(f"constraint vector b must have shape ({A.shape[0]},) to match A {A.shape}, got {b.shape}")
+    for arr, name in ((M, "mass matrix M"), (Q, "force vector Q"), (A, "constraint matrix A"), (b, "constraint vector b")):
+        _check_finite(arr, name)
+    m = A.shape[0]
+    slices = _groups_to_slices(groups, m)
+    if rtol is None:
+        rtol = max(m, n, 1) * _EPS
+    if not (0.0 <= rtol < 1.0):
+        raise ValueError(f"rtol must lie in [0, 1), got {rtol}")
+
+    L = _factor_mass(M, symmetry_rtol)
+    mass_singular = L is None
+    Ms, Qs = M, Q
+    if mass_singular:
+        C = np.vstack([M, A])
+        sC = np.linalg.svd(C, compute_uv=False)
+        tolC = max(C.shape) * _EPS * (sC[0] if sC.size else 0.0) * 1e3
+        rank_C = int(np.sum(sC > tolC))
+        if rank_C < n:
+            raise MassMatrixError(
+                f"mass matrix M is singular and C = [M; A] (Eq. 28) has rank {rank_C} < n = {n}: "
+                "the constrained acceleration is not unique. Add the missing inertia or the "
+                f"constraints that fix the massless directions (singular values of C: {sC})"
+            )
+        alpha = (np.linalg.norm(M, 2) / max(np.linalg.norm(A, 2) ** 2, _EPS)) if m else 1.0
+        Ms = M + alpha * (A.T @ A)
+        Qs = Q + alpha * (A.T @ b)
+        L = np.linalg.cholesky(0.5 * (Ms + Ms.T))
+
+    a_b = sla.cho_solve((L, True), Qs, check_finite=False)  # Eq. (23)
+    e = b - A @ a_b  # Eq. (24)
+    if m == 0:
+        K = np.zeros((0, 0))
+        return UKResult(qdd=a_b, lam=np.zeros(0), Qc=np.zeros(n), a_b=a_b, a_c=np.zeros(n), e=e,
+                        K=K, F=K, rank=0, singular_values=np.zeros(0), residual=0.0, rtol=rtol,
+                        groups=slices, mass_singular=mass_singular, M=M, A=A)
+
+    G = sla.solve_triangular(L, A.T, lower=True, check_finite=False).T  # G = A L^-T, K = G Gᵀ
+    if equilibrate:
+        rn = np.linalg.norm(G, axis=1)
+        d = np.where(rn > 0, 1.0 / np.where(rn > 0, rn, 1.0), 1.0)
+        G = G * d[:, None]
+        e_s = e * d
+    else:
+        d = None
+        e_s = e
+    U, s, _ = np.linalg.svd(G, full_matrices=False)
+    sK = s * s
+    keep = sK > rtol * sK[0] if sK[0] > 0 else np.zeros_like(sK, dtype=bool)
+    r = int(np.sum(keep))
+    Ur = U[:, keep]
+    F = (Ur / sK[keep]) @ Ur.T  # K⁺, Eq. (25)
+    K = G @ G.T
+    lam = -F @ e_s  # Eq. (22)
+    if d is not None:  # back to the original rows: λ = D λ_s, K = D⁻¹ K_s D⁻¹ (F for the scaled rows)
+        lam = d * lam
+        K = K / np.outer(d, d)
+    Qc = -A.T @ lam  # Eq. (21), (26)
+    a_c = sla.cho_solve((L, True), Qc, check_finite=False)  # Eq. (27)
+    qdd = a_b + a_c
+    residual = float(np.linalg.norm(A @ qdd - b))
+    scale = float(np.linalg.norm(A) * np.linalg.norm(qdd) + np.linalg.norm(b)) + np.finfo(float).tiny
+    if residual > consistency_rtol * scale and on_inconsistent != "ignore":
+        msg = (
+            f"constraints A q'' = b are inconsistent: least-squares residual ||A q'' - b|| = "
+            f"{residual:.3e} (relative {residual / scale:.3e} > {consistency_rtol:.1e}); "
+            f"rank(K) = {r} of n_c = {m} rows. Remove the conflicting constraints, check that "
+            "the state satisfies the position/velocity constraints, or pass "
+            "on_inconsistent='warn' to accept the least-squares acceleration"
+        )
+        if on_inconsistent == "raise":
+            raise InconsistentConstraintsError(msg)
+        warnings.warn(msg, RuntimeWarning, stacklevel=2)
+    _check_finite(qdd, "constrained acceleration q''")
+    return UKResult(qdd=qdd, lam=lam, Qc=Qc, a_b=a_b, a_c=a_c, e=e, K=K, F=F, rank=r,
+                    singular_values=sK, residual=residual, rtol=rtol, groups=slices,
+                    mass_singular=mass_singular, M=M, A=A)
