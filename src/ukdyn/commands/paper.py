@@ -1,0 +1,87 @@
+"""``ukdyn paper``: reproduce figures 2–7 and Tables 4–5 of the paper."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from ..io import atomic_output_dir, write_json, write_rows_csv
+from ..simulate import time_grid
+from ._common import positive_float, progress_printer
+
+_FIGS = {"ellipse": (1, (2, 3, 4)), "eight": (2, (5, 6, 7))}
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--out", default="paper-results", help="output directory (default: %(default)s)")
+    p.add_argument("--dt", type=positive_float, default=5e-3, help="RK4 time step Δt in s (default: %(default)s)")
+    p.add_argument("--T", dest="t_final", type=positive_float, default=5.0, help="final time T in s (default: %(default)s)")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing output directory")
+    p.add_argument("--no-rounded", action="store_true",
+                   help="skip the extra runs from the rounded initial conditions printed in Tables 2-3")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+
+
+def run(args: argparse.Namespace) -> int:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from ..robots import unicycle_tracking
+    from ..robots.paper_study import PAPER_RMS, paper_plans, rounded_initial_state, run_tracking
+    from ..report import run_summary, write_history, write_run_figures
+
+    time_grid(args.t_final, args.dt)  # validate before anything is written
+    out = Path(args.out)
+    if out.exists() and any(out.iterdir()) and not args.overwrite:
+        raise ValueError(f"output directory {out} exists and is not empty; pass --overwrite or choose another --out")
+    t_start = time.perf_counter()
+    print("ukdyn paper: deriving the tracking law (Eqs. 50-88) symbolically ...", file=sys.stderr)
+    tracking = unicycle_tracking()
+    runs, rounded = {}, {}
+    for name, plan in paper_plans().items():
+        runs[name] = run_tracking(plan, name=name, dt=args.dt, t_final=args.t_final, tracking=tracking,
+                                  progress=progress_printer(name, enabled=not args.quiet))
+        if not args.no_rounded:
+            q0, qd0 = rounded_initial_state(name)
+            rounded[name] = run_tracking(plan, name=f"{name}-rounded-ics", dt=args.dt, t_final=args.t_final,
+                                         tracking=tracking, q0=q0, qd0=qd0,
+                                         progress=progress_printer(f"{name} (rounded)", enabled=not args.quiet))
+    with atomic_output_dir(out, overwrite=args.overwrite) as tmp:
+        for name, r in runs.items():
+            label, figs = _FIGS[name]
+            write_run_figures(r, tmp, label=label, figure_numbers=figs, stem=name)
+            write_history(r, tmp / f"history_{name}.csv")
+        for name, r in rounded.items():
+            write_history(r, tmp / f"history_{name}_rounded_ics.csv")
+        write_json(tmp / "rms.json", {n: {"x_rms": r.x_rms, "y_rms": r.y_rms} for n, r in runs.items()})
+        rows = []
+        for n, r in runs.items():
+            for k in ("x_rms", "y_rms"):
+                rr = rounded.get(n)
+                rows.append([n, k, repr(getattr(r, k)), PAPER_RMS[n][k], repr(getattr(rr, k)) if rr else ""])
+        write_rows_csv(tmp / "rms.csv", ["trajectory", "quantity", "ukdyn [m]", "paper [m]", "ukdyn_rounded_ics [m]"], rows)
+        write_json(tmp / "summary.json", {
+            "dt": args.dt, "T": args.t_final,
+            "runs": {n: run_summary(r) for n, r in runs.items()},
+            "rounded_ics_runs": {n: run_summary(r) for n, r in rounded.items()},
+            "paper_tables_4_5": PAPER_RMS,
+        })
+    _print_tables(runs, rounded, PAPER_RMS)
+    print(f"wrote {out} in {time.perf_counter() - t_start:.1f} s")
+    return 0
+
+
+def _print_tables(runs: dict, rounded: dict, paper: dict) -> None:
+    print()
+    for tab, name in (("Table 4", "ellipse"), ("Table 5", "eight")):
+        if name not in runs:
+            continue
+        print(f"{tab} — RMS deviations, {name} (m)")
+        print(f"  {'':6s} {'paper':>12s} {'ukdyn':>14s} {'rel. diff':>10s} {'rounded ICs':>14s}")
+        for k in ("x_rms", "y_rms"):
+            ours, ref = getattr(runs[name], k), paper[name][k]
+            rr = f"{getattr(rounded[name], k):14.4e}" if name in rounded else ""
+            print(f"  {k:6s} {ref:12.3e} {ours:14.4e} {abs(ours - ref) / ref:10.1e} {rr}")
+        print()

@@ -1,0 +1,141 @@
+"""The numerical study of Section 3.6: the two tracking runs and the RMS tables.
+
+Everything here is built on the public API: the unicycle model
+(:func:`ukdyn.robots.unicycle`), its tracking law, a :class:`ukdyn.Plan` and
+:func:`ukdyn.simulate`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Callable, Mapping
+
+import numpy as np
+
+from ..planning import Plan, paper_eight, paper_ellipse
+from ..simulate import SimulationResult, simulate
+from .unicycle import UnicycleTracking, unicycle_tracking
+
+__all__ = [
+    "PAPER_RMS",
+    "TABLE2",
+    "TABLE3",
+    "TrackingRun",
+    "rms_deviation",
+    "run_tracking",
+    "paper_plans",
+    "rounded_initial_state",
+]
+
+PAPER_RMS: dict[str, dict[str, float]] = {
+    "ellipse": {"x_rms": 1.996e-11, "y_rms": 3.440e-5},  # Table 4
+    "eight": {"x_rms": 1.532e-10, "y_rms": 1.551e-5},  # Table 5
+}
+"""RMS deviations printed in Tables 4 and 5 (m)."""
+
+TABLE2 = {"x0": 1.5, "y0": 0.0, "theta0": -1.5708, "xdot0": 0.0, "ydot0": 1.0, "thetadot0": 6.0}
+"""Initial conditions of the ellipse as printed (rounded) in Table 2."""
+TABLE3 = {"x0": 2.0, "y0": 0.0, "theta0": -1.5708, "xdot0": 0.0, "ydot0": -0.1257, "thetadot0": -0.0628}
+"""Initial conditions of the eight as printed (rounded) in Table 3."""
+
+
+def paper_plans() -> dict[str, Plan]:
+    """The two planned trajectories of Section 3.6, keyed ``ellipse`` and ``eight``."""
+    return {"ellipse": paper_ellipse(), "eight": paper_eight()}
+
+
+def rounded_initial_state(name: str) -> tuple[np.ndarray, np.ndarray]:
+    """q0, q'0 as printed in Table 2 (``ellipse``) or Table 3 (``eight``)."""
+    tab = {"ellipse": TABLE2, "eight": TABLE3}[name]
+    return (np.array([tab["x0"], tab["y0"], tab["theta0"]]),
+            np.array([tab["xdot0"], tab["ydot0"], tab["thetadot0"]]))
+
+
+@dataclass(frozen=True, eq=False)
+class TrackingRun:
+    """One closed-loop tracking simulation with its reference.
+
+    Attributes
+    ----------
+    name : str
+    plan : Plan
+    result : SimulationResult
+        Plant states, inputs u = [u1, u2] (Eq. (87)) on the grid t^i.
+    reference : dict of str to ndarray
+        Planned ξ, η, φ, γ, ... on the same grid (:meth:`Plan.evaluate`).
+    v : ndarray, shape (N+1, 2)
+        v = B_vu u: longitudinal force v1 and moment v2 (Eqs. (61), (85)).
+    x_rms, y_rms : float
+        RMS deviations of Eq. (100).
+    """
+
+    name: str
+    plan: Plan
+    result: SimulationResult
+    reference: dict[str, np.ndarray]
+    v: np.ndarray
+    x_rms: float
+    y_rms: float
+
+
+def rms_deviation(actual: np.ndarray, desired: np.ndarray) -> float:
+    """sqrt( (1/N) Σ_{n=1..N} (a(t^n) - d(t^n))² ), Eq. (100) (the sample at t^0 is excluded)."""
+    a = np.asarray(actual, dtype=float)
+    d = np.asarray(desired, dtype=float)
+    if a.shape != d.shape or a.ndim != 1 or a.size < 2:
+        raise ValueError(f"rms_deviation needs two equal 1-D histories of length >= 2, got {a.shape} and {d.shape}")
+    return float(math.sqrt(np.mean((a[1:] - d[1:]) ** 2)))
+
+
+def run_tracking(
+    plan: Plan,
+    *,
+    name: str | None = None,
+    dt: float = 5e-3,
+    t_final: float = 5.0,
+    q0: np.ndarray | None = None,
+    qd0: np.ndarray | None = None,
+    tracking: UnicycleTracking | None = None,
+    parameters: Mapping[str, float] | None = None,
+    method: str = "rk4",
+    progress: Callable[[int, int], None] | None = None,
+) -> TrackingRun:
+    """Simulate the unicycle under the tracking law of Eq. (88) for a plan.
+
+    The plant is M q'' = Q_σ + Q_r + Q_u (Eq. (58)) with Q_r in closed form
+    (Eq. (51)), the law evaluated from the current state at every RK stage.
+
+    Parameters
+    ----------
+    plan : Plan
+    name : str, optional
+    dt, t_final : float
+        Δt and T of Eq. (93); the paper uses 5e-3 s and 5 s.
+    q0, qd0 : ndarray, shape (3,), optional
+        Initial conditions; by default the consistent ones of the plan.
+    tracking : UnicycleTracking, optional
+        A prebuilt law (saves the symbolic derivation when running several plans).
+    parameters : mapping, optional
+        Robot parameters (Table 1 by default); ignored when ``tracking`` is given.
+    method : str
+        ``"rk4"`` or a scipy solve_ivp method.
+    progress : callable ``(done, total)``, optional
+
+    Returns
+    -------
+    TrackingRun
+    """
+    tr = tracking if tracking is not None else unicycle_tracking(parameters)
+    plant = tr.system.eliminate_constraints(on_manifold=True)
+    p0, v0 = plan.initial_state()
+    q0 = p0 if q0 is None else np.asarray(q0, dtype=float)
+    qd0 = v0 if qd0 is None else np.asarray(qd0, dtype=float)
+    res = simulate(plant, q0, qd0, t_final=t_final, dt=dt, method=method,
+                   controller=tr.controller(plan), progress=progress)
+    ref = plan.evaluate(res.t)
+    u = res.u if res.u is not None else np.zeros((res.t.size, 2))
+    v = np.column_stack([u[:, 0] + u[:, 1], u[:, 0] - u[:, 1]])  # Eq. (61)
+    return TrackingRun(name=name or plan.name, plan=plan, result=res, reference=ref, v=v,
+                       x_rms=rms_deviation(res.q[:, 0], ref["xi"]),
+                       y_rms=rms_deviation(res.q[:, 1], ref["eta"]))
