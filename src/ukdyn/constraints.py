@@ -122,7 +122,7 @@ class Constraint:
             b = -e.jacobian(q) * qd - e.diff(t)  # Eq. (16)
         else:
             A = e.jacobian(qdd)
-            second = A.jacobian(qdd)
+            second = A.reshape(A.shape[0] * A.shape[1], 1).jacobian(qdd)  # every d²h_i/dq''²
             nonlinear = [s for s in second if sp.simplify(s) != 0]
             if nonlinear:
                 raise NotLinearInAccelerationError(

@@ -123,7 +123,7 @@ class UKResult:
         if n_c == 0:
             return 1.0
         s = self.singular_values
-        if s.size < n_c or s[-1] <= 0.0:
+        if s.size < n_c or self.rank < n_c or s[-1] <= 0.0:  # singular under rtol
             return float("inf")
         return float(s[0] / s[-1])
 
@@ -195,8 +195,9 @@ def _factor_mass(M: np.ndarray, symmetry_rtol: float) -> np.ndarray | None:
         L = None
     if L is not None:
         d = np.abs(np.diag(L))
-        # a factor with a tiny pivot means M is singular to working precision
-        if d.min() > np.sqrt(n * _EPS) * np.sqrt(scale):
+        # a factor with a tiny pivot means M is singular to working precision; the noise level
+        # n·ε·|M|·1e3 is the one below which a negative eigenvalue is also read as zero (below)
+        if d.min() ** 2 > 1e3 * n * _EPS * scale:
             return L
     w = np.linalg.eigvalsh(0.5 * (M + M.T))
     if w[0] < -n * _EPS * scale * 1e3:
@@ -301,7 +302,9 @@ def udwadia_kalaba(
                 "the constrained acceleration is not unique. Add the missing inertia or the "
                 f"constraints that fix the massless directions (singular values of C: {sC})"
             )
-        alpha = (np.linalg.norm(M, 2) / max(np.linalg.norm(A, 2) ** 2, _EPS)) if m else 1.0
+        # any alpha > 0 works; match the scales of M and AᵀA (M = 0 is allowed: then C = A)
+        m_norm = float(np.linalg.norm(M, 2))
+        alpha = ((m_norm if m_norm > 0.0 else 1.0) / max(np.linalg.norm(A, 2) ** 2, _EPS)) if m else 1.0
         Ms = M + alpha * (A.T @ A)
         Qs = Q + alpha * (A.T @ b)
         L = np.linalg.cholesky(0.5 * (Ms + Ms.T))
