@@ -1,0 +1,158 @@
+"""Model validation (one error listing every problem), parameters, compiled kernels."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import sympy as sp
+
+import ukdyn
+from ukdyn import (
+    HolonomicConstraint,
+    MechanicalSystem,
+    ModelError,
+    NumericSystem,
+    ParameterError,
+    ShapeError,
+    VelocityConstraint,
+)
+
+
+def _pendulum_parts():
+    c = ukdyn.coordinates("x y")
+    x, y = c.q
+    m, g, l = sp.symbols("m g l", positive=True)
+    return c, m * sp.eye(2), sp.Matrix([0, -m * g]), HolonomicConstraint(x**2 + y**2 - l**2, name="rod")
+
+
+def test_unknown_and_misspelled_parameters_are_listed():
+    c, M, Q, rod = _pendulum_parts()
+    with pytest.raises(ParameterError) as info:
+        MechanicalSystem(coords=c, mass_matrix=M, forces=Q, constraints=(rod,),
+                         parameters={"m": 1.0, "gg": 9.81, "l": 1.0, "mass": 2.0})
+    msg = str(info.value)
+    assert "'gg'" in msg and "did you mean 'g'" in msg
+    assert "'mass'" in msg
+    assert "symbols without a value: ['g']" in msg
+    assert isinstance(info.value, KeyError) and isinstance(info.value, ModelError)
+    assert not msg.startswith('"')  # KeyError's quoting is undone
+
+
+def test_symbols_without_values_are_listed():
+    c, M, Q, rod = _pendulum_parts()
+    with pytest.raises(ParameterError, match=r"symbols without a value: \['g', 'l', 'm'\]"):
+        MechanicalSystem(coords=c, mass_matrix=M, forces=Q, constraints=(rod,))
+
+
+@pytest.mark.parametrize("value", ["heavy", float("nan"), float("inf")])
+def test_bad_parameter_values(value):
+    c, M, Q, rod = _pendulum_parts()
+    with pytest.raises(ParameterError, match="'m'"):
+        MechanicalSystem(coords=c, mass_matrix=M, forces=Q, constraints=(rod,),
+                         parameters={"m": value, "g": 9.81, "l": 1.0})
+
+
+def test_parameters_by_symbol_or_name_and_with_():
+    c, M, Q, rod = _pendulum_parts()
+    g = sp.Symbol("g", positive=True)
+    s = MechanicalSystem(coords=c, mass_matrix=M, forces=Q, constraints=(rod,),
+                         parameters={g: 9.81, "m": 2.0, "l": 1.0})
+    assert s.parameters[s.symbol("g")] == 9.81
+    s2 = s.with_(parameters={"m": 4.0})
+    terms = s2.evaluate(0.0, np.array([0.6, -0.8]), np.zeros(2))
+    np.testing.assert_allclose(terms.M, 4.0 * np.eye(2))
+    np.testing.assert_allclose(terms.Q, [0.0, -4.0 * 9.81])
+    with pytest.raises(KeyError):
+        s.symbol("mass")
+
+
+def test_model_validation_collects_every_problem():
+    c = ukdyn.coordinates("x y")
+    x, y = c.q
+    xd, _ = c.qd
+    M = sp.Matrix([[1, x], [0, xd]])  # not symmetric and depends on q'
+    Q = sp.Matrix([0, 0, 1])  # wrong shape
+    with pytest.raises(ModelError) as info:
+        MechanicalSystem(coords=c, mass_matrix=M, forces=Q,
+                         constraints=(HolonomicConstraint(x + xd, name="bad"),),
+                         input_matrix=sp.Matrix([[1], [0]]), input_names=("a", "b"))
+    msg = str(info.value)
+    for piece in ("not symmetric", "depend on q and t only", "forces has shape", "VelocityConstraint",
+                  "2 input names for 1 input columns"):
+        assert piece in msg, piece
+
+
+def test_coordinates_validation():
+    with pytest.raises(ModelError, match="repeat"):
+        ukdyn.coordinates("x x")
+    with pytest.raises(ModelError, match="identifier"):
+        ukdyn.coordinates(["x", "1y"])
+    with pytest.raises(ModelError, match="time symbol"):
+        ukdyn.coordinates("t x")
+    c = ukdyn.coordinates("x, theta")
+    assert c.names == ("x", "theta") and c.qd[1].name == "thetadot" and c.qdd[0].name == "xddot"
+
+
+def test_compiled_terms_equal_direct_substitution():
+    """Compiled kernels vs sympy evalf substitution at random states."""
+    c = ukdyn.coordinates("x y th")
+    x, y, th = c.q
+    xd, yd, thd = c.qd
+    t = c.t
+    k, a = sp.symbols("k a")
+    M = sp.Matrix([[2 + sp.cos(th), 0, a * sp.sin(th)], [0, 3, 0], [a * sp.sin(th), 0, 1 + a**2]])
+    Q = sp.Matrix([-k * xd * sp.cos(t), -k * y, thd**2 * x])
+    cons = (HolonomicConstraint(x * sp.sin(t) + y**2, name="f"), VelocityConstraint(xd * sp.cos(th) - yd * thd, name="g"))
+    s = MechanicalSystem(coords=c, mass_matrix=M, forces=Q, constraints=cons, parameters={"k": 0.7, "a": 0.3})
+    form = s.index_one
+    rng = np.random.default_rng(2)
+    for _ in range(3):
+        tt, q, qd = rng.uniform(0, 2), rng.standard_normal(3), rng.standard_normal(3)
+        sub = {t: tt, **dict(zip(c.q, q)), **dict(zip(c.qd, qd)), k: 0.7, a: 0.3}
+        terms = s.evaluate(tt, q, qd)
+        np.testing.assert_allclose(terms.M, np.array(M.evalf(subs=sub), dtype=float), rtol=1e-14)
+        np.testing.assert_allclose(terms.Q, np.array(Q.evalf(subs=sub), dtype=float).ravel(), rtol=1e-14)
+        np.testing.assert_allclose(terms.A, np.array(form.A.evalf(subs=sub), dtype=float), rtol=1e-13)
+        np.testing.assert_allclose(terms.b, np.array(form.b.evalf(subs=sub), dtype=float).ravel(), rtol=1e-13)
+        assert terms.groups == (("f", 1), ("g", 1))
+        np.testing.assert_allclose(s.numeric.position_residual(tt, q), [q[0] * np.sin(tt) + q[1] ** 2])
+        fdot = qd[0] * np.sin(tt) + q[0] * np.cos(tt) + 2 * q[1] * qd[1]
+        np.testing.assert_allclose(s.numeric.velocity_residual(tt, q, qd),
+                                   [fdot, qd[0] * np.cos(q[2]) - qd[1] * qd[2]], rtol=1e-14)
+
+
+def test_eliminated_constraints_give_the_same_acceleration():
+    c, M, Q, rod = _pendulum_parts()
+    s = MechanicalSystem(coords=c, mass_matrix=M, forces=Q, constraints=(rod,),
+                         parameters={"m": 2.0, "g": 9.81, "l": 1.0})
+    e = s.eliminate_constraints()
+    assert e.constraints == () and e.monitored == (rod,)
+    q, qd = np.array([0.6, -0.8]), np.array([0.8, 0.6]) * 1.7
+    np.testing.assert_allclose(ukdyn.forward_dynamics(e, 0.0, q, qd).qdd,
+                               ukdyn.forward_dynamics(s, 0.0, q, qd).qdd, rtol=1e-12)
+    assert e.numeric.position_residual is not None
+
+
+def test_numeric_system_validation_and_shapes():
+    with pytest.raises(ModelError) as info:
+        NumericSystem(n=0, mass_matrix=None, forces=lambda t, q, qd: q, groups=(("f", 1),))  # type: ignore[arg-type]
+    msg = str(info.value)
+    assert "positive integer" in msg and "mass_matrix must be callable" in msg and "groups given" in msg
+    bad = NumericSystem(n=2, mass_matrix=lambda t, q: np.eye(3), forces=lambda t, q, qd: np.zeros(2))
+    with pytest.raises(ShapeError, match="mass_matrix returned shape"):
+        bad.evaluate(0.0, np.zeros(2), np.zeros(2))
+    bad = NumericSystem(n=2, mass_matrix=lambda t, q: np.eye(2), forces=lambda t, q, qd: np.zeros(2),
+                        constraints=lambda t, q, qd: (np.ones((1, 3)), np.ones(1)))
+    with pytest.raises(ShapeError, match="constraints returned"):
+        bad.evaluate(0.0, np.zeros(2), np.zeros(2))
+    with pytest.raises(ModelError, match="no input_matrix"):
+        bad.input_influence(0.0, np.zeros(2))
+
+
+def test_prescribed_signals_rejected_in_physical_model():
+    c = ukdyn.coordinates("x")
+    xi = sp.Function("xi")(c.t)
+    s = MechanicalSystem(coords=c, mass_matrix=sp.eye(1), forces=sp.Matrix([0]),
+                         constraints=(HolonomicConstraint(c.q[0] - xi, name="track"),))
+    with pytest.raises(ModelError, match="prescribed functions of time"):
+        s.numeric
