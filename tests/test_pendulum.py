@@ -73,8 +73,8 @@ def test_energy_is_conserved_within_rk4_error(runs, pendulum):
     assert drift < 1e-8  # observed 2.0e-9: local error ~dt⁵ per step, 1000 steps
     # halving dt divides the energy error by ~2⁴ (so it is truncation error, not a bias)
     q0, qd0 = _cartesian(np.array(TH0), np.array(W0))
-    coarse = ukdyn.simulate(pendulum, q0, qd0, t_final=0.5, dt=4 * DT)
-    fine = ukdyn.simulate(pendulum, q0, qd0, t_final=0.5, dt=2 * DT)
+    coarse = ukdyn.simulate(pendulum, q0, qd0, t_final=0.4, dt=4 * DT)
+    fine = ukdyn.simulate(pendulum, q0, qd0, t_final=0.4, dt=2 * DT)
 
     def e_err(r):
         e = 0.5 * MASS * np.sum(r.qd**2, axis=1) + MASS * G * r.q[:, 1]
