@@ -1,0 +1,1 @@
+"""Gallery of constrained and underactuated systems (issue 6), built on the public API."""
