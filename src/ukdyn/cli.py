@@ -24,8 +24,15 @@ COMMANDS: dict[str, tuple[str, str]] = {
 }
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def _build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="ukdyn", description="Udwadia–Kalaba + UEP dynamics and control")
+    parser = _Parser(prog="ukdyn", description="Udwadia–Kalaba + UEP dynamics and control")
     from . import __version__
 
     parser.add_argument("--version", action="version", version=f"ukdyn {__version__}")

@@ -187,7 +187,7 @@ class Plan:
             if math.hypot(vx, vy) == 0.0:
                 raw = self._raw(t0 + 1e-9)
                 vx, vy = float(raw[1]), float(raw[4])
-            target = math.atan2(vy, vx) + (math.pi if heading == "backward" else 0.0)
+            target = math.remainder(math.atan2(vy, vx) + (math.pi if heading == "backward" else 0.0), 2 * math.pi)
         else:
             raise PlanningError(f"heading must be 'arctan', 'forward', 'backward' or an angle, got {heading!r}")
         k = round((target - psi0) / math.pi)

@@ -7,7 +7,7 @@ inputs u = [u1, u2] (right and left wheel torques) with B_u of Eq. (60).
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import cached_property
+from functools import cached_property, lru_cache
 from typing import Mapping
 
 import sympy as sp
@@ -113,8 +113,21 @@ def unicycle_tracking(parameters: Mapping[str, float] | None = None, *,
     """Build the paper's tracking law for the unicycle (Section 3.5).
 
     The prescribed functions are ``xi(t)`` and ``phi(t)``: f_t = [x - ξ, θ - φ]
-    (Eq. (77)); feed them from a :class:`ukdyn.Plan`.
+    (Eq. (77)); feed them from a :class:`ukdyn.Plan`.  Models are immutable, so
+    the result is cached per parameter set (the symbolic derivation runs once).
     """
+    key = tuple(sorted((TABLE1 if parameters is None else dict(parameters)).items()))
+    if null_space is None:
+        return _cached_tracking(key)
+    return _build_tracking(dict(key), null_space)
+
+
+@lru_cache(maxsize=16)
+def _cached_tracking(key: tuple[tuple[str, float], ...]) -> UnicycleTracking:
+    return _build_tracking(dict(key), None)
+
+
+def _build_tracking(parameters: Mapping[str, float], null_space: sp.Matrix | None) -> UnicycleTracking:
     s = unicycle(parameters)
     x, _, th = s.coords.q
     t = s.coords.t

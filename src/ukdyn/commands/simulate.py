@@ -1,0 +1,130 @@
+"""``ukdyn simulate``: one unicycle tracking run with your own path, time law, Δt, T, ICs or parameters."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+
+from ._common import positive_float, progress_printer
+
+_TRAJ = ("ellipse", "eight", "custom")
+
+
+def _vector3(text: str) -> list[float]:
+    parts = [p for p in text.replace(";", ",").split(",") if p.strip()]
+    try:
+        vals = [float(p) for p in parts]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected three numbers like 1.5,0,-1.5708") from None
+    if len(vals) != 3 or not all(math.isfinite(v) for v in vals):
+        raise argparse.ArgumentTypeError(f"{text!r}: expected three finite numbers")
+    return vals
+
+
+def _param(text: str) -> tuple[str, float]:
+    if "=" not in text:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected NAME=VALUE, e.g. m=3.3")
+    k, v = text.split("=", 1)
+    try:
+        return k.strip(), float(v)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: {v!r} is not a number") from None
+
+
+def _heading(text: str) -> str | float:
+    if text in ("forward", "backward", "arctan"):
+        return text
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError("heading must be forward, backward, arctan or an angle in rad") from None
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--trajectory", choices=_TRAJ, default="ellipse",
+                   help="ellipse (Eqs. 96-97), eight (Eqs. 98-99) or custom (--xi/--eta/--gamma-law)")
+    p.add_argument("--xi", help="custom path abscissa ξ(gamma), e.g. '1.5*cos(gamma)'")
+    p.add_argument("--eta", help="custom path ordinate η(gamma), e.g. '0.5*sin(gamma)'")
+    p.add_argument("--gamma-law", help="custom time law γ(t), e.g. '2*t'")
+    for k in ("a", "b", "C", "D"):
+        p.add_argument(f"--{k}", type=float, help=f"path constant {k} of Eq. (96)/(98)")
+    for k in ("alpha", "beta", "delta"):
+        p.add_argument(f"--{k}", type=float, help=f"time-law constant {k} of Eq. (97)/(99)")
+    p.add_argument("--heading", type=_heading, default=None,
+                   help="initial heading branch: forward, backward, arctan or an angle (default: Table 2/3 value, -pi/2, for the paper's paths; forward otherwise)")
+    p.add_argument("--dt", type=positive_float, default=5e-3, help="time step Δt in s (default: %(default)s)")
+    p.add_argument("--T", dest="t_final", type=positive_float, default=5.0, help="final time T in s (default: %(default)s)")
+    p.add_argument("--q0", type=_vector3, help="initial x,y,theta (default: from the plan)")
+    p.add_argument("--qd0", type=_vector3, help="initial xdot,ydot,thetadot (default: from the plan)")
+    p.add_argument("--param", type=_param, action="append", default=[],
+                   help="robot parameter NAME=VALUE (L, R, m, I_zz, sigma); repeatable")
+    p.add_argument("--method", default="rk4", help="rk4 (default) or a scipy solve_ivp method (RK45, DOP853, Radau, ...)")
+    p.add_argument("--out", help="write history.csv, summary.json and figures into this new directory")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing output directory")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def build_plan(args: argparse.Namespace):
+    """The Plan described by the arguments (restricted parser for custom text)."""
+    from .. import planning as pl
+    from ..expressions import parse_expression
+
+    consts = {k: getattr(args, k) for k in ("a", "b", "C", "D") if getattr(args, k) is not None}
+    law = {k: getattr(args, k) for k in ("alpha", "beta", "delta") if getattr(args, k) is not None}
+    if args.trajectory == "custom":
+        if not (args.xi and args.eta and args.gamma_law):
+            raise ValueError("--trajectory custom needs --xi, --eta and --gamma-law")
+        if consts or law:
+            raise ValueError("path/time-law constants apply to ellipse and eight only; write them into the custom expressions")
+        path = pl.Path(parse_expression(args.xi, {"gamma": pl.GAMMA}), parse_expression(args.eta, {"gamma": pl.GAMMA}),
+                       name="custom")
+        tl = pl.TimeLaw(parse_expression(args.gamma_law, {"t": pl.T}), name="custom")
+        return pl.Plan(path, tl, heading=args.heading if args.heading is not None else "forward", name="custom")
+    if args.xi or args.eta or args.gamma_law:
+        raise ValueError("--xi/--eta/--gamma-law need --trajectory custom")
+    if args.trajectory == "ellipse":
+        if "alpha" in law:
+            raise ValueError("the ellipse has a linear time law (Eq. 97): --alpha does not apply")
+        path, tl = pl.ellipse_path(**consts), pl.linear_time_law(**law)
+    else:
+        path, tl = pl.eight_path(**consts), pl.quadratic_time_law(**law)
+    heading = args.heading if args.heading is not None else -math.pi / 2
+    return pl.Plan(path, tl, heading=heading, name=args.trajectory)
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..io import atomic_output_dir, write_json
+    from ..robots import TABLE1, unicycle_tracking
+    from ..robots.paper_study import run_tracking
+    from ..simulate import time_grid
+
+    time_grid(args.t_final, args.dt)
+    params = dict(TABLE1)
+    params.pop("H")
+    for k, v in args.param:
+        if k not in params and k != "H":
+            raise ValueError(f"unknown robot parameter {k!r}; known: {sorted(params)}")
+        params[k] = v
+    out = Path(args.out) if args.out else None
+    if out is not None and out.exists() and any(out.iterdir()) and not args.overwrite:
+        raise ValueError(f"output directory {out} exists and is not empty; pass --overwrite or choose another --out")
+    plan = build_plan(args)
+    run_ = run_tracking(plan, name=plan.name, dt=args.dt, t_final=args.t_final, q0=args.q0, qd0=args.qd0,
+                        tracking=unicycle_tracking(params), method=args.method,
+                        progress=progress_printer(plan.name, enabled=not args.quiet))
+    from ..report import run_summary, write_history, write_run_figures
+
+    summary = {"trajectory": plan.name, "dt": args.dt, "T": args.t_final, "parameters": params,
+               "status": run_.result.status, "message": run_.result.message, **run_summary(run_)}
+    if out is not None:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        with atomic_output_dir(out, overwrite=args.overwrite) as tmp:
+            write_history(run_, tmp / "history.csv")
+            write_json(tmp / "summary.json", summary)
+            write_run_figures(run_, tmp, label=1, stem=plan.name)
+    print(json.dumps(summary, indent=2))
+    return 0 if run_.result.success else 1

@@ -1,0 +1,155 @@
+"""Regression against the paper's Tables 4 and 5, and the cos θ → 0 handling of the law."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+import ukdyn
+from ukdyn.robots import unicycle_tracking
+from ukdyn.robots.paper_study import PAPER_RMS, paper_plans, rounded_initial_state, run_tracking
+
+# RK4, dt = 5e-3 s, T = 5 s, exact initial conditions (theta0 = -pi/2, v0 = -0.04 pi, w0 = -0.02 pi).
+# Values measured with this code (numpy 2.x); the paper's to 3 significant digits.
+OURS = {"ellipse": {"x_rms": 1.99692e-11, "y_rms": 3.441735e-05},
+        "eight": {"x_rms": 1.53296e-10, "y_rms": 1.551989e-05}}
+
+
+@pytest.fixture(scope="module")
+def tracking():
+    return unicycle_tracking()
+
+
+@pytest.fixture(scope="module")
+def runs(tracking):
+    return {n: run_tracking(p, name=n, tracking=tracking) for n, p in paper_plans().items()}
+
+
+@pytest.mark.parametrize("name", ["ellipse", "eight"])
+@pytest.mark.parametrize("key", ["x_rms", "y_rms"])
+def test_tables_4_and_5(runs, name, key):
+    ours = getattr(runs[name], key)
+    # three significant digits of the paper
+    assert ours == pytest.approx(PAPER_RMS[name][key], rel=1e-3)
+    # and our own value, pinned tighter (changes here need an explanation)
+    assert ours == pytest.approx(OURS[name][key], rel=1e-4)
+
+
+def test_runs_are_finite_and_consistent(runs):
+    for r in runs.values():
+        res = r.result
+        assert res.success and res.u is not None
+        assert np.all(np.isfinite(res.u)) and np.all(np.isfinite(r.v))
+        assert np.max(np.abs(res.u)) < 1.0  # N m; the paper's figures peak near 0.2
+        # pure rolling holds along the run (drift of the velocity constraint)
+        assert np.max(np.abs(res.residual_g)) < 1e-5
+        # theta follows the reference to RK4 accuracy: θ'' = φ'' exactly (Eq. (77)), no feedback,
+        # so the quadrature error of φ'' accumulates (measured 1.7e-7 rad on the eight)
+        assert np.max(np.abs(res.q[:, 2] - r.reference["phi"])) < 1e-6
+
+
+def test_rounded_table_ics_change_the_eight_by_two_orders(tracking):
+    plan = paper_plans()["eight"]
+    q0, qd0 = rounded_initial_state("eight")
+    r = run_tracking(plan, tracking=tracking, q0=q0, qd0=qd0, t_final=5.0)
+    assert r.y_rms / PAPER_RMS["eight"]["y_rms"] > 100
+
+
+def test_exact_singular_point_is_the_removable_0_over_0(tracking):
+    """At t = 0 on the ellipse cos θ = 6e-17: A_t loses rank, the constraints stay
+    consistent, and the Gauss-minimal (Moore–Penrose) solution gives finite inputs."""
+    plan = paper_plans()["ellipse"]
+    q0, qd0 = plan.initial_state()
+    assert abs(math.cos(q0[2])) < 1e-16
+    Qt, u = tracking.law.control(0.0, q0, qd0, plan.reference)
+    assert np.all(np.isfinite(Qt)) and np.all(np.isfinite(u))
+    np.testing.assert_allclose(u, [0.0, 0.0], atol=1e-12)  # a1 = 0 exactly there
+
+
+def test_near_singular_but_regular_configuration_gives_finite_inputs(tracking):
+    plan = paper_plans()["ellipse"]
+    q0, qd0 = plan.initial_state()
+    q = q0 + np.array([0.0, 0.0, 1e-4])  # cos θ = 1e-4
+    Qt, u = tracking.law.control(0.0, q, qd0, plan.reference)
+    assert np.all(np.isfinite(u))
+
+
+def test_genuine_singularity_raises_with_time_and_state(tracking):
+    """cos θ = 0 while the prescribed ẍ differs from what the unactuated direction
+    gives: the required longitudinal force is unbounded (not a 0/0)."""
+    plan = paper_plans()["ellipse"]
+    q0, qd0 = plan.initial_state()
+    qd = qd0 + np.array([0.3, 0.0, 0.0])  # sideways speed: a1 != 0 at cos θ = 0
+    with pytest.raises(ukdyn.SingularConfigurationError, match=r"t = 0\b.*q = "):
+        tracking.law.control(0.0, q0, qd, plan.reference)
+
+
+def test_cli_paper_end_to_end(tmp_path, capsys):
+    from ukdyn.cli import main
+
+    out = tmp_path / "res"
+    assert main(["paper", "--out", str(out), "--no-rounded", "--quiet", "--dt", "0.01", "--T", "1"]) == 0
+    data = json.loads((out / "rms.json").read_text())
+    assert set(data) == {"ellipse", "eight"}
+    assert set(data["ellipse"]) == {"x_rms", "y_rms"}
+    for n in range(2, 8):
+        stems = list(out.glob(f"fig{n}_*"))
+        assert {p.suffix for p in stems} == {".png", ".svg"}, n
+    header = (out / "history_ellipse.csv").read_text().splitlines()[0]
+    assert header.startswith("t [s],x [m],y [m],theta [rad]")
+    assert "Table 4" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("argv, msg", [
+    (["--dt", "-1"], "must be positive"),
+    (["--dt", "0.003"], "not an integer multiple"),
+])
+def test_cli_rejects_bad_arguments_without_output(tmp_path, capsys, argv, msg):
+    from ukdyn.cli import main
+
+    out = tmp_path / "never"
+    try:
+        rc = main(["paper", "--out", str(out), *argv])
+    except SystemExit as exc:  # argparse
+        rc = exc.code
+    assert rc == 2
+    err = capsys.readouterr().err.strip()
+    assert msg in err and len(err.splitlines()) == 1
+    assert not out.exists()
+
+
+def test_cli_unknown_trajectory(capsys):
+    from ukdyn.cli import main
+
+    with pytest.raises(SystemExit) as exc:
+        main(["simulate", "--trajectory", "circle"])
+    assert exc.value.code == 2
+    assert "invalid choice" in capsys.readouterr().err
+
+
+def test_failure_while_writing_leaves_no_partial_directory(tmp_path, monkeypatch):
+    from ukdyn import report
+    from ukdyn.cli import main
+
+    def boom(*a, **k):
+        raise RuntimeError("disk full")
+
+    monkeypatch.setattr(report, "write_history", boom)
+    out = tmp_path / "partial"
+    with pytest.raises(RuntimeError):
+        main(["paper", "--out", str(out), "--no-rounded", "--quiet", "--dt", "0.05", "--T", "0.5"])
+    assert not out.exists()
+    assert not [p for p in tmp_path.iterdir()]  # the temporary directory is gone too
+
+
+def test_cli_simulate_custom_path(tmp_path, capsys):
+    from ukdyn.cli import main
+
+    out = tmp_path / "sim"
+    rc = main(["simulate", "--trajectory", "custom", "--xi", "cos(gamma)", "--eta", "sin(2*gamma)/2",
+               "--gamma-law", "t + 0.1*t^2", "--T", "1", "--dt", "0.01", "--quiet", "--out", str(out)])
+    assert rc == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["x_rms"] < 1e-9 and summary["y_rms"] < 1e-5
+    assert (out / "history.csv").exists() and list(out.glob("*.svg"))
