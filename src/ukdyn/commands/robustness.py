@@ -1,0 +1,70 @@
+"""``ukdyn robustness``: Monte-Carlo study of the paper's law vs the regular stabilized law."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+__all__ = ["add_arguments", "run"]
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options of the sub-command."""
+    parser.add_argument("--trajectory", choices=["ellipse", "eight", "both"], default="both")
+    parser.add_argument("--runs", type=int, default=10, help="Monte-Carlo runs per trajectory (default 10)")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--controllers", default="paper,regular",
+                        help="comma list of paper, paper-stabilized, regular")
+    parser.add_argument("--mass-error", type=float, default=0.10, help="relative plant error of m")
+    parser.add_argument("--inertia-error", type=float, default=0.10, help="relative plant error of I_zz")
+    parser.add_argument("--sigma-error", type=float, default=0.0, help="relative plant error of sigma")
+    parser.add_argument("--radius-error", type=float, default=0.0, help="relative plant error of R")
+    parser.add_argument("--track-error", type=float, default=0.0, help="relative plant error of L")
+    parser.add_argument("--lateral", type=float, default=0.05, help="initial lateral offset (m)")
+    parser.add_argument("--longitudinal", type=float, default=0.0, help="initial longitudinal offset (m)")
+    parser.add_argument("--heading", type=float, default=0.05, help="initial heading offset (rad)")
+    parser.add_argument("--position-noise", type=float, default=1e-3, help="pose noise (m); 0 = no EKF")
+    parser.add_argument("--heading-noise", type=float, default=1e-3, help="heading noise (rad)")
+    parser.add_argument("--measure-every", type=int, default=1, help="pose sampling period in steps")
+    parser.add_argument("--process-noise", type=float, default=0.0, help="random force std (N, N, N m)")
+    parser.add_argument("--torque-limit", type=float, default=None, help="wheel torque saturation (N m)")
+    parser.add_argument("--t-final", type=float, default=5.0)
+    parser.add_argument("--dt", type=float, default=5e-3)
+    parser.add_argument("--omega", type=float, default=40.0, help="constraint-error natural frequency (rad/s)")
+    parser.add_argument("--zeta", type=float, default=1.0)
+    parser.add_argument("--kappa", type=float, default=8.0, help="lateral gain (1/m)")
+    parser.add_argument("--out", default="robustness_out", help="output directory (written atomically)")
+    parser.add_argument("--overwrite", action="store_true")
+    parser.add_argument("--no-figures", action="store_true")
+    parser.add_argument("--no-progress", action="store_true")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the study and write the table and figures."""
+    from ..control.closed_loop import Disturbances
+    from ..control.robustness import robustness_study, write_study
+
+    scale = {"m": 1 + args.mass_error, "I_zz": 1 + args.inertia_error, "sigma": 1 + args.sigma_error,
+             "R": 1 + args.radius_error, "L": 1 + args.track_error}
+    dist = Disturbances(parameter_scale={k: v for k, v in scale.items() if v != 1.0}, lateral=args.lateral,
+                        longitudinal=args.longitudinal, heading=args.heading,
+                        position_noise=args.position_noise, heading_noise=args.heading_noise,
+                        measure_every=args.measure_every,
+                        process_noise=(args.process_noise,) * 3 if args.process_noise else (),
+                        torque_limit=args.torque_limit)
+    trajs = ("ellipse", "eight") if args.trajectory == "both" else (args.trajectory,)
+    res = robustness_study(trajectories=trajs, runs=args.runs, seed=args.seed, disturbances=dist,
+                           controllers=tuple(c.strip() for c in args.controllers.split(",") if c.strip()),
+                           t_final=args.t_final, dt=args.dt, omega=args.omega, zeta=args.zeta, kappa=args.kappa,
+                           progress=not args.no_progress)
+    out = write_study(res, args.out, figures=not args.no_figures, overwrite=args.overwrite)
+    summ = res.summary()
+    print(f"{'trajectory/controller':28s} {'ideal x_rms':>11s} {'ideal y_rms':>11s} {'med rms':>9s} "
+          f"{'worst rms':>9s} {'med final':>9s} {'worst fin':>9s} {'peak u':>9s}")
+    for key, d in summ.items():
+        i, md, wr = d["ideal"], d["median"], d["worst"]
+        print(f"{key:28s} {i.get('x_rms', float('nan')):11.3e} {i.get('y_rms', float('nan')):11.3e} "
+              f"{md['pos_rms']:9.3e} {wr['pos_rms']:9.3e} {md['final_error']:9.3e} {wr['final_error']:9.3e} "
+              f"{wr['peak_torque']:9.3e}")
+    print(f"wrote {out}")
+    return 0

@@ -1,0 +1,28 @@
+"""Feedback, estimation and robustness around the UK + UEP inverse dynamics (issue 5).
+
+* :func:`baumgarte` — stabilized virtual constraints (f̈ + 2ζω ḟ + ω² f = 0).
+* :func:`paper_law`, :func:`regular_law` — the paper's formulation (Eq. (77))
+  and a regular tangential/heading formulation for the unicycle.
+* :func:`linearize`, :func:`manifold_basis`, :func:`lqr_gain`, :func:`place_gain`,
+  :class:`LQRTracking` — Jacobian linearization about the reference and gains.
+* :class:`ExtendedKalmanFilter`, :func:`pose_sensor`, :func:`odometry_sensor`.
+* :class:`Disturbances`, :func:`rollout`, :func:`tracking_metrics`.
+* :func:`robustness_study`, :func:`write_study`.
+"""
+
+from .closed_loop import Disturbances, Rollout, make_ekf, perturbed_initial_state, rollout, tracking_metrics
+from .ekf import ExtendedKalmanFilter, Sensor, observability_matrix, odometry_sensor, pose_sensor
+from .errors import EstimatorError, GainDesignError, ObservabilityError
+from .linear import LQRTracking, linearize, lqr_gain, manifold_basis, place_gain
+from .plant import FastLaw, ParametricPlant
+from .regular import paper_law, regular_law, travel_direction
+from .robustness import COMBINED, StudyResult, robustness_study, write_study
+from .stabilized import baumgarte, check_second_order_gains
+
+__all__ = [
+    "COMBINED", "Disturbances", "EstimatorError", "ExtendedKalmanFilter", "FastLaw", "GainDesignError",
+    "LQRTracking", "ObservabilityError", "ParametricPlant", "Rollout", "Sensor", "StudyResult", "baumgarte",
+    "check_second_order_gains", "linearize", "lqr_gain", "make_ekf", "manifold_basis", "observability_matrix",
+    "odometry_sensor", "paper_law", "perturbed_initial_state", "place_gain", "pose_sensor", "regular_law",
+    "robustness_study", "rollout", "tracking_metrics", "travel_direction", "write_study",
+]

@@ -1,0 +1,306 @@
+"""Closed-loop rollouts with disturbances and an optional EKF in the loop.
+
+The plant (:class:`ParametricPlant` with the *true* parameters) and, when an
+estimator is used, the estimate ẑ (the *model* with nominal parameters, driven
+by the same input) are integrated together by RK4 with step Δt; the controller
+is evaluated at every stage on ẑ (on z without an estimator), so that with no
+noise and no mismatch ẑ ≡ z and the loop is the paper's continuous law.  At
+every step end the EKF corrects ẑ with the active sensors (continuous–discrete
+EKF).  Process noise is a random generalized force held over each step.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Mapping, Sequence
+
+import numpy as np
+
+from ..errors import UkdynError
+from ..planning import Plan
+from ..simulate import time_grid
+from .ekf import ExtendedKalmanFilter, Sensor, pose_sensor
+from .errors import EstimatorError
+from .plant import Controller, ParametricPlant
+
+__all__ = ["Disturbances", "Rollout", "rollout", "perturbed_initial_state", "tracking_metrics", "make_ekf"]
+
+
+@dataclass(frozen=True)
+class Disturbances:
+    """Everything that makes the plant differ from the model (all default to none).
+
+    Attributes
+    ----------
+    parameter_scale : mapping of str to float
+        Plant parameter = model value × scale (e.g. ``{"m": 1.1, "I_zz": 1.1}``).
+    lateral, longitudinal : float
+        Initial position offset (m) along the planned normal and tangent at t0.
+    heading : float
+        Initial heading offset (rad).
+    position_noise, heading_noise : float
+        Standard deviation of the pose measurement noise (m, rad); > 0 puts
+        the EKF in the loop.
+    measure_every : int
+        Pose sampling period in steps.
+    process_noise : sequence of float, shape (n,)
+        Standard deviation of a random generalized force per coordinate
+        (N, N, N m), redrawn every step.
+    torque_limit : float, optional
+        Actuator saturation |u_i| ≤ limit (N m).
+    """
+
+    parameter_scale: Mapping[str, float] = field(default_factory=dict)
+    lateral: float = 0.0
+    longitudinal: float = 0.0
+    heading: float = 0.0
+    position_noise: float = 0.0
+    heading_noise: float = 0.0
+    measure_every: int = 1
+    process_noise: Sequence[float] = ()
+    torque_limit: float | None = None
+
+    def __post_init__(self) -> None:
+        problems = []
+        for nm in ("lateral", "longitudinal", "heading", "position_noise", "heading_noise"):
+            v = getattr(self, nm)
+            if not math.isfinite(v):
+                problems.append(f"{nm} must be finite, got {v}")
+        if self.position_noise < 0 or self.heading_noise < 0:
+            problems.append("noise levels must be >= 0")
+        if (self.position_noise > 0) != (self.heading_noise > 0):
+            problems.append("give both position_noise and heading_noise (> 0) or neither: with one of them "
+                            "zero the EKF's R is singular")
+        if self.torque_limit is not None and not self.torque_limit > 0:
+            problems.append(f"torque_limit must be > 0, got {self.torque_limit}")
+        if any(s < 0 for s in self.process_noise):
+            problems.append("process_noise must be >= 0")
+        for k, v in self.parameter_scale.items():
+            if not (math.isfinite(v) and v > 0):
+                problems.append(f"parameter_scale[{k!r}] must be > 0, got {v}")
+        if problems:
+            raise ValueError("invalid disturbances: " + "; ".join(problems))
+
+    @property
+    def estimated(self) -> bool:
+        """Whether the controller runs on an EKF estimate."""
+        return self.position_noise > 0
+
+
+@dataclass(frozen=True, eq=False)
+class Rollout:
+    """Result of one closed-loop rollout (time-major arrays).
+
+    Attributes
+    ----------
+    t : ndarray, shape (N+1,)
+    z : ndarray, shape (N+1, 2n)
+        True plant state [q; q'].
+    zhat : ndarray, shape (N+1, 2n)
+        State used by the controller (estimate, or z without an estimator).
+    u : ndarray, shape (N+1, n_u)
+        Inputs at the start of each step (after saturation).
+    u_demand : ndarray, shape (N+1, n_u)
+        Inputs the controller asked for.
+    saturated : ndarray of bool, shape (N+1,)
+    status : int
+        0 success, -1 failure (arrays after the failure are NaN).
+    message : str
+    """
+
+    t: np.ndarray
+    z: np.ndarray
+    zhat: np.ndarray
+    u: np.ndarray
+    u_demand: np.ndarray
+    saturated: np.ndarray
+    status: int
+    message: str
+
+
+def perturbed_initial_state(plan: Plan, dist: Disturbances) -> tuple[np.ndarray, np.ndarray]:
+    """Plant initial state consistent with rolling, shape (6,) each for z0 = (q0, q'0).
+
+    p0 = r0 + lateral·n_φ + longitudinal·t_φ, θ0 = φ0 + heading, q'0 = v0 [cos θ0, sin θ0, φ̇0].
+    """
+    r = plan.reference(plan.t0)
+    phi = r["phi"][0]
+    t_ = np.array([math.cos(phi), math.sin(phi)])
+    n_ = np.array([-math.sin(phi), math.cos(phi)])
+    p = np.array([r["xi"][0], r["eta"][0]]) + dist.lateral * n_ + dist.longitudinal * t_
+    v = float(t_ @ np.array([r["xi"][1], r["eta"][1]]))
+    th = phi + dist.heading
+    return np.array([p[0], p[1], th]), np.array([v * math.cos(th), v * math.sin(th), r["phi"][1]])
+
+
+def make_ekf(plant: ParametricPlant, dt: float, dist: Disturbances, *, accel_std: float = 20.0,
+             sensors: Sequence[Sensor] | None = None) -> ExtendedKalmanFilter:
+    """EKF on the nominal model, pose sensor from ``dist`` unless ``sensors`` are given.
+
+    Parameters
+    ----------
+    accel_std : float
+        Standard deviation of the unmodelled generalized acceleration (m/s², rad/s²)
+        per coordinate; Q_d follows from a piecewise-constant white acceleration.
+    """
+    n = plant.n
+    p = plant.nominal
+    if sensors is None:
+        sensors = [pose_sensor(n, sigma=[dist.position_noise, dist.position_noise, dist.heading_noise],
+                               every=dist.measure_every)]
+    G = np.vstack([0.5 * dt**2 * np.eye(n), dt * np.eye(n)])
+    Qd = (accel_std**2) * (G @ G.T)
+
+    I = np.eye(2 * n)
+
+    def step(t: float, x: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        # RK4 of the model for the mean; Φ = I + J Δt + (J Δt)²/2 (J at x) for the covariance
+        xn, _ = plant.rk4_step(t, x, u, p, dt)
+        J = plant.jacobians(t, x, u, p)[0] * dt
+        return xn, I + J + 0.5 * J @ J
+
+    return ExtendedKalmanFilter(step=step, sensors=tuple(sensors), process_cov=Qd)
+
+
+def rollout(plant: ParametricPlant, controller: Controller, q0: np.ndarray, qd0: np.ndarray, *,
+            t_final: float, dt: float, t0: float = 0.0, true_parameters: np.ndarray | None = None,
+            estimator: ExtendedKalmanFilter | None = None, zhat0: np.ndarray | None = None,
+            P0: np.ndarray | None = None, sensor_noise: np.ndarray | None = None,
+            process_force: np.ndarray | None = None, torque_limit: float | None = None) -> Rollout:
+    """Integrate the closed loop by RK4 (module docstring).
+
+    Parameters
+    ----------
+    plant : ParametricPlant
+    controller : callable ``(t, q, qd) -> u``
+    q0, qd0 : ndarray, shape (n,)
+        True initial state.
+    t_final, dt, t0 : float
+    true_parameters : ndarray, shape (n_p,), optional
+        Plant parameters (default the model's); the model keeps ``plant.nominal``.
+    estimator : ExtendedKalmanFilter, optional
+    zhat0 : ndarray, shape (2n,), optional
+        Initial estimate (default the true state).
+    P0 : ndarray, shape (2n, 2n), optional
+        Initial covariance.
+    sensor_noise : ndarray, shape (N+1, m_total), optional
+        Pre-drawn standardized noise (multiplied by each sensor's sigma), so that
+        several controllers see the same case.
+    process_force : ndarray, shape (N, n), optional
+        Pre-drawn generalized force per step.
+    torque_limit : float, optional
+
+    Returns
+    -------
+    Rollout
+    """
+    n = plant.n
+    N = time_grid(t_final, dt, t0=t0)
+    p_true = plant.nominal if true_parameters is None else np.asarray(true_parameters, float)
+    p_mod = plant.nominal
+    t = t0 + dt * np.arange(N + 1)
+    nu = plant.n_inputs
+    Z = np.full((N + 1, 2 * n), np.nan)
+    ZH = np.full((N + 1, 2 * n), np.nan)
+    U = np.full((N + 1, nu), np.nan)
+    UD = np.full((N + 1, nu), np.nan)
+    sat = np.zeros(N + 1, dtype=bool)
+    z = np.concatenate([np.asarray(q0, float), np.asarray(qd0, float)])
+    zh = z.copy() if zhat0 is None else np.asarray(zhat0, float).copy()
+    P = None
+    if estimator is not None:
+        P = np.eye(2 * n) * 1e-6 if P0 is None else np.asarray(P0, float)
+        sizes = [s.sigma.size for s in estimator.sensors]
+        if sensor_noise is not None and sensor_noise.shape != (N + 1, sum(sizes)):
+            raise EstimatorError(f"sensor_noise must have shape ({N + 1}, {sum(sizes)}), got {sensor_noise.shape}")
+        offs = np.cumsum([0, *sizes])
+    lim = torque_limit
+
+    def u_of(tt: float, zz: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool]:
+        ud = np.asarray(controller(tt, zz[:n], zz[n:]), dtype=float)
+        if lim is None:
+            return ud, ud, False
+        uc = np.clip(ud, -lim, lim)
+        return uc, ud, bool(np.any(uc != ud))
+
+    status, message = 0, "closed loop finished"
+    try:
+        for k in range(N + 1):
+            Z[k], ZH[k] = z, zh
+            u, ud, s = u_of(t[k], zh)
+            U[k], UD[k], sat[k] = u, ud, s
+            if not (np.all(np.isfinite(z)) and np.all(np.isfinite(u))):
+                raise FloatingPointError(f"state or input became NaN/inf at t = {t[k]:.6g}")
+            if k == N:
+                break
+            w = None if process_force is None else process_force[k]
+            h, tk = dt, t[k]
+            if estimator is None:
+                def F(tt: float, zz: np.ndarray) -> np.ndarray:
+                    uu = u_of(tt, zz)[0]
+                    return plant.rhs(tt, zz, uu, p_true, w)
+                y0 = z
+            else:
+                def F(tt: float, zz: np.ndarray) -> np.ndarray:
+                    uu = u_of(tt, zz[2 * n:])[0]
+                    return np.concatenate([plant.rhs(tt, zz[:2 * n], uu, p_true, w),
+                                           plant.rhs(tt, zz[2 * n:], uu, p_mod)])
+                y0 = np.concatenate([z, zh])
+            k1 = F(tk, y0)
+            k2 = F(tk + 0.5 * h, y0 + 0.5 * h * k1)
+            k3 = F(tk + 0.5 * h, y0 + 0.5 * h * k2)
+            k4 = F(tk + h, y0 + h * k3)
+            y1 = y0 + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+            if estimator is None:
+                z = zh = y1
+            else:
+                z, zh_pred = y1[:2 * n], y1[2 * n:]
+                _, Phi = estimator.step(tk, ZH[k], u)  # Φ of the model at the step start
+                P = Phi @ P @ Phi.T + estimator.process_cov
+                active = [i for i, sn in enumerate(estimator.sensors) if (k + 1) % sn.every == 0]
+                ys = []
+                for i in active:
+                    sn = estimator.sensors[i]
+                    y_true = sn.h(t[k + 1], z)[0]
+                    noise = 0.0 if sensor_noise is None else sensor_noise[k + 1, offs[i]:offs[i + 1]] * sn.sigma
+                    ys.append(y_true + noise)
+                zh, P = estimator.update(t[k + 1], zh_pred, P, np.concatenate(ys) if ys else np.zeros(0), active)
+    except (UkdynError, np.linalg.LinAlgError, FloatingPointError, ValueError, OverflowError) as exc:
+        status, message = -1, f"closed loop failed at t = {t[k]:.6g}: {exc}"
+    return Rollout(t=t, z=Z, zhat=ZH, u=U, u_demand=UD, saturated=sat, status=status, message=message)
+
+
+def tracking_metrics(plan: Plan, ro: Rollout, *, window: tuple[float, float] | None = None) -> dict[str, float]:
+    """Tracking errors of a rollout against the plan.
+
+    Returns
+    -------
+    dict
+        ``x_rms, y_rms`` (Eq. (100), n = 1..N), ``pos_rms`` (RMS of ||p − r||
+        over ``window``, default the whole run), ``final_error`` ||p − r|| at T,
+        ``max_heading_error`` max |θ − φ| (rad), ``peak_torque`` max |u|,
+        ``saturated_fraction``, ``failed`` (1.0 if the run failed).  Failed runs
+        give inf errors.
+    """
+    ev = plan.evaluate(ro.t)
+    ex = ro.z[:, 0] - ev["xi"]
+    ey = ro.z[:, 1] - ev["eta"]
+    eth = np.angle(np.exp(1j * (ro.z[:, 2] - ev["phi"])))
+    e = np.hypot(ex, ey)
+    failed = ro.status != 0 or not np.all(np.isfinite(e))
+    if window is None:
+        mask = np.ones_like(ro.t, dtype=bool)
+    else:
+        mask = (ro.t >= window[0] - 1e-12) & (ro.t <= window[1] + 1e-12)
+    inf = float("inf")
+    return {
+        "x_rms": inf if failed else float(np.sqrt(np.mean(ex[1:] ** 2))),
+        "y_rms": inf if failed else float(np.sqrt(np.mean(ey[1:] ** 2))),
+        "pos_rms": inf if failed else float(np.sqrt(np.mean(e[mask] ** 2))),
+        "final_error": inf if failed else float(e[-1]),
+        "max_heading_error": inf if failed else float(np.max(np.abs(eth))),
+        "peak_torque": float(np.nanmax(np.abs(ro.u_demand))) if np.any(np.isfinite(ro.u_demand)) else inf,
+        "saturated_fraction": float(np.mean(ro.saturated)),
+        "failed": 1.0 if failed else 0.0,
+    }

@@ -1,0 +1,204 @@
+"""Linearization about the reference and feedback gains (pole placement, LQR).
+
+The Jacobians come from the symbolic model (:meth:`ParametricPlant.jacobians`).
+For a system whose physical constraints were eliminated (Sect. 3.3), the
+constrained directions (e.g. the unicycle's lateral velocity) are
+uncontrollable modes of the full linearization; gains are therefore designed on
+the tangent space of the constraint manifold, δz = T ξ with T an orthonormal
+basis of ker(∂g/∂z) (:func:`manifold_basis`).  Riccati and pole-placement
+solvers are python-control's (``ukdyn[control]`` extra).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import cached_property
+from typing import Callable, Sequence
+
+import numpy as np
+import scipy.linalg as sla
+import sympy as sp
+
+from ..planning import Plan
+from .errors import GainDesignError
+from .plant import Controller, ParametricPlant
+
+__all__ = ["linearize", "manifold_basis", "lqr_gain", "place_gain", "LQRTracking"]
+
+
+def _control():
+    try:
+        import control
+    except ImportError as exc:  # pragma: no cover - depends on the environment
+        raise ImportError("gain design needs python-control: pip install 'ukdyn[control]'") from exc
+    return control
+
+
+def linearize(plant: ParametricPlant, t: float, z: np.ndarray, u: np.ndarray,
+              parameters: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """A = ∂N/∂z, shape (2n, 2n), and B = ∂N/∂u, shape (2n, n_u), of z' = N(z, u) at (t, z, u)."""
+    p = plant.nominal if parameters is None else parameters
+    return plant.jacobians(t, np.asarray(z, float), np.asarray(u, float), p)
+
+
+_G_CACHE: dict[int, Callable] = {}
+
+
+def manifold_basis(plant: ParametricPlant, t: float, z: np.ndarray, *, rtol: float = 1e-10) -> np.ndarray:
+    """Orthonormal basis T, shape (2n, 2n − r), of the tangent space of the monitored constraints.
+
+    r is the rank of G = ∂[f; ḟ; g]/∂z (holonomic at position and velocity
+    level, velocity constraints g); T = I if the system monitors none.
+    """
+    s = plant.system
+    c = s.coords
+    key = id(plant)
+    if key not in _G_CACHE:
+        rows = []
+        for con in s.monitored:
+            if con.kind == "holonomic":
+                rows.extend(con.exprs)
+                rows.extend(con.exprs.jacobian(c.q_vec) * c.qd_vec + con.exprs.diff(c.t))
+            elif con.kind == "velocity":
+                rows.extend(con.exprs)
+        if not rows:
+            _G_CACHE[key] = None  # type: ignore[assignment]
+        else:
+            G = sp.Matrix(rows).jacobian(sp.Matrix([*c.q, *c.qd]))
+            psyms = [s.symbol(nm) for nm in plant.parameter_names]
+            fn = sp.lambdify([c.t, *c.q, *c.qd, *psyms], G, modules="numpy")
+            _G_CACHE[key] = lambda tt, zz, p, fn=fn, sh=G.shape: np.asarray(fn(tt, *zz, *p), float).reshape(sh)
+    fn = _G_CACHE[key]
+    if fn is None:
+        return np.eye(2 * plant.n)
+    return sla.null_space(fn(t, np.asarray(z, float), plant.nominal), rcond=rtol)
+
+
+def _check_square_sym(name: str, W: np.ndarray, size: int, *, definite: bool) -> np.ndarray:
+    W = np.atleast_2d(np.asarray(W, dtype=float))
+    if W.shape != (size, size):
+        raise GainDesignError(f"{name} must have shape ({size}, {size}), got {W.shape}")
+    if not np.all(np.isfinite(W)):
+        raise GainDesignError(f"{name} contains NaN or inf")
+    if not np.allclose(W, W.T, rtol=1e-10, atol=1e-12 * max(1.0, np.abs(W).max())):
+        raise GainDesignError(f"{name} must be symmetric")
+    ev = np.linalg.eigvalsh(W)
+    tol = 1e-12 * max(1.0, np.abs(ev).max())
+    if definite and ev[0] <= tol:
+        raise GainDesignError(f"{name} must be positive definite, smallest eigenvalue {ev[0]:.3e}")
+    if not definite and ev[0] < -tol:
+        raise GainDesignError(f"{name} must be positive semi-definite, smallest eigenvalue {ev[0]:.3e}")
+    return W
+
+
+def lqr_gain(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray) -> np.ndarray:
+    """Continuous LQR gain K, shape (n_u, N), for u = −K x (python-control ``lqr``).
+
+    Raises
+    ------
+    GainDesignError
+        Q not symmetric PSD, R not symmetric PD, wrong shapes, or (A, B) not
+        stabilizable / the Riccati equation without a stabilizing solution.
+    """
+    A = np.asarray(A, float)
+    B = np.asarray(B, float)
+    if A.ndim != 2 or A.shape[0] != A.shape[1] or B.ndim != 2 or B.shape[0] != A.shape[0]:
+        raise GainDesignError(f"A must be (N, N) and B (N, n_u), got {A.shape} and {B.shape}")
+    Q = _check_square_sym("Q", Q, A.shape[0], definite=False)
+    R = _check_square_sym("R", R, B.shape[1], definite=True)
+    ct = _control()
+    try:
+        K, _, E = ct.lqr(A, B, Q, R)
+    except Exception as exc:  # python-control raises ControlArgument / LinAlgError / ValueError
+        raise GainDesignError(f"LQR design failed: {exc}; check that (A, B) is stabilizable and "
+                              "(Q, A) has no unobservable mode on the imaginary axis") from exc
+    if np.any(np.real(E) >= 0):
+        raise GainDesignError(f"LQR closed loop is not stable, eigenvalues {np.asarray(E).tolist()}")
+    return np.asarray(K, float)
+
+
+def place_gain(A: np.ndarray, B: np.ndarray, poles: Sequence[complex]) -> np.ndarray:
+    """Pole-placement gain K, shape (n_u, N), for u = −K x (python-control ``place``).
+
+    Raises
+    ------
+    GainDesignError
+        Poles not in the open left half-plane, wrong number, not closed under
+        conjugation, or not assignable.
+    """
+    A = np.asarray(A, float)
+    B = np.asarray(B, float)
+    p = np.asarray(poles, dtype=complex)
+    if p.shape != (A.shape[0],):
+        raise GainDesignError(f"need {A.shape[0]} poles, got {p.size}")
+    rhp = p[np.real(p) >= 0]
+    if rhp.size:
+        raise GainDesignError(f"poles {rhp.tolist()} are not in the open left half-plane; the closed loop "
+                              "would be unstable")
+    if not np.allclose(np.sort_complex(p), np.sort_complex(np.conj(p))):
+        raise GainDesignError(f"poles {p.tolist()} are not closed under complex conjugation")
+    ct = _control()
+    try:
+        K = ct.place(A, B, p)
+    except Exception as exc:
+        raise GainDesignError(f"pole placement failed: {exc}; (A, B) may be uncontrollable or a pole "
+                              "multiplicity exceeds the number of inputs") from exc
+    return np.asarray(K, float)
+
+
+@dataclass(frozen=True, eq=False)
+class LQRTracking:
+    """u = u_ff(t) − K(t) (z − z_ref(t)) with a frozen-time LQR gain schedule on the manifold.
+
+    Parameters
+    ----------
+    plant : ParametricPlant
+        Model used for the linearization.
+    feedforward : callable ``(t, q, qd) -> u``
+        Inverse-dynamics law, evaluated on the reference state (exact feedforward).
+    plan : Plan
+    Q : ndarray, shape (2n, 2n)
+        State weight (projected on the manifold: Tᵀ Q T).
+    R : ndarray, shape (n_u, n_u)
+    t_final : float
+    schedule_dt : float
+        Spacing of the gain schedule (linear interpolation between gains).
+    """
+
+    plant: ParametricPlant
+    feedforward: Controller
+    plan: Plan
+    Q: np.ndarray
+    R: np.ndarray
+    t_final: float
+    schedule_dt: float = 0.05
+
+    def reference_state(self, t: float) -> np.ndarray:
+        """z_ref(t) = [ξ, η, φ, ξ̇, η̇, φ̇], shape (6,)."""
+        r = self.plan.reference(t)
+        return np.array([r["xi"][0], r["eta"][0], r["phi"][0], r["xi"][1], r["eta"][1], r["phi"][1]])
+
+    @cached_property
+    def gains(self) -> tuple[np.ndarray, np.ndarray]:
+        """Schedule times, shape (m,), and full-state gains K T Tᵀ, shape (m, n_u, 2n)."""
+        ts = np.arange(self.plan.t0, self.t_final + self.schedule_dt / 2, self.schedule_dt)
+        Ks = []
+        for t in ts:
+            z = self.reference_state(t)
+            n = self.plant.n
+            u = np.asarray(self.feedforward(t, z[:n], z[n:]), float)
+            A, B = linearize(self.plant, t, z, u)
+            T = manifold_basis(self.plant, t, z)
+            Kr = lqr_gain(T.T @ A @ T, T.T @ B, T.T @ np.asarray(self.Q, float) @ T, self.R)
+            Ks.append(Kr @ T.T)
+        return ts, np.array(Ks)
+
+    def __call__(self, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        ts, Ks = self.gains
+        j = int(np.clip(np.searchsorted(ts, t) - 1, 0, len(ts) - 2)) if len(ts) > 1 else 0
+        w = 0.0 if len(ts) == 1 else float(np.clip((t - ts[j]) / (ts[j + 1] - ts[j]), 0.0, 1.0))
+        K = Ks[j] if len(ts) == 1 else (1 - w) * Ks[j] + w * Ks[j + 1]
+        z = self.reference_state(t)
+        n = self.plant.n
+        u_ff = np.asarray(self.feedforward(t, z[:n], z[n:]), float)
+        return u_ff - K @ (np.concatenate([q, qd]) - z)

@@ -1,0 +1,251 @@
+"""Fast numeric plants with the parameters as run-time arguments, and a lean
+numeric tracking law.
+
+:class:`ParametricPlant` compiles the explicit ODE of a constraint-free
+:class:`~ukdyn.MechanicalSystem` (e.g. ``system.eliminate_constraints(on_manifold=True)``,
+Sect. 3.3) once, with the model parameters (m, I_zz, σ, R, L, ...) as
+arguments, so that Monte-Carlo runs with a mismatched plant need no symbolic
+work.  It also provides the symbolic Jacobians of z' = N(z, u) (Eqs. (91)–(92))
+used by the linearization and by the EKF.
+
+:class:`FastLaw` evaluates the Udwadia–Kalaba + UEP control of any
+:class:`~ukdyn.TrackingLaw` (Eq. (81)) from its compiled A_t, b_t, Q_b with a
+small dense solve; it is what the closed-loop rollouts call at every RK stage.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import cached_property
+from typing import Callable, Mapping, Sequence
+
+import numpy as np
+import sympy as sp
+
+from ..errors import ModelError, ParameterError, ShapeError
+from ..inverse import TrackingLaw
+from ..model import MechanicalSystem
+
+__all__ = ["ParametricPlant", "FastLaw", "Controller"]
+
+Controller = Callable[[float, np.ndarray, np.ndarray], np.ndarray]
+
+
+def _lambdify(args: Sequence[sp.Symbol], expr: sp.Matrix) -> Callable[..., np.ndarray]:
+    fn = sp.lambdify(args, expr, modules="numpy", cse=True)
+    shape = expr.shape
+
+    def call(*a: float) -> np.ndarray:
+        return np.asarray(fn(*a), dtype=float).reshape(shape)
+
+    return call
+
+
+@dataclass(frozen=True, eq=False)
+class ParametricPlant:
+    """Explicit ODE M(q) q'' = Q(q, q', t; p) + B_u(q; p) u with run-time parameters p.
+
+    Parameters
+    ----------
+    system : MechanicalSystem
+        A system without enforced constraints (use
+        ``eliminate_constraints(on_manifold=True)`` first); its ``monitored``
+        velocity-level constraints define the manifold used by
+        :func:`ukdyn.control.manifold_basis`.
+
+    Attributes
+    ----------
+    parameter_names : tuple of str
+        Order of the parameter vector.
+    nominal : ndarray, shape (n_p,)
+        The system's own parameter values.
+    """
+
+    system: MechanicalSystem
+    parameter_names: tuple[str, ...] = field(init=False)
+    nominal: np.ndarray = field(init=False)
+
+    def __post_init__(self) -> None:
+        s = self.system
+        if not isinstance(s, MechanicalSystem):
+            raise TypeError(f"ParametricPlant needs a MechanicalSystem, got {type(s).__name__}")
+        if s.constraints:
+            raise ModelError(
+                f"system {s.name!r} still enforces constraints {[c.name for c in s.constraints]}; "
+                "pass system.eliminate_constraints(on_manifold=True) (the explicit ODE of Sect. 3.3)")
+        if s.input_matrix is None:
+            raise ModelError(f"system {s.name!r} has no input matrix B_u")
+        names = tuple(sorted(p.name for p in s.parameters))
+        object.__setattr__(self, "parameter_names", names)
+        object.__setattr__(self, "nominal", np.array([s.parameters[s.symbol(nm)] for nm in names]))
+
+    # ------------------------------------------------------------ parameters
+    @property
+    def n(self) -> int:
+        return self.system.n
+
+    @property
+    def n_inputs(self) -> int:
+        return self.system.n_inputs
+
+    def parameters(self, overrides: Mapping[str, float] | None = None, *,
+                   scale: Mapping[str, float] | None = None) -> np.ndarray:
+        """Parameter vector, shape (n_p,): nominal values with some replaced or scaled.
+
+        Raises
+        ------
+        ParameterError
+            For a name that is not a parameter of the model.
+        """
+        p = self.nominal.copy()
+        for what, mapping in (("override", overrides), ("scale", scale)):
+            for k, v in (mapping or {}).items():
+                if k not in self.parameter_names:
+                    raise ParameterError(f"{what} of unknown parameter {k!r}; the model's parameters are "
+                                         f"{list(self.parameter_names)}")
+                i = self.parameter_names.index(k)
+                p[i] = float(v) if what == "override" else p[i] * float(v)
+        return p
+
+    # ------------------------------------------------------------ symbolic
+    @cached_property
+    def _symbols(self) -> tuple[list[sp.Symbol], list[sp.Symbol], list[sp.Symbol], list[sp.Symbol]]:
+        s = self.system
+        c = s.coords
+        psyms = [s.symbol(nm) for nm in self.parameter_names]
+        usyms = [sp.Symbol(f"__u{i}", real=True) for i in range(s.n_inputs)]
+        return [c.t], [*c.q, *c.qd], usyms, psyms
+
+    @cached_property
+    def rhs_symbolic(self) -> sp.Matrix:
+        """N(z, u) = [q'; M⁻¹ (Q + B_u u)], shape (2n, 1), Eq. (92)."""
+        s = self.system
+        _, _, usyms, _ = self._symbols
+        u = sp.Matrix(usyms)
+        qdd = s.mass_matrix.LUsolve(s.forces + s.input_matrix * u)
+        return sp.Matrix.vstack(s.coords.qd_vec, qdd)
+
+    @cached_property
+    def _kernels(self) -> dict[str, Callable[..., np.ndarray]]:
+        s = self.system
+        t, z, u, p = self._symbols
+        c = s.coords
+        args_q = [*t, *c.q, *p]
+        args = [*t, *z, *p]
+        N = self.rhs_symbolic
+        zs = sp.Matrix(z)
+        return {
+            "M": _lambdify(args_q, s.mass_matrix),
+            "Q": _lambdify(args, s.forces),
+            "B": _lambdify(args_q, s.input_matrix),
+            "Jz": _lambdify([*t, *z, *u, *p], N.jacobian(zs)),
+            "Ju": _lambdify([*t, *z, *u, *p], N.jacobian(sp.Matrix(u))),
+        }
+
+    # ------------------------------------------------------------ numeric
+    def rhs(self, t: float, z: np.ndarray, u: np.ndarray, p: np.ndarray,
+            extra_force: np.ndarray | None = None) -> np.ndarray:
+        """z' = N(z, u; p), shape (2n,), Eq. (92); ``extra_force`` (n,) is added to Q."""
+        n = self.n
+        q = z[:n]
+        k = self._kernels
+        M = k["M"](t, *q, *p)
+        Q = k["Q"](t, *z, *p).reshape(-1) + k["B"](t, *q, *p) @ u
+        if extra_force is not None:
+            Q = Q + extra_force
+        return np.concatenate([z[n:], np.linalg.solve(M, Q)])
+
+    def jacobians(self, t: float, z: np.ndarray, u: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """∂N/∂z, shape (2n, 2n), and ∂N/∂u, shape (2n, n_u), from the symbolic model."""
+        k = self._kernels
+        return k["Jz"](t, *z, *u, *p), k["Ju"](t, *z, *u, *p)
+
+    def input_matrix(self, t: float, q: np.ndarray, p: np.ndarray) -> np.ndarray:
+        """B_u(q; p), shape (n, n_u), Eq. (29)."""
+        return self._kernels["B"](t, *q, *p)
+
+    def rk4_step(self, t: float, z: np.ndarray, u: np.ndarray, p: np.ndarray, dt: float,
+                 *, jacobian: bool = False) -> tuple[np.ndarray, np.ndarray | None]:
+        """One RK4 step of z' = N(z, u) with u held, and optionally its exact Jacobian.
+
+        Returns
+        -------
+        z_next : ndarray, shape (2n,)
+        Phi : ndarray, shape (2n, 2n) or None
+            ∂z_next/∂z (chain rule through the four stages).
+        """
+        h = dt
+        k1 = self.rhs(t, z, u, p)
+        z2 = z + 0.5 * h * k1
+        k2 = self.rhs(t + 0.5 * h, z2, u, p)
+        z3 = z + 0.5 * h * k2
+        k3 = self.rhs(t + 0.5 * h, z3, u, p)
+        z4 = z + h * k3
+        k4 = self.rhs(t + h, z4, u, p)
+        z_next = z + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+        if not jacobian:
+            return z_next, None
+        I = np.eye(z.size)
+        J1 = self.jacobians(t, z, u, p)[0]
+        J2 = self.jacobians(t + 0.5 * h, z2, u, p)[0] @ (I + 0.5 * h * J1)
+        J3 = self.jacobians(t + 0.5 * h, z3, u, p)[0] @ (I + 0.5 * h * J2)
+        J4 = self.jacobians(t + h, z4, u, p)[0] @ (I + h * J3)
+        return z_next, I + h / 6.0 * (J1 + 2 * J2 + 2 * J3 + J4)
+
+
+@dataclass(frozen=True, eq=False)
+class FastLaw:
+    """Numeric Udwadia–Kalaba + UEP control of a :class:`~ukdyn.TrackingLaw`, Eqs. (81), (84).
+
+    Q_t = A_tᵀ K⁺ (b_t − A_t M⁻¹ Q_b), K = A_t M⁻¹ A_tᵀ, with the rows of
+    (A_t, b_t) equilibrated first and singular values of K below
+    ``rcond · σ_max`` treated as zero (the tolerance policy of
+    :class:`~ukdyn.TrackingLaw`, without its consistency check: where the
+    paper's constraints become inconsistent, the least-squares force is
+    applied and shows up as a torque spike instead of an exception).
+    Inputs by least squares B_u u = Q_t.
+
+    Parameters
+    ----------
+    law : TrackingLaw
+    reference : callable ``t -> {name: [value, d/dt, d2/dt2]}``
+    rcond : float
+        Relative pseudoinverse tolerance on the singular values of K.
+    """
+
+    law: TrackingLaw
+    reference: Callable[[float], Mapping[str, Sequence[float]]]
+    rcond: float = 1e-12
+
+    @cached_property
+    def _k(self) -> dict:
+        k = self.law._kernels  # compiled A_t, b_t, Q_b of the law (ukdyn.inverse)
+        num = self.law.system.numeric
+        return {"A": k["A"], "b": k["b"], "Q": k["Q"], "M": num.mass_matrix, "B": num.input_influence}
+
+    def _ref(self, t: float) -> np.ndarray:
+        return self.law.reference_vector(self.reference, t)
+
+    def force(self, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        """Q_t, shape (n,), Eq. (81)."""
+        k = self._k
+        r = self._ref(t)
+        A = k["A"](t, q, qd, r)
+        b = k["b"](t, q, qd, r).reshape(-1)
+        M = k["M"](t, q)
+        Qb = k["Q"](t, q, qd).reshape(-1)
+        scale = np.linalg.norm(A, axis=1)
+        scale[scale == 0] = 1.0
+        A = A / scale[:, None]
+        b = b / scale
+        Minv_AT = np.linalg.solve(M, A.T)
+        e = b - A @ np.linalg.solve(M, Qb)
+        K = A @ Minv_AT
+        lam = np.linalg.lstsq(K, e, rcond=self.rcond)[0]
+        return A.T @ lam
+
+    def __call__(self, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        """u, shape (n_u,), with B_u u = Q_t (least squares), Eq. (84)."""
+        Qt = self.force(t, q, qd)
+        B = self._k["B"](t, q)
+        return np.linalg.lstsq(B, Qt, rcond=None)[0]

@@ -1,0 +1,306 @@
+"""Monte-Carlo robustness study: the paper's law vs the regular stabilized law.
+
+Every controller sees the same perturbed cases: for run i of trajectory j the
+random numbers (sensor noise, process force) come from
+``numpy.random.default_rng([seed, j, i])`` and are drawn before any rollout,
+so the study is reproducible from the seed.  The rollout function is a
+parameter (``rollout_fn``) so that a compiled rollout can be plugged in.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import shutil
+import tempfile
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Callable, Mapping, Sequence
+
+import numpy as np
+
+from ..planning import Plan, paper_eight, paper_ellipse
+from ..robots.unicycle import unicycle
+from .closed_loop import Disturbances, make_ekf, perturbed_initial_state, rollout, tracking_metrics
+from .plant import FastLaw, ParametricPlant
+from .regular import paper_law, regular_law, travel_direction
+
+__all__ = ["StudyResult", "robustness_study", "write_study", "TRAJECTORIES", "CONTROLLERS", "COMBINED"]
+
+TRAJECTORIES: dict[str, Callable[[], Plan]] = {"ellipse": paper_ellipse, "eight": paper_eight}
+CONTROLLERS = ("paper", "regular")
+COMBINED = Disturbances(parameter_scale={"m": 1.1, "I_zz": 1.1}, lateral=0.05, heading=0.05,
+                        position_noise=1e-3, heading_noise=1e-3)
+"""The issue's combined perturbation: m and I_zz +10 %, 5 cm lateral and 0.05 rad
+heading offset, pose noise 1 mm / 1 mrad every step through the EKF."""
+
+METRICS = ("x_rms", "y_rms", "pos_rms", "final_error", "max_heading_error", "peak_torque",
+           "saturated_fraction", "failed")
+
+
+@dataclass(frozen=True, eq=False)
+class StudyResult:
+    """Rows of the study and the error histories for the figures.
+
+    Attributes
+    ----------
+    rows : list of dict
+        One per (trajectory, controller, case); case is ``"ideal"`` or the run index.
+    t : ndarray, shape (N+1,)
+    errors : dict of (trajectory, controller) to ndarray, shape (runs, N+1)
+        Position error ||p − r|| of every Monte-Carlo run.
+    paths : dict of (trajectory, controller) to ndarray, shape (N+1, 2)
+        Path of run 0.
+    references : dict of trajectory to ndarray, shape (N+1, 2)
+    settings : dict
+    """
+
+    rows: list[dict]
+    t: np.ndarray
+    errors: dict
+    paths: dict
+    references: dict
+    settings: dict = field(default_factory=dict)
+
+    def summary(self) -> dict:
+        """Median and worst of every metric over the Monte-Carlo runs, plus the ideal case."""
+        out: dict = {}
+        for r in self.rows:
+            key = f"{r['trajectory']}/{r['controller']}"
+            d = out.setdefault(key, {"ideal": {}, "runs": 0, "median": {}, "worst": {}})
+            if r["case"] == "ideal":
+                d["ideal"] = {m: r[m] for m in METRICS}
+        for key, d in out.items():
+            traj, ctrl = key.split("/")
+            mc = [r for r in self.rows if r["trajectory"] == traj and r["controller"] == ctrl and r["case"] != "ideal"]
+            d["runs"] = len(mc)
+            for m in METRICS:
+                vals = np.array([r[m] for r in mc], dtype=float)
+                if vals.size:
+                    d["median"][m] = float(np.median(vals))
+                    d["worst"][m] = float(np.max(vals))
+        return out
+
+
+def _controller(name: str, plan: Plan, *, omega: float, zeta: float, kappa: float):
+    if name == "paper":
+        return FastLaw(paper_law(), plan.reference)
+    if name == "paper-stabilized":
+        return FastLaw(paper_law(omega=omega, zeta=zeta), plan.reference)
+    if name == "regular":
+        return FastLaw(regular_law(direction=travel_direction(plan), omega=omega, zeta=zeta, kappa=kappa),
+                       plan.reference)
+    raise ValueError(f"unknown controller {name!r}; choose from {('paper', 'paper-stabilized', 'regular')}")
+
+
+def robustness_study(*, trajectories: Sequence[str] = ("ellipse", "eight"), runs: int = 10, seed: int = 0,
+                     disturbances: Disturbances = COMBINED, controllers: Sequence[str] = CONTROLLERS,
+                     t_final: float = 5.0, dt: float = 5e-3, window: tuple[float, float] = (2.0, 5.0),
+                     omega: float = 40.0, zeta: float = 1.0, kappa: float = 8.0, accel_std: float = 20.0,
+                     include_ideal: bool = True, progress: bool = False,
+                     rollout_fn: Callable = rollout) -> StudyResult:
+    """Run every controller on the ideal case and on ``runs`` perturbed cases per trajectory.
+
+    Parameters
+    ----------
+    trajectories : sequence of {"ellipse", "eight"}
+    runs : int
+        Monte-Carlo runs per trajectory (≥ 1).
+    seed : int
+    disturbances : Disturbances
+    controllers : sequence of {"paper", "paper-stabilized", "regular"}
+    t_final, dt : float
+    window : (float, float)
+        Time window of ``pos_rms``.
+    omega, zeta, kappa : float
+        Gains of the stabilized laws.
+    accel_std : float
+        EKF process-noise level (m/s²).
+    include_ideal : bool
+        Also run the unperturbed case (exact model and initial state, no estimator).
+    progress : bool
+        Show a tqdm progress bar (needs the ``control`` extra).
+    rollout_fn : callable
+        Drop-in replacement of :func:`ukdyn.control.rollout`.
+
+    Returns
+    -------
+    StudyResult
+    """
+    if runs < 1:
+        raise ValueError(f"runs must be >= 1, got {runs}")
+    for tr in trajectories:
+        if tr not in TRAJECTORIES:
+            raise ValueError(f"unknown trajectory {tr!r}; choose from {sorted(TRAJECTORIES)}")
+    plant = ParametricPlant(unicycle().eliminate_constraints(on_manifold=True))
+    p_true = plant.parameters(scale=disturbances.parameter_scale)
+    n = plant.n
+    total = len(trajectories) * len(controllers) * (runs + int(include_ideal))
+    bar = None
+    if progress:
+        try:
+            from tqdm import tqdm
+        except ImportError as exc:  # pragma: no cover - depends on the environment
+            raise ImportError("the progress bar needs tqdm: pip install 'ukdyn[control]'") from exc
+        bar = tqdm(total=total, desc="robustness", unit="run")
+    rows: list[dict] = []
+    errors: dict = {}
+    paths: dict = {}
+    refs: dict = {}
+    t_grid = None
+    for j, tr in enumerate(trajectories):
+        plan = TRAJECTORIES[tr]()
+        q_ref0, qd_ref0 = plan.initial_state()
+        ctrls = {c: _controller(c, plan, omega=omega, zeta=zeta, kappa=kappa) for c in controllers}
+        q0, qd0 = perturbed_initial_state(plan, disturbances)
+        ekf = make_ekf(plant, dt, disturbances, accel_std=accel_std) if disturbances.estimated else None
+        N = round((t_final) / dt)
+        ev = plan.evaluate(plan.t0 + dt * np.arange(N + 1))
+        refs[tr] = np.column_stack([ev["xi"], ev["eta"]])
+        if include_ideal:
+            for c, law in ctrls.items():
+                ro = rollout_fn(plant, law, q_ref0, qd_ref0, t_final=t_final, dt=dt)
+                rows.append({"trajectory": tr, "controller": c, "case": "ideal",
+                             **tracking_metrics(plan, ro, window=window)})
+                if bar is not None:
+                    bar.update(1)
+        P0 = np.diag([max(disturbances.lateral, 1e-3) ** 2] * 2 + [max(disturbances.heading, 1e-3) ** 2]
+                     + [0.1**2] * n)
+        for i in range(runs):
+            rng = np.random.default_rng([seed, j, i])
+            m_y = sum(s.sigma.size for s in ekf.sensors) if ekf is not None else 0
+            sensor_noise = rng.standard_normal((N + 1, m_y)) if ekf is not None else None
+            pn = np.asarray(disturbances.process_noise, float)
+            force = rng.standard_normal((N, n)) * pn if pn.size else None
+            for c, law in ctrls.items():
+                ro = rollout_fn(plant, law, q0, qd0, t_final=t_final, dt=dt, true_parameters=p_true,
+                                estimator=ekf, zhat0=np.concatenate([q_ref0, qd_ref0]),
+                                P0=P0 if ekf is not None else None, sensor_noise=sensor_noise,
+                                process_force=force, torque_limit=disturbances.torque_limit)
+                met = tracking_metrics(plan, ro, window=window)
+                rows.append({"trajectory": tr, "controller": c, "case": i, **met})
+                e = np.hypot(ro.z[:, 0] - ev["xi"], ro.z[:, 1] - ev["eta"])
+                errors.setdefault((tr, c), []).append(e)
+                if i == 0:
+                    paths[(tr, c)] = ro.z[:, :2].copy()
+                t_grid = ro.t
+                if bar is not None:
+                    bar.update(1)
+    if bar is not None:
+        bar.close()
+    settings = {"trajectories": list(trajectories), "runs": runs, "seed": seed, "controllers": list(controllers),
+                "t_final": t_final, "dt": dt, "window": list(window), "omega": omega, "zeta": zeta,
+                "kappa": kappa, "accel_std": accel_std,
+                "disturbances": {k: (dict(v) if isinstance(v, Mapping) else (list(v) if isinstance(v, tuple) else v))
+                                 for k, v in asdict(disturbances).items()}}
+    return StudyResult(rows=rows, t=t_grid, errors={k: np.array(v) for k, v in errors.items()}, paths=paths,
+                       references=refs, settings=settings)
+
+
+def _json_safe(x):
+    if isinstance(x, float) and not math.isfinite(x):
+        return str(x)
+    if isinstance(x, dict):
+        return {k: _json_safe(v) for k, v in x.items()}
+    if isinstance(x, list):
+        return [_json_safe(v) for v in x]
+    return x
+
+
+def _figures(res: StudyResult, out: Path) -> list[str]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    trajs = list(res.references)
+    ctrls = res.settings["controllers"]
+    names = []
+    fig, axes = plt.subplots(1, len(trajs), figsize=(6 * len(trajs), 4), squeeze=False)
+    for ax, tr in zip(axes[0], trajs):
+        for c in ctrls:
+            E = res.errors[(tr, c)]
+            with np.errstate(invalid="ignore"):
+                ax.semilogy(res.t, np.nanmedian(E, axis=0), label=f"{c} median")
+                ax.fill_between(res.t, np.nanmin(E, axis=0), np.nanmax(E, axis=0), alpha=0.25)
+        ax.set(title=tr, xlabel="t (s)", ylabel="||p − r|| (m)")
+        ax.legend()
+    fig.tight_layout()
+    fig.savefig(out / "error_vs_time.png", dpi=110)
+    plt.close(fig)
+    names.append("error_vs_time.png")
+    fig, axes = plt.subplots(1, len(trajs), figsize=(6 * len(trajs), 4.5), squeeze=False)
+    for ax, tr in zip(axes[0], trajs):
+        r = res.references[tr]
+        ax.plot(r[:, 0], r[:, 1], "k--", lw=2, label="reference")
+        span = np.ptp(r, axis=0).max()
+        for c in ctrls:
+            p = res.paths[(tr, c)]
+            ok = np.all(np.isfinite(p), axis=1) & (np.abs(p - r).max(axis=1) < 2 * span)
+            ax.plot(p[ok, 0], p[ok, 1], lw=1, label=f"{c} (run 0)")
+        ax.set(title=tr, xlabel="x (m)", ylabel="y (m)", aspect="equal")
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(out / "paths.png", dpi=110)
+    plt.close(fig)
+    names.append("paths.png")
+    fig, axes = plt.subplots(1, len(trajs), figsize=(6 * len(trajs), 4), squeeze=False)
+    for ax, tr in zip(axes[0], trajs):
+        data = []
+        for c in ctrls:
+            v = np.array([r["pos_rms"] for r in res.rows if r["trajectory"] == tr and r["controller"] == c
+                          and r["case"] != "ideal"], float)
+            v = v[np.isfinite(v)]
+            data.append(v if v.size else np.array([np.nan]))
+        ax.boxplot(data, tick_labels=ctrls)
+        ax.set_yscale("log")
+        ax.set(title=f"{tr}: position RMS over t ∈ {res.settings['window']}", ylabel="m")
+    fig.tight_layout()
+    fig.savefig(out / "error_distribution.png", dpi=110)
+    plt.close(fig)
+    names.append("error_distribution.png")
+    return names
+
+
+def write_study(res: StudyResult, out_dir: str | os.PathLike, *, figures: bool = True,
+                overwrite: bool = False) -> Path:
+    """Write ``results.csv``, ``summary.json`` and the figures atomically.
+
+    Everything is written to a temporary directory next to ``out_dir`` and
+    renamed at the end; on any failure nothing is left at ``out_dir``.
+
+    Raises
+    ------
+    FileExistsError
+        If ``out_dir`` exists and ``overwrite`` is False.
+    """
+    out = Path(out_dir)
+    if out.exists() and not overwrite:
+        raise FileExistsError(f"output directory {out} exists; pass overwrite=True (--overwrite) or another path")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
+    try:
+        cols = ["trajectory", "controller", "case", *METRICS]
+        with open(tmp / "results.csv", "w", newline="") as fh:
+            w = csv.DictWriter(fh, fieldnames=cols)
+            w.writeheader()
+            for r in res.rows:
+                w.writerow({k: r[k] for k in cols})
+        files = ["results.csv", "summary.json"]
+        if figures:
+            files += _figures(res, tmp)
+        with open(tmp / "summary.json", "w") as fh:
+            json.dump(_json_safe({"settings": res.settings, "summary": res.summary(), "files": files}), fh, indent=2)
+        if out.exists():
+            old = Path(tempfile.mkdtemp(prefix=f".{out.name}.old.", dir=out.parent))
+            os.rename(out, old / "x")
+            os.rename(tmp, out)
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            os.rename(tmp, out)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return out
