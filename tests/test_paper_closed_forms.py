@@ -132,6 +132,6 @@ def test_closed_forms_listing_and_cli(capsys):
 
     assert main(["closed-forms", "--latex"]) == 0
     out = capsys.readouterr().out
-    for label in ("Q_r (51)", "N_u (72)", "A_t (79)", "Q_t (81)", "u_t (87)", "v_t (85)"):
+    for label in ("Q_r (51)", "N_u (72)", "A_t (79)", "Q_t (81)", "a_1t, a_2t (83)", "u_t (87)", "v_t (85)"):
         assert label in out
     assert "\\tan" in out

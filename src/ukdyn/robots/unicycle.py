@@ -100,6 +100,8 @@ class UnicycleTracking:
         out = self.law.closed_forms()
         out["B_v (64)"] = self.B_v
         out["h_t ratio form (70)"] = self.ratio_form
+        Qt = self.law.control_force
+        out["a_1t, a_2t (83)"] = sp.Matrix([Qt[0], Qt[2]])
         out["v_t (85)"] = self.v_inputs
         return out
 
