@@ -40,6 +40,7 @@ from .errors import (
     InconsistentConstraintsError,
     ModelError,
     SingularConfigurationError,
+    UnrealizableTrajectoryError,
 )
 from .model import MechanicalSystem
 from .symbolic import simplify_matrix, symbolic_udwadia_kalaba
@@ -74,6 +75,23 @@ class TrackingLaw:
     on_manifold : bool
         Write Q_r in its on-manifold form (terms that vanish where the
         physical constraints hold are dropped), as the paper's Eq. (51).
+    formulation : {"auto", "eliminate", "augmented"}
+        ``"eliminate"`` is the paper's: physical constraints replaced by Q_r
+        (valid when A_p M⁻¹ B_u = 0).  ``"augmented"`` treats the physical
+        constraint forces as further unknown inputs: B_ext = [B_u, A_pᵀ],
+        UEP with N = ker(B_extᵀ), constraints [A_p; Nᵀ M; A_v] q'' = [b_p;
+        Nᵀ Q_b; b_v], and u from B_ext w = Q_c.  ``"auto"`` picks
+        ``"eliminate"`` when it applies.  After construction the attribute
+        holds the formulation in use.
+
+    Raises
+    ------
+    ModelError
+        Missing actuators, malformed constraints, or ``"eliminate"`` where
+        the actuators act against the physical constraints.
+    UnrealizableTrajectoryError
+        When the virtual and underactuation constraints outnumber the
+        coordinates (more prescribed coordinates than the inputs can impose).
     """
 
     system: MechanicalSystem
@@ -82,6 +100,7 @@ class TrackingLaw:
     singular_rtol: float = 1e-12
     input_rtol: float = 1e-8
     on_manifold: bool = True
+    formulation: str = "auto"
 
     def __post_init__(self) -> None:
         sysm = self.system
@@ -94,23 +113,45 @@ class TrackingLaw:
                 problems.append(f"trajectory items must be Constraint objects, got {type(c).__name__}")
             else:
                 problems.extend(c.check_variables(sysm.coords))
+        if self.formulation not in ("auto", "eliminate", "augmented"):
+            problems.append(f"formulation must be 'auto', 'eliminate' or 'augmented', got {self.formulation!r}")
         if problems:
             raise ModelError("invalid tracking problem:\n  - " + "\n  - ".join(problems))
         object.__setattr__(self, "trajectory", traj)
+        chosen = "eliminate"
         if sysm.constraints:
             Ap = sysm.index_one.A
             work = simplify_matrix(Ap * sysm.mass_matrix.inv() * sysm.input_matrix)
-            if any(e != 0 for e in work):
+            acts_against = any(e != 0 for e in work)
+            if self.formulation == "eliminate" and acts_against:
                 raise ModelError(
                     "the actuators act against the physical constraints (A_p M⁻¹ B_u ≠ 0: "
                     f"{list(work)}), so the constraint force depends on u and the elimination "
-                    "of Eq. (69) does not apply; model the constraint as part of the inputs"
+                    "of Eq. (69) does not apply; use formulation='augmented'"
                 )
+            if self.formulation == "augmented" or (self.formulation == "auto" and acts_against):
+                chosen = "augmented"
+        object.__setattr__(self, "formulation", chosen)
+        n = sysm.n
+        n_rows = sum(c.size for c in traj) + self.kernel.shape[1]
+        if chosen == "augmented":
+            n_rows += sysm.index_one.n_constraints
+        if n_rows > n:
+            raise UnrealizableTrajectoryError(
+                f"the prescribed motion over-determines {sysm.name!r}: {sum(c.size for c in traj)} virtual "
+                f"constraint(s) + {self.kernel.shape[1]} underactuation constraint(s)"
+                + (f" + {sysm.index_one.n_constraints} physical" if chosen == "augmented" else "")
+                + f" > n = {n} coordinates. The {sysm.n_inputs} input(s) can impose at most "
+                f"{n - n_rows + sum(c.size for c in traj)} independent coordinate(s); prescribe fewer"
+            )
 
     # ---------------------------------------------------------------- symbolic
     @cached_property
     def physical_constraint_force(self) -> sp.Matrix:
-        """Q_r: Udwadia–Kalaba force of the physical constraints, Eq. (51)."""
+        """Q_r: Udwadia–Kalaba force of the physical constraints, Eq. (51)
+        (zero in the augmented formulation, where it is an unknown input)."""
+        if self.formulation == "augmented":
+            return sp.zeros(self.system.n, 1)
         return self.system.constraint_force(on_manifold=self.on_manifold)
 
     @cached_property
@@ -119,9 +160,19 @@ class TrackingLaw:
         return simplify_matrix(self.system.forces + self.physical_constraint_force)
 
     @cached_property
+    def extended_input_matrix(self) -> sp.Matrix:
+        """B_u, or [B_u, A_pᵀ] in the augmented formulation."""
+        B = self.system.input_matrix
+        if self.formulation == "augmented":
+            return sp.Matrix.hstack(B, self.system.index_one.A.T)
+        return B
+
+    @cached_property
     def kernel(self) -> sp.Matrix:
-        """N_u = ker(B_uᵀ), Eq. (72)."""
-        return input_null_space(self.system.input_matrix) if self.null_space is None else sp.Matrix(self.null_space)
+        """N_u = ker(B_uᵀ), Eq. (72) (ker(B_extᵀ) in the augmented formulation)."""
+        if self.null_space is not None:
+            return sp.Matrix(self.null_space)
+        return input_null_space(self.extended_input_matrix)
 
     @cached_property
     def underactuation(self) -> Constraint | None:
@@ -129,29 +180,37 @@ class TrackingLaw:
         if self.kernel.shape[1] == 0:
             return None
         s = self.system
-        return underactuation_constraint(s.mass_matrix, self.total_force, s.input_matrix, s.coords,
+        return underactuation_constraint(s.mass_matrix, self.total_force, self.extended_input_matrix, s.coords,
                                          name="uep", null_space=self.kernel)
 
     @cached_property
     def index_one(self) -> IndexOneForm:
-        """A_t q'' = b_t: UEP rows then trajectory rows, Eqs. (78)–(80)."""
+        """A_t q'' = b_t: UEP rows then trajectory rows, Eqs. (78)–(80)
+        (physical rows first in the augmented formulation)."""
         c = self.system.coords
-        forms = ([self.underactuation.index_one(c)] if self.underactuation is not None else [])
+        forms = [self.system.index_one] if self.formulation == "augmented" else []
+        forms += ([self.underactuation.index_one(c)] if self.underactuation is not None else [])
         forms += [tc.index_one(c) for tc in self.trajectory]
         return stack_index_one(forms, c.n)
 
     @cached_property
-    def control_force(self) -> sp.Matrix:
-        """Closed-form Q_t = A_tᵀ K⁺ (b_t - A_t M⁻¹ Q_b), Eq. (81)."""
+    def _constraint_force(self) -> sp.Matrix:
         form = self.index_one
         return symbolic_udwadia_kalaba(self.system.mass_matrix, self.total_force, form.A, form.b).Qc
 
     @cached_property
     def inputs(self) -> sp.Matrix:
         """Closed-form inputs u_t with B_u u_t = Q_t (least squares), Eq. (87)."""
-        B = self.system.input_matrix
-        u = (B.T * B).inv() * B.T * self.control_force
-        return simplify_matrix(u)
+        B = self.extended_input_matrix
+        w = (B.T * B).inv() * B.T * self._constraint_force
+        return simplify_matrix(w[: self.system.n_inputs, :])
+
+    @cached_property
+    def control_force(self) -> sp.Matrix:
+        """Closed-form Q_t = A_tᵀ K⁺ (b_t - A_t M⁻¹ Q_b), Eq. (81) (B_u u_t when augmented)."""
+        if self.formulation == "augmented":
+            return simplify_matrix(self.system.input_matrix * self.inputs)
+        return self._constraint_force
 
     def closed_forms(self) -> dict[str, sp.Basic]:
         """The derived closed forms keyed by the paper's equation labels."""
@@ -180,6 +239,7 @@ class TrackingLaw:
             "A": compile_kernel(f.A, c, p, signals=self.signals),
             "b": compile_kernel(f.b, c, p, signals=self.signals),
             "Q": compile_kernel(self.total_force, c, p),
+            "B": compile_kernel(self.extended_input_matrix, c, p, velocities=False),
         }
 
     def reference_vector(self, reference: Reference, t: float) -> np.ndarray:
@@ -224,8 +284,10 @@ class TrackingLaw:
                 f"there ({exc}). Choose a trajectory that avoids this configuration or a regular "
                 "formulation of the virtual constraints"
             ) from exc
-        B = s.numeric.input_influence(t, q)
-        rec = recover_inputs(B, res.Qc, rtol=self.input_rtol)
+        rec = recover_inputs(k["B"](t, q), res.Qc, rtol=self.input_rtol)
+        if self.formulation == "augmented":  # w = [u; -λ_p]: keep the actuator part
+            u = rec.u[: s.n_inputs]
+            return s.numeric.input_influence(t, q) @ u, u
         return res.Qc, rec.u
 
     def controller(self, reference: Reference) -> Callable[[float, np.ndarray, np.ndarray], np.ndarray]:
