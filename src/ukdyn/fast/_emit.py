@@ -1,0 +1,307 @@
+"""Straight-line code emission for small dense linear algebra with structural zeros.
+
+A matrix entry is either the text of a scalar Python expression (a variable
+name or a literal) or ``None`` for an entry that is zero by construction
+(known from the symbolic model).  Every routine here emits unrolled scalar
+statements and skips the products with a structural zero, so a diagonal mass
+matrix costs n square roots and a block-sparse constraint matrix costs only its
+nonzero products.  The emitted code runs unchanged under numba and CPython.
+"""
+
+from __future__ import annotations
+
+import re
+from typing import Optional, Sequence
+
+Val = Optional[str]
+
+
+_IDENT = re.compile(r"[A-Za-z_][A-Za-z_0-9]*")
+_BUILTIN = {"math", "sqrt", "sin", "cos", "tan", "exp", "log", "atan2", "floor", "abs", "if", "else", "and",
+            "or", "not", "pi", "e", "asin", "acos", "atan", "sinh", "cosh", "tanh", "fabs", "pow"}
+
+
+class Emitter:
+    """Collects indented source lines and hands out fresh variable names.
+
+    Assignments at the top level whose right-hand side uses only *static*
+    names (parameters and earlier static values) go to ``pre`` instead:
+    they are evaluated once per rollout by the generated ``prepare``.
+    """
+
+    def __init__(self, prefix: str = "_w", indent: int = 1, static: set[str] | None = None) -> None:
+        self.lines: list[str] = []
+        self.pre: list[str] = []
+        self.static: set[str] = set(static or ())
+        self.hoisted: list[str] = []
+        self.prefix = prefix
+        self.level = indent
+        self.base = indent
+        self._n = 0
+
+    def is_static(self, expr: str) -> bool:
+        if self.level != self.base:
+            return False
+        ids = set(_IDENT.findall(expr)) - _BUILTIN
+        return all(i in self.static for i in ids)
+
+    def assign_any(self, name: str, expr: str) -> None:
+        """``name = expr``, hoisted to ``pre`` when static."""
+        if self.is_static(expr):
+            self.pre.append("    " + f"{name} = {expr}")
+            self.static.add(name)
+            self.hoisted.append(name)
+        else:
+            self.line(f"{name} = {expr}")
+
+    def fresh(self) -> str:
+        self._n += 1
+        return f"{self.prefix}{self._n}"
+
+    def line(self, text: str) -> None:
+        self.lines.append("    " * self.level + text)
+
+    def assign(self, expr: Val, name: str | None = None) -> Val:
+        """Bind ``expr`` to a new variable (or return None for a structural zero)."""
+        if expr is None:
+            return None
+        name = name or self.fresh()
+        self.assign_any(name, expr)
+        return name
+
+
+def mul(a: Val, b: Val) -> Val:
+    if a is None or b is None:
+        return None
+    return f"{a} * {b}"
+
+
+def total(terms: Sequence[Val]) -> Val:
+    t = [x for x in terms if x is not None]
+    if not t:
+        return None
+    return " + ".join(t)
+
+
+def minus(a: Val, b: Val) -> Val:
+    if b is None:
+        return a
+    if a is None:
+        return f"-({b})"
+    return f"{a} - ({b})"
+
+
+def cholesky(em: Emitter, M: list[list[Val]], fail: str) -> list[list[Val]]:
+    """Lower Cholesky factor L of symmetric M (M = L Lᵀ); ``fail`` is emitted
+    (e.g. ``return 1``) when a pivot is not positive."""
+    n = len(M)
+    L: list[list[Val]] = [[None] * n for _ in range(n)]
+    for j in range(n):
+        s = minus(M[j][j], total([mul(L[j][k], L[j][k]) for k in range(j)]))
+        if s is None:
+            em.line(fail + "  # structurally zero pivot")
+            s = "0.0"
+        d = em.assign(s)
+        if d in em.static:
+            em.pre.append(f"    if not {d} > 0.0:")
+            em.pre.append(f"        {fail}")
+        else:
+            em.line(f"if not {d} > 0.0:")
+            em.line(f"    {fail}")
+        L[j][j] = em.assign(f"math.sqrt({d})")
+        for i in range(j + 1, n):
+            s = minus(M[i][j], total([mul(L[i][k], L[j][k]) for k in range(j)]))
+            L[i][j] = em.assign(None if s is None else f"({s}) / {L[j][j]}")
+    return L
+
+
+def forward(em: Emitter, L: list[list[Val]], v: Sequence[Val]) -> list[Val]:
+    """y = L⁻¹ v for lower-triangular L."""
+    n = len(L)
+    y: list[Val] = []
+    for i in range(n):
+        s = minus(v[i], total([mul(L[i][k], y[k]) for k in range(i)]))
+        y.append(em.assign(None if s is None else f"({s}) / {L[i][i]}"))
+    return y
+
+
+def backward(em: Emitter, L: list[list[Val]], y: Sequence[Val]) -> list[Val]:
+    """x = L⁻ᵀ y for lower-triangular L."""
+    n = len(L)
+    x: list[Val] = [None] * n
+    for i in reversed(range(n)):
+        s = minus(y[i], total([mul(L[k][i], x[k]) for k in range(i + 1, n)]))
+        x[i] = em.assign(None if s is None else f"({s}) / {L[i][i]}")
+    return x
+
+
+def cho_solve(em: Emitter, L: list[list[Val]], v: Sequence[Val]) -> list[Val]:
+    """x = (L Lᵀ)⁻¹ v."""
+    return backward(em, L, forward(em, L, v))
+
+
+def matvec(em: Emitter, A: list[list[Val]], x: Sequence[Val]) -> list[Val]:
+    return [em.assign(total([mul(A[i][j], x[j]) for j in range(len(x))])) for i in range(len(A))]
+
+
+def rmatvec(em: Emitter, A: list[list[Val]], x: Sequence[Val]) -> list[Val]:
+    """Aᵀ x."""
+    m = len(A)
+    n = len(A[0]) if m else 0
+    return [em.assign(total([mul(A[i][j], x[i]) for i in range(m)])) for j in range(n)]
+
+
+def gram(em: Emitter, G: list[list[Val]]) -> list[list[Val]]:
+    """K = G Gᵀ (symmetric, both triangles filled)."""
+    m = len(G)
+    K: list[list[Val]] = [[None] * m for _ in range(m)]
+    for i in range(m):
+        for j in range(i + 1):
+            K[i][j] = K[j][i] = em.assign(total([mul(G[i][k], G[j][k]) for k in range(len(G[i]))]))
+    return K
+
+
+def zero(v: Val) -> str:
+    return "0.0" if v is None else v
+
+
+def psd_solve(em: Emitter, K: list[list[Val]], v: Sequence[Val], rtol: float) -> tuple[list[str], str]:
+    """w = K⁺ v for symmetric positive semi-definite K.
+
+    Fast path: Cholesky K = R Rᵀ, accepted only when it *proves* that no
+    eigenvalue of K falls under the pseudoinverse threshold ``rtol · λ_max``:
+    λ_min ≥ 1 / ||R⁻¹||_F² and λ_max ≤ trace K, so ``||R⁻¹||_F² · trace K · rtol < 1``
+    is sufficient.  Otherwise (rank lost or in doubt) the generated code calls
+    ``_sym_pinv_apply``: a Jacobi eigen-decomposition and the Moore–Penrose
+    pseudoinverse with the same rule as :func:`ukdyn.udwadia_kalaba`.
+
+    Returns the names of w and of the boolean flag set when the fallback ran.
+    """
+    m = len(K)
+    fb = em.fresh()
+    w = [em.fresh() for _ in range(m)]
+    structural = any(K[i][i] is None for i in range(m))
+    if not structural:
+        ok = em.fresh()
+        em.line(f"{ok} = True")
+        R: list[list[Val]] = [[None] * m for _ in range(m)]
+        for j in range(m):
+            s = minus(K[j][j], total([mul(R[j][k], R[j][k]) for k in range(j)]))
+            d = em.assign(s)
+            em.line(f"if not {d} > 0.0:")
+            em.line(f"    {ok} = False")
+            em.line(f"    {d} = 1.0")
+            R[j][j] = em.assign(f"math.sqrt({d})")
+            for i in range(j + 1, m):
+                s = minus(K[i][j], total([mul(R[i][k], R[j][k]) for k in range(j)]))
+                R[i][j] = em.assign(None if s is None else f"({s}) / {R[j][j]}")
+        # X = R⁻¹ (lower triangular), for the bound on λ_min
+        X: list[list[Val]] = [[None] * m for _ in range(m)]
+        for i in range(m):
+            X[i][i] = em.assign(f"1.0 / {R[i][i]}")
+            for j in range(i):
+                s = total([mul(R[i][k], X[k][j]) for k in range(j, i)])
+                X[i][j] = em.assign(None if s is None else f"-({s}) / {R[i][i]}")
+        fro = total([mul(X[i][j], X[i][j]) for i in range(m) for j in range(i + 1)])
+        tr = total([K[i][i] for i in range(m)])
+        em.line(f"if {ok} and not (({fro}) * ({tr}) * {rtol!r} < 1.0):")
+        em.line(f"    {ok} = False")
+        em.line(f"if {ok}:")
+        em.level += 1
+        em.line(f"{fb} = False")
+        sol = cho_solve(em, R, v)
+        for i in range(m):
+            em.line(f"{w[i]} = {zero(sol[i])}")
+        em.level -= 1
+        em.line("else:")
+        em.level += 1
+    em.line(f"{fb} = True")
+    Kf, vf, wf = em.fresh(), em.fresh(), em.fresh()
+    em.line(f"{Kf} = np.empty(({m}, {m}))")
+    em.line(f"{vf} = np.empty({m})")
+    for i in range(m):
+        em.line(f"{vf}[{i}] = {zero(v[i])}")
+        for j in range(m):
+            em.line(f"{Kf}[{i}, {j}] = {zero(K[i][j])}")
+    em.line(f"{wf} = _sym_pinv_apply({Kf}, {vf}, {rtol!r})")
+    for i in range(m):
+        em.line(f"{w[i]} = {wf}[{i}]")
+    if not structural:
+        em.level -= 1
+    return w, fb
+
+
+def udwadia_kalaba(em: Emitter, L: list[list[Val]], Q: Sequence[Val], A: list[list[Val]], b: Sequence[Val], *,
+                   rtol: float, equilibrate: bool, consistency_rtol: float, fail_inconsistent: str,
+                   need_qdd: bool) -> tuple[list[Val], list[Val] | None]:
+    """Unrolled Udwadia–Kalaba solve, Eqs. (22)–(27), mirroring
+    :func:`ukdyn.udwadia_kalaba` (Cholesky of M, G = A L⁻ᵀ, optional row
+    equilibration, pseudoinverse of K = G Gᵀ with relative tolerance ``rtol``).
+
+    Returns Q_c and (if ``need_qdd``) q''.
+    """
+    n = len(L)
+    m = len(A)
+    a_b = cho_solve(em, L, Q)  # Eq. (23)
+    if m == 0:
+        return [None] * n, (a_b if need_qdd else None)
+    e = [em.assign(minus(zero(b[i]), total([mul(A[i][j], a_b[j]) for j in range(n)]))) for i in range(m)]  # Eq. (24)
+    G = [forward(em, L, A[i]) for i in range(m)]  # rows of A L⁻ᵀ
+    d: list[Val] | None = None
+    if equilibrate:
+        d = []
+        Gs, es = [], []
+        for i in range(m):
+            nz = [g for g in G[i] if g is not None]
+            # sqrt(fl(x²)) == |x| exactly in IEEE arithmetic: no square root for a one-entry row
+            rn = em.assign(f"abs({nz[0]})" if len(nz) == 1 else f"math.sqrt({zero(total([mul(g, g) for g in G[i]]))})")
+            di = em.assign(f"(1.0 / {rn} if {rn} > 0.0 else 1.0)")
+            d.append(di)
+            Gs.append([em.assign(mul(g, di)) for g in G[i]])
+            es.append(em.assign(mul(e[i], di)))
+    else:
+        Gs, es = G, e
+    K = gram(em, Gs)
+    w, fb = psd_solve(em, K, es, rtol)
+    lam = [em.assign(f"-{w[i]}" if d is None else f"{d[i]} * (-{w[i]})") for i in range(m)]  # Eq. (22)
+    Qc = [em.assign(None if (s := total([mul(A[i][j], lam[i]) for i in range(m)])) is None else f"-({s})")
+          for j in range(n)]  # Eq. (26)
+
+    def residual_check() -> list[Val]:
+        a_c = cho_solve(em, L, Qc)  # Eq. (27)
+        qdd = [em.assign(total([a_b[j], a_c[j]])) for j in range(n)]
+        r = [em.assign(minus(total([mul(A[i][j], qdd[j]) for j in range(n)]), b[i])) for i in range(m)]
+        res = f"math.sqrt({zero(total([mul(x, x) for x in r]))})"
+        nA = f"math.sqrt({zero(total([mul(A[i][j], A[i][j]) for i in range(m) for j in range(n)]))})"
+        nq = f"math.sqrt({zero(total([mul(x, x) for x in qdd]))})"
+        nb = f"math.sqrt({zero(total([mul(x, x) for x in b]))})"
+        em.line(f"if {res} > {consistency_rtol!r} * ({nA} * {nq} + {nb} + 2.2250738585072014e-308):")
+        em.line(f"    {fail_inconsistent}")
+        return qdd
+
+    if need_qdd:
+        return Qc, residual_check()
+    em.line(f"if {fb}:")
+    em.level += 1
+    residual_check()
+    em.level -= 1
+    return Qc, None
+
+
+def recover_inputs(em: Emitter, B: list[list[Val]], Qt: Sequence[Val], *, rtol: float, atol: float,
+                   fail: str) -> list[str]:
+    """u with B u = Q_t in least squares (normal equations, pseudoinverse fallback), Eq. (84);
+    ``fail`` runs when ||B u - Q_t|| > atol + rtol ||Q_t||."""
+    n = len(B)
+    nu = len(B[0])
+    Bt = [[B[i][j] for i in range(n)] for j in range(nu)]
+    BtB = gram(em, Bt)
+    rhs = matvec(em, Bt, Qt)
+    eps = 2.220446049250313e-16
+    u, _ = psd_solve(em, BtB, rhs, max(n, nu) * eps)
+    r = [em.assign(minus(total([mul(B[i][j], u[j]) for j in range(nu)]), Qt[i])) for i in range(n)]
+    res = f"math.sqrt({zero(total([mul(x, x) for x in r]))})"
+    qn = f"math.sqrt({zero(total([mul(x, x) for x in Qt]))})"
+    em.line(f"if {res} > {atol!r} + {rtol!r} * {qn}:")
+    em.line(f"    {fail}")
+    return u

@@ -1,0 +1,173 @@
+"""From ukdyn's symbolic objects to a :class:`~ukdyn.fast.codegen.ClosedLoopSpec` and its cache key.
+
+Hooks used (public attributes only): ``MechanicalSystem.{coords, mass_matrix,
+forces, constraints, input_matrix, parameters, index_one}``,
+``TrackingLaw.{system, trajectory, null_space, singular_rtol, input_rtol,
+on_manifold, index_one, total_force}``, ``Plan.{path, law, t0, phidot,
+heading}``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+from typing import Mapping
+
+import numpy as np
+import sympy as sp
+
+from ..errors import ModelError, ParameterError
+from ..integrators import RK4, ButcherTableau
+from ..inverse import TrackingLaw
+from ..model import MechanicalSystem
+from ..planning import Plan
+from .cache import source_fingerprint
+from .codegen import CODEGEN_VERSION, ClosedLoopSpec, replace_signals, signal_expressions, used_signals
+
+__all__ = ["cache_key", "build_spec", "parameter_table", "angle_state"]
+
+
+def _sr(e: object) -> str:
+    return sp.srepr(e)
+
+
+def _system_fingerprint(s: MechanicalSystem) -> list[str]:
+    return [s.coords.names.__repr__(), _sr(s.mass_matrix), _sr(s.forces),
+            *(f"{c.kind}:{c.name}:{_sr(c.exprs)}" for c in s.constraints),
+            _sr(s.input_matrix), repr(sorted(k.name for k in s.parameters))]
+
+
+def _reference_fingerprint(reference: object) -> list[str]:
+    if reference is None:
+        return ["none"]
+    if isinstance(reference, Plan):
+        return ["plan", _sr(reference.path.xi), _sr(reference.path.eta), _sr(reference.path.gamma),
+                _sr(reference.law.gamma), _sr(reference.law.t), repr(reference.t0)]
+    return ["map", *(f"{k}:{_sr(sp.sympify(v))}" for k, v in sorted(dict(reference).items()))]
+
+
+def cache_key(system: MechanicalSystem, law: TrackingLaw | None, reference: object,
+              outputs: Mapping[str, sp.Basic] | None, tableau: ButcherTableau) -> str:
+    """SHA-256 (first 24 hex digits) of every input of the generated code (see :mod:`ukdyn.fast.cache`)."""
+    parts = ["ukdyn.fast", CODEGEN_VERSION, source_fingerprint(), *_system_fingerprint(system)]
+    if law is not None:
+        parts += ["law", *_system_fingerprint(law.system),
+                  *(f"{c.kind}:{c.name}:{_sr(c.exprs)}" for c in law.trajectory),
+                  _sr(law.null_space), repr(law.singular_rtol), repr(law.input_rtol), repr(law.on_manifold)]
+    parts += _reference_fingerprint(reference)
+    parts += [f"{k}:{_sr(sp.sympify(v))}" for k, v in (outputs or {}).items()]
+    parts += [repr(tableau.c.tolist()), repr(tableau.a.tolist()), repr(tableau.b.tolist())]
+    return hashlib.sha256("\x1f".join(parts).encode()).hexdigest()[:24]
+
+
+def parameter_table(system: MechanicalSystem, law: TrackingLaw | None) -> dict[str, float]:
+    """Parameter values by name from the plant and the law's system (they must agree)."""
+    out: dict[str, float] = {}
+    problems = []
+    for src in ([system] + ([law.system] if law is not None else [])):
+        for k, v in src.parameters.items():
+            name = k.name if isinstance(k, sp.Symbol) else str(k)
+            if name in out and out[name] != float(v):
+                problems.append(f"{name!r}: plant {out[name]!r} vs tracking law {float(v)!r}")
+            out.setdefault(name, float(v))
+    if problems:
+        raise ParameterError("the plant and the tracking law use different parameter values: " + "; ".join(problems))
+    return out
+
+
+def angle_state(reference: object, t0: float) -> np.ndarray:
+    """Initial angle-unwrapping scratch [φ(t0), branch offset] for a Plan (zeros otherwise)."""
+    s = np.zeros(2)
+    if isinstance(reference, Plan):
+        g = reference.path.gamma
+        xi_p, eta_p = sp.diff(reference.path.xi, g), sp.diff(reference.path.eta, g)
+        gam = float(reference.law.gamma.subs(reference.law.t, t0))
+        raw0 = math.atan2(float(eta_p.subs(g, gam)), float(xi_p.subs(g, gam)))
+        phi0 = float(reference.heading(t0))
+        s[0] = phi0
+        s[1] = math.pi * round((phi0 - raw0) / math.pi)
+        # the branch offset is a multiple of π; the remaining multiple of 2π is unwrapped in the loop
+        s[1] = s[1] - 2.0 * math.pi * round(s[1] / (2.0 * math.pi))
+    return s
+
+
+def _fewer_trig(e: sp.Basic) -> sp.Basic:
+    """sin(kx), cos(kx) (integer |k| <= 4) and tan x in terms of sin x and cos x, so that the
+    CSE shares two transcendental calls per angle (rounding changes at the 1-ulp level only)."""
+    def small_multiple(x: sp.Basic) -> bool:
+        a = x.args[0]
+        return (a.is_Mul and len(a.args) == 2 and a.args[0].is_Integer and 2 <= abs(int(a.args[0])) <= 4
+                and a.args[1].is_Symbol)
+
+    e = e.replace(lambda x: isinstance(x, (sp.sin, sp.cos)) and small_multiple(x),
+                  lambda x: sp.expand_trig(x))
+    return e.replace(lambda x: isinstance(x, sp.tan) and x.args[0].is_Symbol,
+                     lambda x: sp.sin(x.args[0]) / sp.cos(x.args[0]))
+
+
+def build_spec(system: MechanicalSystem, law: TrackingLaw | None, reference: object,
+               outputs: Mapping[str, sp.Basic] | None, tableau: ButcherTableau = RK4, key: str = "") -> ClosedLoopSpec:
+    """Derive (through ukdyn's symbolic layer) and rename every expression of the closed loop."""
+    c = system.coords
+    n = c.n
+    t = c.t
+    if law is not None:
+        lc = law.system.coords
+        if lc.names != c.names:
+            raise ModelError(f"the plant coordinates {c.names} differ from the tracking law's {lc.names}")
+        if system.input_matrix is None:
+            raise ModelError(f"plant {system.name!r} has no input_matrix B_u; the tracking law needs actuators")
+    form = system.index_one
+    mats: dict[str, sp.Matrix] = {"M": system.mass_matrix, "Q": system.forces, "A": form.A, "b": form.b}
+    if system.input_matrix is not None:
+        mats["B"] = system.input_matrix
+    if law is not None:
+        f = law.index_one
+        lmats = {"M": law.system.mass_matrix, "Q": law.total_force, "A": f.A, "b": f.b, "B": law.system.input_matrix}
+    else:
+        lmats = {}
+    outs = {k: sp.sympify(v) for k, v in (outputs or {}).items()}
+    # reference signals actually used, and their expressions
+    exprs_with_signals = [*(e for m in lmats.values() for e in m), *outs.values()]
+    sig = used_signals(exprs_with_signals, t) if exprs_with_signals else ()
+    # outputs may use the coordinate functions of t? No: q, q' symbols and reference functions only
+    values, angle_raw = signal_expressions(reference, sig, t) if sig else ({}, {})
+    # symbol renaming
+    ren: dict[sp.Basic, sp.Basic] = {t: sp.Symbol("_t", real=True)}
+    for i, s in enumerate(c.q):
+        ren[s] = sp.Symbol(f"_q{i}", real=True)
+    for i, s in enumerate(c.qd):
+        ren[s] = sp.Symbol(f"_v{i}", real=True)
+    ptab = parameter_table(system, law)
+    pnames = sorted(ptab)
+    by_name = {nm: sp.Symbol(f"_p{j}", real=True) for j, nm in enumerate(pnames)}
+
+    def prep(e: sp.Basic) -> sp.Basic:
+        e = replace_signals(sp.sympify(e), t, values) if values else sp.sympify(e)
+        reps = dict(ren)
+        for s in e.free_symbols:
+            if s not in reps and isinstance(s, sp.Symbol):
+                if s.name in by_name:
+                    reps[s] = by_name[s.name]
+                elif not s.name.startswith("_ang_"):
+                    raise ParameterError(f"symbol {s} has no value; pass it in the model's parameters")
+        e = _fewer_trig(e.xreplace(reps))
+        left = e.atoms(sp.core.function.AppliedUndef) | e.atoms(sp.Derivative)
+        if left:
+            raise ModelError(f"unresolved functions of time {sorted(map(str, left))}; give them in the reference")
+        return e
+
+    def pm(m: sp.Matrix) -> sp.Matrix:
+        return m.applyfunc(prep)
+
+    law_d = None
+    if law is not None:
+        law_d = {k: pm(v) for k, v in lmats.items()}
+        law_d["singular_rtol"] = law.singular_rtol
+        law_d["input_rtol"] = law.input_rtol
+    angles = [(nm, raw.xreplace(ren)) for nm, raw in angle_raw.items()]
+    return ClosedLoopSpec(
+        n=n, param_names=pnames, plant_M=pm(mats["M"]), plant_Q=pm(mats["Q"]), plant_A=pm(mats["A"]),
+        plant_b=pm(mats["b"]), plant_B=pm(mats["B"]) if "B" in mats else None, law=law_d,
+        angles=angles, outputs=[(k, prep(v)) for k, v in outs.items()], tableau=tableau, key=key,
+    )

@@ -1,0 +1,407 @@
+"""Compiled closed-loop systems: single and batched fixed-step rollouts."""
+
+from __future__ import annotations
+
+import time
+import warnings
+from dataclasses import dataclass, field
+from typing import Mapping, Sequence
+
+import numpy as np
+import sympy as sp
+
+from .. import errors as _errors
+from ..integrators import RK4, ButcherTableau
+from ..inverse import TrackingLaw
+from ..model import MechanicalSystem
+from ..simulate import time_grid
+from . import cache as _cache
+from .build import angle_state, build_spec, cache_key, parameter_table
+from .codegen import ERRORS, generate_source
+
+__all__ = ["CompiledSystem", "FastResult", "BatchResult", "compile_system", "available_backends",
+           "BackendNotice"]
+
+
+class BackendNotice(UserWarning):
+    """Issued once when the requested compiled backend is missing and the pure path is used."""
+
+
+_NOTICED: set[str] = set()
+
+
+def available_backends() -> tuple[str, ...]:
+    """Backends usable in this environment: ``("numba", "python")`` or ``("python",)``."""
+    try:
+        import numba  # noqa: F401
+    except Exception:  # any import failure (missing, broken llvmlite, numpy mismatch) means unavailable
+        return ("python",)
+    return ("numba", "python")
+
+
+def _resolve_backend(backend: str) -> str:
+    if backend not in ("auto", "numba", "python"):
+        raise ValueError(f"backend must be 'auto', 'numba' or 'python', got {backend!r}")
+    if backend == "python":
+        return "python"
+    if "numba" in available_backends():
+        return "numba"
+    if "numba" not in _NOTICED:
+        _NOTICED.add("numba")
+        warnings.warn("ukdyn.fast: numba is not installed, using the pure-Python/NumPy kernels "
+                      "(same numbers, slower); pip install 'ukdyn[fast]' for the compiled path",
+                      BackendNotice, stacklevel=3)
+    return "python"
+
+
+@dataclass(frozen=True, eq=False)
+class FastResult:
+    """One compiled rollout (time-major arrays).
+
+    Attributes
+    ----------
+    t : ndarray, shape (N+1,)
+    q, qd : ndarray, shape (N+1, n)
+    u : ndarray, shape (N+1, n_u) or None
+        Inputs of the tracking law at the grid points.
+    rms : dict of str to float
+        RMS over t^1..t^N of each requested output (Eq. (100) for ``y - eta(t)``).
+    status : int
+        0 on success, else the error code of :data:`ukdyn.fast.codegen.ERRORS`.
+    message : str
+    backend : str
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    u: np.ndarray | None
+    rms: dict[str, float]
+    status: int
+    message: str
+    backend: str
+
+    @property
+    def success(self) -> bool:
+        return self.status == 0
+
+    @property
+    def z(self) -> np.ndarray:
+        return np.hstack([self.q, self.qd])
+
+
+@dataclass(frozen=True, eq=False)
+class BatchResult:
+    """Many rollouts of one compiled system.
+
+    Attributes
+    ----------
+    t : ndarray, shape (N+1,)
+    z_final : ndarray, shape (B, 2n)
+        Final state of each rollout (NaN where it failed).
+    z : ndarray, shape (B, N+1, 2n) or None
+        Full trajectories (``store="all"``).
+    rms : dict of str to ndarray (B,)
+    status : ndarray of int, shape (B,)
+    fail_time : ndarray, shape (B,)
+        Time of the failed step (NaN for successful rollouts).
+    params : ndarray, shape (B, n_p)
+    parameter_names : tuple of str
+    wall_time : float
+        Seconds spent in the batched loop.
+    """
+
+    t: np.ndarray
+    z_final: np.ndarray
+    z: np.ndarray | None
+    rms: dict[str, np.ndarray]
+    status: np.ndarray
+    fail_time: np.ndarray
+    params: np.ndarray
+    parameter_names: tuple[str, ...]
+    wall_time: float
+    messages: dict[int, str] = field(default_factory=dict)
+
+    @property
+    def success(self) -> np.ndarray:
+        return self.status == 0
+
+
+def _message(code: int) -> str:
+    return "integration finished" if code == 0 else ERRORS[code][1]
+
+
+def _raise(code: int, t: float, z: np.ndarray) -> None:
+    cls_name, text = ERRORS[code]
+    cls = getattr(_errors, cls_name)
+    raise cls(f"at t = {t:.6g}: {text} (state z = {np.asarray(z).tolist()})")
+
+
+class CompiledSystem:
+    """A closed loop compiled from its symbolic model (see :func:`compile_system`).
+
+    Attributes
+    ----------
+    backend : str
+        ``"numba"`` or ``"python"``.
+    key : str
+        Cache key.
+    parameter_names : tuple of str
+    default_parameters : ndarray, shape (n_p,)
+    from_cache : bool
+        True when the generated module was found on disk.
+    build_time : float
+        Seconds spent in :func:`compile_system` (symbolic derivation, code
+        generation, compile or cache load; numba's JIT finishes on first call).
+    """
+
+    def __init__(self, module: object, *, backend: str, key: str, n: int, defaults: Mapping[str, float],
+                 angle0: np.ndarray, from_cache: bool, build_time: float, source_path: str,
+                 tableau: ButcherTableau) -> None:
+        self._m = module
+        self.backend = backend
+        self.key = key
+        self.n = n
+        self.n_inputs = int(module.NU)  # type: ignore[attr-defined]
+        self.parameter_names: tuple[str, ...] = tuple(module.PARAM_NAMES)  # type: ignore[attr-defined]
+        self.output_names: tuple[str, ...] = tuple(module.OUTPUT_NAMES)  # type: ignore[attr-defined]
+        missing = [nm for nm in self.parameter_names if nm not in defaults]
+        if missing:
+            raise _errors.ParameterError(f"no values for parameters {missing}")
+        self.default_parameters = np.array([defaults[nm] for nm in self.parameter_names], dtype=float)
+        self._angle0 = np.asarray(angle0, dtype=float)
+        self.from_cache = from_cache
+        self.build_time = build_time
+        self.source_path = source_path
+        self.tableau = tableau
+
+    def __repr__(self) -> str:
+        return (f"CompiledSystem(n={self.n}, n_u={self.n_inputs}, backend={self.backend!r}, key={self.key!r}, "
+                f"parameters={self.parameter_names})")
+
+    # ------------------------------------------------------------- helpers
+    def parameters(self, params: Mapping[str, float] | Sequence[float] | np.ndarray | None = None) -> np.ndarray:
+        """Parameter vector in :attr:`parameter_names` order; a mapping overrides some defaults.
+
+        Raises
+        ------
+        ParameterError
+            For an unknown name (no silent fallback to a default).
+        """
+        if params is None:
+            return self.default_parameters.copy()
+        if isinstance(params, Mapping):
+            unknown = sorted(set(params) - set(self.parameter_names))
+            if unknown:
+                raise _errors.ParameterError(f"unknown parameters {unknown}; the model has {self.parameter_names}")
+            p = self.default_parameters.copy()
+            for i, nm in enumerate(self.parameter_names):
+                if nm in params:
+                    p[i] = float(params[nm])
+            return p
+        p = np.asarray(params, dtype=float).reshape(-1)
+        if p.shape != self.default_parameters.shape:
+            raise _errors.ShapeError(f"params must have shape {self.default_parameters.shape} "
+                                     f"(order {self.parameter_names}), got {p.shape}")
+        return p
+
+    def _z0(self, q0: object, qd0: object) -> np.ndarray:
+        q0 = np.asarray(q0, dtype=float).reshape(-1)
+        qd0 = np.asarray(qd0, dtype=float).reshape(-1)
+        if q0.shape != (self.n,) or qd0.shape != (self.n,):
+            raise _errors.ShapeError(f"q0 and qd0 must have shape ({self.n},), got {q0.shape} and {qd0.shape}")
+        return np.concatenate([q0, qd0])
+
+    # ------------------------------------------------------------- evaluation
+    def rhs(self, t: float, z: np.ndarray, params: object = None) -> tuple[np.ndarray, np.ndarray]:
+        """z' = N(z, t) of the closed loop (Eq. (92)) and the inputs u at one state.
+
+        Note: angle reference signals are unwrapped from the plan's initial
+        heading, so evaluate at times near t0 or in increasing order.
+        """
+        out = np.empty(2 * self.n)
+        u = np.zeros(max(self.n_inputs, 1))
+        s = self._angle0.copy()
+        p = self.parameters(params)
+        pp = np.empty(self._m.NPP)  # type: ignore[attr-defined]
+        code = self._m.prepare(p, pp)  # type: ignore[attr-defined]
+        if not code:
+            code = self._m.rhs(float(t), np.ascontiguousarray(z, dtype=float), p, pp, s, out, u)  # type: ignore[attr-defined]
+        if code:
+            _raise(int(code), float(t), z)
+        return out, u[: self.n_inputs]
+
+    def rollout(self, q0: object, qd0: object, *, t_final: float, dt: float, t0: float = 0.0,
+                params: object = None) -> FastResult:
+        """One fixed-step rollout, entirely inside the generated (compiled) loop.
+
+        Raises
+        ------
+        UkdynError
+            The same domain errors as :func:`ukdyn.simulate`, with the time.
+        """
+        nsteps = time_grid(t_final, dt, t0=t0)
+        z0 = self._z0(q0, qd0)
+        p = self.parameters(params)
+        Z = np.empty((nsteps + 1, 2 * self.n))
+        U = np.empty((nsteps + 1, max(self.n_inputs, 1)))
+        acc = np.zeros(max(len(self.output_names), 1))
+        code, step = self._m.rollout(z0, p, self._angle0.copy(), float(t0), float(dt), int(nsteps), Z, U, acc)  # type: ignore[attr-defined]
+        t = t0 + dt * np.arange(nsteps + 1)
+        if code:
+            _raise(int(code), float(t[step]), Z[step])
+        rms = {nm: float(np.sqrt(acc[i] / nsteps)) for i, nm in enumerate(self.output_names)}
+        return FastResult(t=t, q=Z[:, : self.n], qd=Z[:, self.n:], u=U if self.n_inputs else None, rms=rms,
+                          status=0, message=_message(0), backend=self.backend)
+
+    def rollout_batch(self, q0: object, qd0: object, *, t_final: float, dt: float, t0: float = 0.0,
+                      params: object = None, store: str = "final") -> BatchResult:
+        """Many rollouts at once, in parallel over the batch (numba ``prange``, all cores).
+
+        Parameters
+        ----------
+        q0, qd0 : array_like, shape (B, n) or (n,)
+            Initial conditions (broadcast against the parameter sets).
+        params : None, mapping of name to scalar or (B,) array, or ndarray (B, n_p) / (n_p,)
+        store : {"final", "all"}
+            Keep only final states (default, O(B) memory) or whole trajectories.
+
+        Returns
+        -------
+        BatchResult
+            Failed rollouts do not raise: see ``status`` and ``fail_time``.
+        """
+        if store not in ("final", "all"):
+            raise ValueError(f"store must be 'final' or 'all', got {store!r}")
+        nsteps = time_grid(t_final, dt, t0=t0)
+        n = self.n
+        Q0 = np.atleast_2d(np.asarray(q0, dtype=float))
+        QD0 = np.atleast_2d(np.asarray(qd0, dtype=float))
+        if isinstance(params, Mapping):
+            unknown = sorted(set(params) - set(self.parameter_names))
+            if unknown:
+                raise _errors.ParameterError(f"unknown parameters {unknown}; the model has {self.parameter_names}")
+            cols = [np.asarray(params.get(nm, d), dtype=float).reshape(-1)
+                    for nm, d in zip(self.parameter_names, self.default_parameters)]
+            B = max([Q0.shape[0], QD0.shape[0], *(c.shape[0] for c in cols)])
+            P = np.column_stack([np.broadcast_to(c, (B,)) for c in cols]) if cols else np.zeros((B, 0))
+        elif params is None:
+            B = max(Q0.shape[0], QD0.shape[0])
+            P = np.broadcast_to(self.default_parameters, (B, self.default_parameters.size))
+        else:
+            P = np.atleast_2d(np.asarray(params, dtype=float))
+            if P.shape[1] != self.default_parameters.size:
+                raise _errors.ShapeError(f"params must have {self.default_parameters.size} columns "
+                                         f"{self.parameter_names}, got {P.shape}")
+            B = max(Q0.shape[0], QD0.shape[0], P.shape[0])
+        try:
+            Z0 = np.hstack([np.broadcast_to(Q0, (B, n)), np.broadcast_to(QD0, (B, n))])
+            P = np.ascontiguousarray(np.broadcast_to(P, (B, P.shape[1])), dtype=float)
+        except ValueError as exc:
+            raise _errors.ShapeError(f"cannot broadcast q0 {Q0.shape}, qd0 {QD0.shape}, params {P.shape} "
+                                     f"to one batch: {exc}") from exc
+        Z0 = np.ascontiguousarray(Z0)
+        ny = max(len(self.output_names), 1)
+        acc = np.zeros((B, ny))
+        status = np.zeros(B, dtype=np.int64)
+        fail = np.zeros(B, dtype=np.int64)
+        Zall = np.empty((B, nsteps + 1, 2 * n)) if store == "all" else np.empty((1, 1, 1))
+        Zf = np.zeros((B, 2 * n))
+        fn = self._m.rollout_batch_all if store == "all" else self._m.rollout_batch  # type: ignore[attr-defined]
+        w0 = time.perf_counter()
+        if self.backend == "numba":
+            fn(Z0, P, self._angle0.copy(), float(t0), float(dt), int(nsteps), Zall if store == "all" else Zf,
+               acc, status, fail)
+            zf = Zf
+        else:
+            zf = np.empty((B, 2 * n))
+            for b in range(B):
+                Zb = np.empty((nsteps + 1, 2 * n))
+                Ub = np.empty((nsteps + 1, max(self.n_inputs, 1)))
+                a = np.zeros(ny)
+                code, step = self._m.rollout(Z0[b], P[b], self._angle0.copy(), float(t0), float(dt), int(nsteps),  # type: ignore[attr-defined]
+                                             Zb, Ub, a)
+                status[b], fail[b], acc[b] = code, step, a
+                zf[b] = Zb[-1]
+                if store == "all":
+                    Zall[b] = Zb
+        wall = time.perf_counter() - w0
+        t = t0 + dt * np.arange(nsteps + 1)
+        ok = status == 0
+        if store == "all":
+            z_final = Zall[:, -1, :].copy()
+        else:
+            z_final = zf
+        z_final[~ok] = np.nan
+        rms = {nm: np.where(ok, np.sqrt(acc[:, i] / nsteps), np.nan) for i, nm in enumerate(self.output_names)}
+        fail_time = np.where(ok, np.nan, t0 + dt * fail)
+        msgs = {int(c): _message(int(c)) for c in np.unique(status)}
+        return BatchResult(t=t, z_final=z_final, z=Zall if store == "all" else None, rms=rms, status=status,
+                           fail_time=fail_time, params=P, parameter_names=self.parameter_names, wall_time=wall,
+                           messages=msgs)
+
+
+def compile_system(
+    system: MechanicalSystem,
+    *,
+    law: TrackingLaw | None = None,
+    reference: object = None,
+    outputs: Mapping[str, sp.Basic] | None = None,
+    method: ButcherTableau = RK4,
+    backend: str = "auto",
+    cache: bool = True,
+) -> CompiledSystem:
+    """Compile a symbolic plant (and optionally its tracking law and reference) into fast kernels.
+
+    Parameters
+    ----------
+    system : MechanicalSystem
+        The plant, e.g. ``tr.system.eliminate_constraints(on_manifold=True)``;
+        remaining physical constraints are enforced by a generated UK solve.
+    law : TrackingLaw, optional
+        UEP + Udwadia–Kalaba tracking law (Eqs. (67)–(88)) closing the loop
+        through the plant's B_u.
+    reference : Plan or mapping of name to SymPy expression of t, optional
+        The prescribed functions of the law (and of ``outputs``), compiled
+        from their symbolic expressions.
+    outputs : mapping of name to SymPy expression, optional
+        Expressions of q, q', t and reference functions whose RMS over the
+        grid points t^1..t^N is accumulated in the loop, e.g.
+        ``{"y": y - sp.Function("eta")(t)}`` for Eq. (100).
+    method : ButcherTableau
+        Explicit Runge–Kutta tableau (classical RK4 by default, Eqs. (94)–(95)).
+    backend : {"auto", "numba", "python"}
+        ``"auto"`` uses numba when it is installed and otherwise the pure
+        path, with a one-line :class:`BackendNotice`.
+    cache : bool
+        Reuse/keep the generated module in :func:`ukdyn.fast.cache_dir`.
+
+    Returns
+    -------
+    CompiledSystem
+    """
+    w0 = time.perf_counter()
+    if not isinstance(system, MechanicalSystem):
+        raise TypeError(f"system must be a symbolic MechanicalSystem, got {type(system).__name__}")
+    if law is not None and not isinstance(law, TrackingLaw):
+        raise TypeError(f"law must be a TrackingLaw, got {type(law).__name__}")
+    be = _resolve_backend(backend)
+    key = cache_key(system, law, reference, outputs, method)
+    mod = _cache.load_module(key, be) if cache else None
+    from_cache = mod is not None
+    if mod is None:
+        spec = build_spec(system, law, reference, outputs, method, key=key)
+        src = generate_source(spec, be)
+        if cache:
+            mod = _cache.write_module(key, be, src)
+        else:
+            import types
+
+            mod = types.ModuleType(f"ukdyn_fast_k_{key}_{be}_nocache")
+            exec(compile(src.replace("cache=True", "cache=False"), f"<ukdyn.fast {key}>", "exec"), mod.__dict__)
+    defaults = parameter_table(system, law)
+    t0 = reference.t0 if hasattr(reference, "t0") else 0.0
+    cs = CompiledSystem(mod, backend=be, key=key, n=system.n, defaults=defaults, angle0=angle_state(reference, t0),
+                        from_cache=from_cache, build_time=time.perf_counter() - w0,
+                        source_path=str(getattr(mod, "__file__", "<memory>")), tableau=method)
+    return cs
