@@ -230,7 +230,7 @@ def rollout(plant: ParametricPlant, controller: Controller, q0: np.ndarray, qd0:
             Z[k], ZH[k] = z, zh
             u, ud, s = u_of(t[k], zh)
             U[k], UD[k], sat[k] = u, ud, s
-            if not (np.all(np.isfinite(z)) and np.all(np.isfinite(u))):
+            if not (np.all(np.isfinite(z)) and np.all(np.isfinite(zh)) and np.all(np.isfinite(u))):
                 raise FloatingPointError(f"state or input became NaN/inf at t = {t[k]:.6g}")
             if k == N:
                 break

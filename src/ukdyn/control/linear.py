@@ -88,7 +88,7 @@ def _check_square_sym(name: str, W: np.ndarray, size: int, *, definite: bool) ->
         raise GainDesignError(f"{name} must be positive definite, smallest eigenvalue {ev[0]:.3e}")
     if not definite and ev[0] < -tol:
         raise GainDesignError(f"{name} must be positive semi-definite, smallest eigenvalue {ev[0]:.3e}")
-    return W
+    return 0.5 * (W + W.T)
 
 
 def lqr_gain(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray) -> np.ndarray:

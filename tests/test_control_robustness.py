@@ -1,0 +1,75 @@
+"""Disturbances, saturation, the study and the CLI (issue 5, items 4, 5)."""
+
+import json
+
+import numpy as np
+import pytest
+
+import ukdyn
+from ukdyn.cli import main
+from ukdyn.control import (COMBINED, Disturbances, FastLaw, ParametricPlant, perturbed_initial_state,
+                           regular_law, robustness_study, rollout, tracking_metrics, travel_direction,
+                           write_study)
+from ukdyn.robots.unicycle import unicycle
+
+
+def test_disturbances_validation():
+    with pytest.raises(ValueError, match="both position_noise and heading_noise"):
+        Disturbances(position_noise=1e-3)
+    with pytest.raises(ValueError, match="torque_limit"):
+        Disturbances(torque_limit=0.0)
+    with pytest.raises(ValueError, match="parameter_scale"):
+        Disturbances(parameter_scale={"m": -1.0})
+
+
+def test_unknown_parameter_refused():
+    plant = ParametricPlant(unicycle().eliminate_constraints(on_manifold=True))
+    with pytest.raises(KeyError, match="mass"):
+        plant.parameters(scale={"mass": 1.1})
+
+
+def test_saturation_reported():
+    plant = ParametricPlant(unicycle().eliminate_constraints(on_manifold=True))
+    plan = ukdyn.paper_ellipse()
+    q0, qd0 = perturbed_initial_state(plan, Disturbances(lateral=0.05))
+    law = FastLaw(regular_law(direction=travel_direction(plan)), plan.reference)
+    ro = rollout(plant, law, q0, qd0, t_final=0.2, dt=5e-3, torque_limit=0.1)
+    m = tracking_metrics(plan, ro)
+    assert m["saturated_fraction"] > 0
+    assert np.nanmax(np.abs(ro.u)) <= 0.1 + 1e-15
+    assert m["peak_torque"] > 0.1
+
+
+def _small(seed):
+    return robustness_study(trajectories=("ellipse",), runs=2, seed=seed, disturbances=COMBINED,
+                            t_final=0.5, dt=5e-3, window=(0.0, 0.5), include_ideal=False)
+
+
+def test_study_reproducible_from_seed():
+    a, b, c = _small(7), _small(7), _small(8)
+    key = lambda r: (r["controller"], r["case"], r["pos_rms"])
+    assert [key(r) for r in a.rows] == [key(r) for r in b.rows]
+    assert [key(r) for r in a.rows] != [key(r) for r in c.rows]
+    assert {r["controller"] for r in a.rows} == {"paper", "regular"}
+
+
+def test_write_study_atomic_and_refuses_existing(tmp_path):
+    res = _small(1)
+    out = write_study(res, tmp_path / "out", figures=True)
+    assert sorted(p.name for p in out.iterdir()) == ["error_distribution.png", "error_vs_time.png", "paths.png",
+                                                      "results.csv", "summary.json"]
+    summ = json.loads((out / "summary.json").read_text())
+    assert summ["summary"]["ellipse/regular"]["runs"] == 2
+    with pytest.raises(FileExistsError):
+        write_study(res, tmp_path / "out")
+    assert [p.name for p in tmp_path.iterdir()] == ["out"]  # no temp dirs left
+
+
+def test_cli_robustness(tmp_path, capsys):
+    rc = main(["robustness", "--trajectory", "eight", "--runs", "1", "--t-final", "0.3", "--no-figures",
+               "--no-progress", "--out", str(tmp_path / "cli")])
+    assert rc == 0
+    assert (tmp_path / "cli" / "results.csv").read_text().count("\n") == 5  # header + 2 ideal + 2 runs
+    assert "eight/regular" in capsys.readouterr().out
+    rc = main(["robustness", "--runs", "0", "--out", str(tmp_path / "bad")])
+    assert rc == 2 and not (tmp_path / "bad").exists()
