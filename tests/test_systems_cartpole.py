@@ -76,16 +76,22 @@ def test_tracking_follows_theta_d():
 
 
 def test_overprescribed_motion_is_reported_not_simulated():
-    law = cp.cart_and_pole_tracking()
+    with pytest.raises(ukdyn.UnrealizableTrajectoryError):
+        cp.cart_and_pole_tracking()  # rejected before any force is computed
     ref = cp.swing_reference(x_amplitude=0.2)
-    q0, v0 = np.zeros(2), np.array([0.2 * np.pi, 0.6 * np.pi])
-    rep = check_feasibility(law, ref, [0.3], [[0.1, 0.2]], [v0])
-    assert not rep.feasible and rep.relative_residual[0] > 1e-3
-    assert rep.n_constraints == 3 and rep.rank[0] == 2
+    rep = cp.cart_and_pole_report(ref, np.linspace(0.0, 2.0, 21))
+    assert not rep.feasible and rep.relative_residual.max() > 1e-2
+    assert rep.rank[0] == 1 and rep.n_constraints == 2
     with pytest.raises(ukdyn.UnrealizableTrajectoryError, match="residual"):
         rep.raise_if_infeasible()
-    with pytest.raises(ukdyn.UnrealizableTrajectoryError, match=r"\|\|A_t q'' - b_t\|\|"):
-        simulate_tracking(law, ref, q0, v0, t_final=1.0, dt=0.01)
+
+
+def test_motion_from_the_uep_law_is_realizable_when_fully_prescribed():
+    d = cp.demo()
+    r = ukdyn.simulate(d.system, d.q0, d.qd0, t_final=1.0, dt=0.01, controller=d.controller)
+    from ukdyn.systems.tracking import prescribed_motion_report
+    rep = prescribed_motion_report(d.system, r.t, r.q, r.qd, r.qdd)
+    assert rep.feasible and rep.relative_residual.max() <= 1e-12
 
 
 def test_pole_only_motion_is_feasible():

@@ -25,7 +25,8 @@ from ..inverse import TrackingLaw
 from ..model import MechanicalSystem
 from ._spec import DemoSpec
 
-__all__ = ["DEFAULTS", "cartpole", "pole_tracking", "cart_and_pole_tracking", "swing_reference",
+__all__ = ["DEFAULTS", "cartpole", "pole_tracking", "cart_and_pole_tracking", "cart_and_pole_report",
+           "swing_reference",
            "demo"]
 
 DEFAULTS: dict[str, float] = {"m_c": 1.0, "m": 0.3, "l": 0.6, "g": 9.81, "c_x": 0.0}
@@ -69,14 +70,35 @@ def pole_tracking(system: MechanicalSystem | None = None) -> TrackingLaw:
 def cart_and_pole_tracking(system: MechanicalSystem | None = None) -> TrackingLaw:
     """Over-prescribed motion: x = x_d(t) and θ = θ_d(t) with one input.
 
-    Generically not realizable (3 constraint rows on 2 coordinates); use with
-    :func:`ukdyn.systems.tracking.check_feasibility` to get the residual.
+    3 constraint rows on 2 coordinates: :class:`~ukdyn.TrackingLaw` rejects it
+    with :class:`~ukdyn.errors.UnrealizableTrajectoryError`; the residual of the
+    required force is given by :func:`cart_and_pole_report`.
     """
     s = cartpole() if system is None else system
     x, th = s.coords.q
     t = s.coords.t
     traj = HolonomicConstraint([x - sp.Function("x_d")(t), th - sp.Function("theta_d")(t)], name="motion")
     return TrackingLaw(system=s, trajectory=(traj,))
+
+
+def cart_and_pole_report(reference, t, system: MechanicalSystem | None = None, *, rtol: float = 1e-8):
+    """Realizability of x = x_d(t), θ = θ_d(t) (both prescribed) with the single cart force.
+
+    Returns
+    -------
+    ukdyn.systems.tracking.FeasibilityReport
+        Residual ||B_u u - Q_t|| with Q_t = M q_d'' - Q_b: the pole torque the
+        motion needs and no actuator provides.
+    """
+    from .tracking import prescribed_motion_report
+
+    s = cartpole() if system is None else system
+    t = np.atleast_1d(np.asarray(t, dtype=float))
+    r = [reference(ti) for ti in t]
+    q = np.array([[ri["x_d"][0], ri["theta_d"][0]] for ri in r])
+    qd = np.array([[ri["x_d"][1], ri["theta_d"][1]] for ri in r])
+    qdd = np.array([[ri["x_d"][2], ri["theta_d"][2]] for ri in r])
+    return prescribed_motion_report(s, t, q, qd, qdd, rtol=rtol)
 
 
 def swing_reference(amplitude: float = 0.6, period: float = 2.0, *, x_amplitude: float = 0.0):

@@ -25,7 +25,8 @@ from ..inverse import TrackingLaw
 from ..simulate import SimulationResult, simulate
 from ..udwadia_kalaba import udwadia_kalaba
 
-__all__ = ["FeasibilityReport", "tracking_residual", "check_feasibility", "simulate_tracking"]
+__all__ = ["FeasibilityReport", "tracking_residual", "check_feasibility", "prescribed_motion_report",
+           "simulate_tracking"]
 
 Reference = Callable[[float], dict]
 
@@ -161,6 +162,50 @@ def check_feasibility(law: TrackingLaw, reference: Reference, t: Sequence[float]
     return FeasibilityReport(t=t, residual=a[:, 0], relative_residual=a[:, 1], input_residual=a[:, 2],
                              rank=np.array([r[3] for r in rows], dtype=int),
                              n_constraints=int(law.index_one.n_constraints), rtol=rtol)
+
+
+def prescribed_motion_report(system, t: Sequence[float], q: np.ndarray, qd: np.ndarray, qdd: np.ndarray,
+                             *, rtol: float = 1e-8) -> FeasibilityReport:
+    """Realizability of a fully prescribed motion q_d(t) (every coordinate given).
+
+    The generalized force the motion needs is Q_t = M q_d'' - Q_b (Eq. (29));
+    it is realizable when B_u u = Q_t has a solution (Eq. (84)), i.e. when
+    N_uᵀ Q_t = 0 (the UEP, Eq. (33)).
+
+    Parameters
+    ----------
+    system : MechanicalSystem without physical constraints, with B_u
+    t : array_like, shape (N,)
+    q, qd, qdd : ndarray, shape (N, n)
+
+    Returns
+    -------
+    FeasibilityReport
+        ``residual`` = ``input_residual`` = ||B_u u - Q_t||, ``relative_residual``
+        = that / ||Q_t||, ``rank`` = rank(B_u), ``n_constraints`` = n.
+    """
+    num = system.numeric
+    n = num.n
+    t = np.atleast_1d(np.asarray(t, dtype=float))
+    q, qd, qdd = (np.asarray(a, dtype=float).reshape(-1, n) for a in (q, qd, qdd))
+    if not (q.shape[0] == qd.shape[0] == qdd.shape[0] == t.shape[0]):
+        raise ShapeError(f"t {t.shape}, q {q.shape}, qd {qd.shape}, qdd {qdd.shape} must have the same "
+                         "number of samples")
+    res, rel, rank = [], [], []
+    for ti, qi, vi, ai in zip(t, q, qd, qdd):
+        terms = num.evaluate(ti, qi, vi)
+        if terms.A.shape[0]:
+            raise ShapeError("prescribed_motion_report needs a system without physical constraints")
+        Qt = terms.M @ ai - terms.Q
+        B = num.input_influence(ti, qi)
+        u, *_ = np.linalg.lstsq(B, Qt, rcond=None)
+        r = float(np.linalg.norm(B @ u - Qt))
+        res.append(r)
+        rel.append(r / max(float(np.linalg.norm(Qt)), np.finfo(float).tiny))
+        rank.append(int(np.linalg.matrix_rank(B)))
+    a = np.array(res)
+    return FeasibilityReport(t=t, residual=a, relative_residual=np.array(rel), input_residual=a,
+                             rank=np.array(rank), n_constraints=n, rtol=rtol)
 
 
 def simulate_tracking(law: TrackingLaw, reference: Reference, q0: np.ndarray, qd0: np.ndarray, *,
