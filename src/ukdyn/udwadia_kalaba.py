@@ -317,7 +317,9 @@ def udwadia_kalaba(
                         K=K, F=K, rank=0, singular_values=np.zeros(0), residual=0.0, rtol=rtol,
                         groups=slices, mass_singular=mass_singular, M=M, A=A)
 
-    G = sla.solve_triangular(L, A.T, lower=True, check_finite=False).T  # G = A L^-T, K = G Gᵀ
+    # G = A L^-T, K = G Gᵀ.  np.linalg.solve, not scipy's solve_triangular: the latter
+    # costs ~10 ms per tiny call under multithreaded OpenBLAS on a busy machine (measured)
+    G = np.linalg.solve(L, A.T).T
     if equilibrate:
         rn = np.linalg.norm(G, axis=1)
         d = np.where(rn > 0, 1.0 / np.where(rn > 0, rn, 1.0), 1.0)
