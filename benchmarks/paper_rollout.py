@@ -34,37 +34,37 @@ def med(fn, k):
     return statistics.median(ts), out
 
 
-def uk_pinv(M, Q, A, b):
-    Mi = np.linalg.inv(M)
-    K = A @ Mi @ A.T
-    return A.T @ np.linalg.pinv(K, rcond=1e-12) @ (b - A @ Mi @ Q)
-
-
 def numpy_loop(plan):
-    """Hand-written NumPy loop: Eqs. (79)-(81), (84), (92), RK4; reference by formulas."""
+    """Hand-written loop like the paper's MATLAB code: closed forms typed in by hand.
+
+    Plant M q'' = Q_σ + Q_r + Q_u with Q_r of Eq. (51); inputs of Eq. (87);
+    reference ξ̈ of Eq. (54) and φ̈ of Eq. (57) for the ellipse (96)-(97); RK4.
+    """
     L, R, m, Izz, sg = P["L"], P["R"], P["m"], P["Izz"], P["sigma"]
-    M = np.diag([m, m, Izz])
+    a, b, beta = 1.5, 0.5, 2.0
 
     def f(t, z):
         x, y, th, xd, yd, thd = z
-        g = 2.0 * t
-        xi_dd = -1.5 * 4.0 * np.cos(g)
-        c, s = np.cos(2 * g), np.sin(2 * g)
-        phi_dd = -8.0 * np.cos(g) * np.sin(g) * 1.5 * 4 / (0.25 * np.cos(g) ** 2 + 2.25 * np.sin(g) ** 2) ** 2 * 0.25 * 0 + \
-            float(phidd(t))
-        Qb = np.array([m * thd * (-xd * np.sin(2 * th) + yd * np.cos(2 * th) - yd) / 2 - sg * xd,
-                       m * thd * (xd * np.cos(2 * th) + xd + yd * np.sin(2 * th)) / 2 - sg * yd, 0.0])
-        A = np.array([[-m * np.tan(th), m, 0.0], [1.0, 0, 0], [0, 0, 1.0]])
-        b = np.array([np.tan(th) * (Qb[0]) * -1 + Qb[1] + 0.0, xi_dd, phi_dd])
-        b[0] = -np.tan(th) * Qb[0] + Qb[1]  # N_u^T Q_b row of the UEP constraint
-        A[0] /= np.linalg.norm(A[0]); b[0] /= np.linalg.norm([-m * np.tan(th), m, 0.0])
-        Qt = uk_pinv(M, Qb, A, b)
-        B = np.array([[np.cos(th) / R] * 2, [np.sin(th) / R] * 2, [L / R, -L / R]])
-        u = np.linalg.lstsq(B, Qt, rcond=None)[0]
-        Qp = Qb + B @ u
-        return np.r_[xd, yd, thd, np.linalg.solve(M, Qp)]
+        g = beta * t
+        x1, y1 = -a * np.sin(g), b * np.cos(g)
+        x2, y2 = -a * np.cos(g), -b * np.sin(g)
+        x3, y3 = a * np.sin(g), -b * np.cos(g)
+        xi_dd = x2 * beta**2
+        s2 = x1 * x1 + y1 * y1
+        phi_dd = s2**-2 * (-(y1**2) * (beta**2 * (-2 * x2 * y2 + y1 * x3)) - x1**2 * (beta**2 * (2 * x2 * y2 + y1 * x3))
+                           + x1**3 * (beta**2 * y3) + x1 * y1 * (beta**2 * (2 * x2**2 - 2 * y2**2 + y1 * y3)))
+        c, s = np.cos(th), np.sin(th)
+        w = c * xd + s * yd
+        a1 = sg * xd + m * s * thd * w + m * xi_dd  # Eq. (83)
+        a2 = Izz * phi_dd
+        u1 = R / (2 * c) * a1 + R / (2 * L) * a2  # Eq. (87)
+        u2 = R / (2 * c) * a1 - R / (2 * L) * a2
+        v1, v2 = u1 + u2, u1 - u2
+        xdd = (-sg * xd - m * s * thd * w + v1 * c / R) / m  # Eqs. (51), (58), (59)
+        ydd = (-sg * yd + m * c * thd * w + v1 * s / R) / m
+        thdd = (v2 * L / R) / Izz
+        return np.array([xd, yd, thd, xdd, ydd, thdd])
 
-    phidd = sp.lambdify(plan.law.t, plan.phiddot, "numpy")
     q0, qd0 = plan.initial_state()
     z = np.r_[q0, qd0]
     err = 0.0
@@ -72,39 +72,27 @@ def numpy_loop(plan):
         t = i * DT
         k1 = f(t, z); k2 = f(t + DT / 2, z + DT / 2 * k1); k3 = f(t + DT / 2, z + DT / 2 * k2); k4 = f(t + DT, z + DT * k3)
         z = z + DT / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-        err += (z[1] - 0.5 * np.sin(2.0 * (i + 1) * DT)) ** 2
+        err += (z[1] - b * np.sin(beta * (i + 1) * DT)) ** 2
     return np.sqrt(err / N)
 
 
 def lambdify_loop(tr, plant, plan):
-    """What a SymPy user writes: lambdify the closed forms, numeric UK with pinv, Python RK4."""
+    """What a SymPy user writes: lambdify the closed-form closed loop
+    M⁻¹ (Q_σ + Q_r + B_u u_t) with u_t of Eq. (87), and a Python RK4 loop."""
     law, c = tr.law, plant.coords
-    sub = {k: v for k, v in law.system.parameters.items()}
+    sub = dict(law.system.parameters)
     t = c.t
     xdd, pdd = sp.symbols("xdd pdd")
     rep = {sp.Function("xi")(t).diff(t, 2): xdd, sp.Function("phi")(t).diff(t, 2): pdd}
     args = [*c.q, *c.qd, xdd, pdd]
-    fA = sp.lambdify(args, law.index_one.A.subs(sub), "numpy", cse=True)
-    fb = sp.lambdify(args, law.index_one.b.xreplace(rep).subs(sub), "numpy", cse=True)
-    fQ = sp.lambdify(args, law.total_force.subs(sub), "numpy", cse=True)
-    fB = sp.lambdify(args, law.system.input_matrix.subs(sub), "numpy", cse=True)
-    fP = sp.lambdify(args, plant.forces.subs(sub), "numpy", cse=True)
-    M = np.array(law.system.mass_matrix.subs(sub), dtype=float)
+    M, B = law.system.mass_matrix, law.system.input_matrix
+    acc = sp.lambdify(args, (M.inv() * (plant.forces + B * law.inputs)).xreplace(rep).subs(sub), "numpy", cse=True)
     fr = sp.lambdify(plan.law.t, [sp.diff(plan.path.xi.subs(plan.path.gamma, plan.law.gamma), plan.law.t, 2),
                                   plan.phiddot], "numpy")
-    L = np.linalg.cholesky(M)
 
     def f(tt, z):
         r = fr(tt)
-        a = (*z, r[0], r[1])
-        A = np.array(fA(*a), float); b = np.array(fb(*a), float).ravel(); Q = np.array(fQ(*a), float).ravel()
-        G = np.linalg.solve(L, A.T).T
-        d = 1 / np.linalg.norm(G, axis=1)
-        lam = -d * (np.linalg.pinv((G * d[:, None]) @ (G * d[:, None]).T, rcond=1e-12, hermitian=True)
-                    @ (d * (b - A @ np.linalg.solve(M, Q))))
-        u = np.linalg.lstsq(np.array(fB(*a), float), -A.T @ lam, rcond=None)[0]
-        Qp = np.array(fP(*a), float).ravel() + np.array(fB(*a), float) @ u
-        return np.r_[z[3:], np.linalg.solve(M, Qp)]
+        return np.r_[z[3:], np.asarray(acc(*z, r[0], r[1]), dtype=float).ravel()]
 
     q0, qd0 = plan.initial_state()
     z = np.r_[q0, qd0]
@@ -170,9 +158,9 @@ def main():
     tb, rb = med(lambda: comp.rollout_batch(np.tile(q0, (B, 1)), qd0, t_final=T, dt=DT), 3)
     rows.append((f"ukdyn.fast batch {B} (per rollout)", tb / B, float(rb.rms["y"][0])))
     print(f"ukdyn.simulate reference y_RMS = {y_ref:.10e}   (numba threads: {__import__('numba').config.NUMBA_NUM_THREADS})")
-    print(f"{'variant':40s} {'median/rollout':>14s} {'ratio to NumPy':>15s} {'y_RMS':>18s} {'rel. to simulate':>17s}")
+    print(f"{'variant':40s} {'median/rollout':>14s} {'ratio to NumPy':>15s} {'y_RMS':>18s} {'rel. to NumPy':>14s} {'rel. to simulate':>17s}")
     for name, tt, yr in rows:
-        print(f"{name:40s} {tt * 1e3:11.4f} ms {tn / tt:14.1f}x {yr:18.10e} {abs(yr - y_ref) / y_ref:17.2e}")
+        print(f"{name:40s} {tt * 1e3:11.4f} ms {tn / tt:14.1f}x {yr:18.10e} {abs(yr - yn) / yn:14.2e} {abs(yr - y_ref) / y_ref:17.2e}")
     print(f"{'batch of 10,000 total wall':40s} {tb:12.3f} s   (all batch y_RMS equal: {bool(np.all(rb.rms['y'] == rb.rms['y'][0]))})")
     ct = compile_times()
     print(f"symbolic model build (ukdyn core, not cached): {ct[0][0]:.2f} s")

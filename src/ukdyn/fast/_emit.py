@@ -38,6 +38,20 @@ class Emitter:
         self.level = indent
         self.base = indent
         self._n = 0
+        # pivot name -> name of its reciprocal, bound right after the pivot (same scope),
+        # so triangular solves multiply instead of dividing (divisions dominate the cost)
+        self.recips: dict[str, str] = {}
+
+    def pivot(self, d: str) -> str:
+        """``sqrt(d)`` bound to a name, with its reciprocal recorded in ``recips``."""
+        piv = self.assign(f"math.sqrt({d})")
+        self.recips[piv] = self.assign(f"1.0 / {piv}")
+        return piv
+
+    def div(self, s: str, d: str) -> str:
+        """Text of ``s / d``, as a product when the reciprocal of ``d`` is known."""
+        r = self.recips.get(d)
+        return f"({s}) * {r}" if r is not None else f"({s}) / {d}"
 
     def is_static(self, expr: str) -> bool:
         if self.level != self.base:
@@ -108,10 +122,10 @@ def cholesky(em: Emitter, M: list[list[Val]], fail: str) -> list[list[Val]]:
         else:
             em.line(f"if not {d} > 0.0:")
             em.line(f"    {fail}")
-        L[j][j] = em.assign(f"math.sqrt({d})")
+        L[j][j] = em.pivot(d)
         for i in range(j + 1, n):
             s = minus(M[i][j], total([mul(L[i][k], L[j][k]) for k in range(j)]))
-            L[i][j] = em.assign(None if s is None else f"({s}) / {L[j][j]}")
+            L[i][j] = em.assign(None if s is None else em.div(s, L[j][j]))
     return L
 
 
@@ -121,7 +135,7 @@ def forward(em: Emitter, L: list[list[Val]], v: Sequence[Val]) -> list[Val]:
     y: list[Val] = []
     for i in range(n):
         s = minus(v[i], total([mul(L[i][k], y[k]) for k in range(i)]))
-        y.append(em.assign(None if s is None else f"({s}) / {L[i][i]}"))
+        y.append(em.assign(None if s is None else em.div(s, L[i][i])))
     return y
 
 
@@ -131,7 +145,7 @@ def backward(em: Emitter, L: list[list[Val]], y: Sequence[Val]) -> list[Val]:
     x: list[Val] = [None] * n
     for i in reversed(range(n)):
         s = minus(y[i], total([mul(L[k][i], x[k]) for k in range(i + 1, n)]))
-        x[i] = em.assign(None if s is None else f"({s}) / {L[i][i]}")
+        x[i] = em.assign(None if s is None else em.div(s, L[i][i]))
     return x
 
 
@@ -191,14 +205,14 @@ def psd_solve(em: Emitter, K: list[list[Val]], v: Sequence[Val], rtol: float) ->
             em.line(f"if not {d} > 0.0:")
             em.line(f"    {ok} = False")
             em.line(f"    {d} = 1.0")
-            R[j][j] = em.assign(f"math.sqrt({d})")
+            R[j][j] = em.pivot(d)
             for i in range(j + 1, m):
                 s = minus(K[i][j], total([mul(R[i][k], R[j][k]) for k in range(j)]))
-                R[i][j] = em.assign(None if s is None else f"({s}) / {R[j][j]}")
+                R[i][j] = em.assign(None if s is None else em.div(s, R[j][j]))
         # X = R⁻¹ (lower triangular), for the bound on λ_min
         X: list[list[Val]] = [[None] * m for _ in range(m)]
         for i in range(m):
-            X[i][i] = em.assign(f"1.0 / {R[i][i]}")
+            X[i][i] = em.recips[R[i][i]]
             for j in range(i):
                 s = total([mul(R[i][k], X[k][j]) for k in range(j, i)])
                 X[i][j] = em.assign(None if s is None else f"-({s}) / {R[i][i]}")

@@ -34,7 +34,7 @@ from . import _emit as E
 
 __all__ = ["ClosedLoopSpec", "ERRORS", "generate_source", "CODEGEN_VERSION"]
 
-CODEGEN_VERSION = "2"
+CODEGEN_VERSION = "4"
 _EPS = 2.220446049250313e-16
 
 ERRORS = {
@@ -179,8 +179,8 @@ def used_signals(exprs: Sequence[sp.Basic], t: sp.Symbol) -> tuple[tuple[str, in
 _HEADERS = {
     "numba": (
         "import numba as _nb\n"
-        "_jit = _nb.njit(cache=True, nogil=True)\n"
-        "_pjit = _nb.njit(cache=True, nogil=True, parallel=True)\n"
+        "_jit = _nb.njit(cache=True, nogil=True, error_model=\"numpy\")\n"
+        "_pjit = _nb.njit(cache=True, nogil=True, parallel=True, error_model=\"numpy\")\n"
         "prange = _nb.prange\n"
     ),
     "python": (
