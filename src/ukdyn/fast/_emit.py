@@ -105,18 +105,31 @@ def minus(a: Val, b: Val) -> Val:
     return f"{a} - ({b})"
 
 
-def cholesky(em: Emitter, M: list[list[Val]], fail: str) -> list[list[Val]]:
-    """Lower Cholesky factor L of symmetric M (M = L Lᵀ); ``fail`` is emitted
-    (e.g. ``return 1``) when a pivot is not positive."""
+def cholesky(em: Emitter, M: list[list[Val]], fail: str | None = None, *,
+             flag: str | None = None) -> list[list[Val]]:
+    """Lower Cholesky factor L of symmetric M (M = L Lᵀ).
+
+    At a pivot that is not positive either ``fail`` is emitted (e.g.
+    ``return 1``), or, with ``flag``, the statement ``flag = False`` and the
+    pivot is replaced by 1 so that the straight-line code stays finite.
+    """
     n = len(M)
     L: list[list[Val]] = [[None] * n for _ in range(n)]
     for j in range(n):
         s = minus(M[j][j], total([mul(L[j][k], L[j][k]) for k in range(j)]))
         if s is None:
-            em.line(fail + "  # structurally zero pivot")
-            s = "0.0"
+            if flag is not None:
+                em.line(f"{flag} = False  # structurally zero pivot")
+                s = "1.0"
+            else:
+                em.line(f"{fail}  # structurally zero pivot")
+                s = "0.0"
         d = em.assign(s)
-        if d in em.static:
+        if flag is not None:
+            em.line(f"if not {d} > 0.0:")
+            em.line(f"    {flag} = False")
+            em.line(f"    {d} = 1.0")
+        elif d in em.static:
             em.pre.append(f"    if not {d} > 0.0:")
             em.pre.append(f"        {fail}")
         else:
@@ -198,17 +211,7 @@ def psd_solve(em: Emitter, K: list[list[Val]], v: Sequence[Val], rtol: float) ->
     if not structural:
         ok = em.fresh()
         em.line(f"{ok} = True")
-        R: list[list[Val]] = [[None] * m for _ in range(m)]
-        for j in range(m):
-            s = minus(K[j][j], total([mul(R[j][k], R[j][k]) for k in range(j)]))
-            d = em.assign(s)
-            em.line(f"if not {d} > 0.0:")
-            em.line(f"    {ok} = False")
-            em.line(f"    {d} = 1.0")
-            R[j][j] = em.pivot(d)
-            for i in range(j + 1, m):
-                s = minus(K[i][j], total([mul(R[i][k], R[j][k]) for k in range(j)]))
-                R[i][j] = em.assign(None if s is None else em.div(s, R[j][j]))
+        R = cholesky(em, K, flag=ok)
         # X = R⁻¹ (lower triangular), for the bound on λ_min
         X: list[list[Val]] = [[None] * m for _ in range(m)]
         for i in range(m):
