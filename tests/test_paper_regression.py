@@ -154,3 +154,15 @@ def test_cli_simulate_custom_path(tmp_path, capsys):
     summary = json.loads((out / "summary.json").read_text())
     assert summary["x_rms"] < 1e-9 and summary["y_rms"] < 1e-5
     assert (out / "history.csv").exists() and list(out.glob("*.svg"))
+
+
+def test_paper_law_under_adaptive_integration_stops_with_a_clear_error(tracking):
+    """RK45 probes states just off the reference next to cos θ = 0, where the paper's
+    law (Eq. 79) needs an unbounded force: it must stop with SingularConfigurationError
+    at the first crossing (t = π/2 on the ellipse), never with NaN or a wrong force."""
+    plan = paper_plans()["ellipse"]
+    plant = tracking.system.eliminate_constraints(on_manifold=True)
+    q0, qd0 = plan.initial_state()
+    with pytest.raises(ukdyn.SingularConfigurationError, match=r"at t = 1\.570"):
+        ukdyn.simulate(plant, q0, qd0, t_final=2.0, dt=5e-3, method="RK45", ode_rtol=1e-10, ode_atol=1e-12,
+                       controller=tracking.controller(plan))

@@ -284,7 +284,15 @@ class TrackingLaw:
                 f"there ({exc}). Choose a trajectory that avoids this configuration or a regular "
                 "formulation of the virtual constraints"
             ) from exc
-        rec = recover_inputs(k["B"](t, q), res.Qc, rtol=self.input_rtol)
+        # Q_t = M q'' - Q_b is a difference of terms of size ||M q''|| + ||Q_b||, computed
+        # through a solve with condition number cond(K): judge B_u u = Q_t on that scale
+        scale = float(np.linalg.norm(M @ res.qdd) + np.linalg.norm(Qb))
+        cond = res.cond if np.isfinite(res.cond) else 1.0 / self.singular_rtol
+        atol = (self.input_rtol + 10.0 * np.finfo(float).eps * cond) * scale
+        try:
+            rec = recover_inputs(k["B"](t, q), res.Qc, rtol=self.input_rtol, atol=atol)
+        except UnrealizableTrajectoryError as exc:
+            raise UnrealizableTrajectoryError(f"at t = {t:.6g}, q = {np.asarray(q).tolist()}: {exc}") from exc
         if self.formulation == "augmented":  # w = [u; -λ_p]: keep the actuator part
             u = rec.u[: s.n_inputs]
             return s.numeric.input_influence(t, q) @ u, u
