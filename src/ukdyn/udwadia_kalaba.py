@@ -40,7 +40,6 @@ from functools import cached_property
 from typing import Literal, Mapping, Sequence
 
 import numpy as np
-import scipy.linalg as sla
 
 from .errors import (
     InconsistentConstraintsError,
@@ -176,6 +175,12 @@ def _groups_to_slices(groups: Mapping[str, int] | Sequence[tuple[str, int]] | No
     return out
 
 
+def _cho_solve(L: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """(L Lᵀ)⁻¹ v by two triangular solves (numpy's gesv: far less call overhead than
+    scipy's wrappers for the small systems of a simulation loop)."""
+    return np.linalg.solve(L.T, np.linalg.solve(L, v))
+
+
 def _factor_mass(M: np.ndarray, symmetry_rtol: float) -> np.ndarray | None:
     """Lower Cholesky factor of M, or None when M is singular PSD."""
     n = M.shape[0]
@@ -309,7 +314,7 @@ def udwadia_kalaba(
         Qs = Q + alpha * (A.T @ b)
         L = np.linalg.cholesky(0.5 * (Ms + Ms.T))
 
-    a_b = sla.cho_solve((L, True), Qs, check_finite=False)  # Eq. (23)
+    a_b = _cho_solve(L, Qs)  # Eq. (23)
     e = b - A @ a_b  # Eq. (24)
     if m == 0:
         K = np.zeros((0, 0))
@@ -340,7 +345,7 @@ def udwadia_kalaba(
         lam = d * lam
         K = K / np.outer(d, d)
     Qc = -A.T @ lam  # Eq. (21), (26)
-    a_c = sla.cho_solve((L, True), Qc, check_finite=False)  # Eq. (27)
+    a_c = _cho_solve(L, Qc)  # Eq. (27)
     qdd = a_b + a_c
     residual = float(np.linalg.norm(A @ qdd - b))
     scale = float(np.linalg.norm(A) * np.linalg.norm(qdd) + np.linalg.norm(b)) + np.finfo(float).tiny
