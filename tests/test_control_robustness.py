@@ -73,3 +73,23 @@ def test_cli_robustness(tmp_path, capsys):
     assert "eight/regular" in capsys.readouterr().out
     rc = main(["robustness", "--runs", "0", "--out", str(tmp_path / "bad")])
     assert rc == 2 and not (tmp_path / "bad").exists()
+
+
+def test_figures_survive_failed_and_diverged_runs(tmp_path):
+    """A 100-run study once died in plotting (log axis over inf errors) and lost its results."""
+    from ukdyn.control.robustness import StudyResult, _figures
+
+    t = np.linspace(0.0, 1.0, 11)
+    ok = np.tile(np.linspace(1e-4, 2e-4, 11), (3, 1))
+    bad = ok.copy()
+    bad[0, 5:] = np.inf  # failed run
+    bad[1, :] = 1e69  # diverged run
+    bad[2, :] = np.nan
+    ref = np.column_stack([np.cos(t), np.sin(t)])
+    rows = [{"trajectory": "ellipse", "controller": c, "case": k, "pos_rms": v}
+            for c in ("paper", "regular") for k, v in ((0, float("inf")), (1, 1e-3), (2, 2e-3))]
+    res = StudyResult(rows=rows, t=t, errors={("ellipse", "paper"): bad, ("ellipse", "regular"): ok},
+                      paths={("ellipse", "paper"): ref * np.inf, ("ellipse", "regular"): ref},
+                      references={"ellipse": ref}, settings={"controllers": ["paper", "regular"], "window": (0.2, 1.0)})
+    names = _figures(res, tmp_path)
+    assert all((tmp_path / n).stat().st_size > 0 for n in names)

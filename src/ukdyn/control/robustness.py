@@ -12,6 +12,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import warnings
 import os
 import shutil
 import tempfile
@@ -221,8 +222,13 @@ def _figures(res: StudyResult, out: Path) -> list[str]:
     fig, axes = plt.subplots(1, len(trajs), figsize=(6 * len(trajs), 4), squeeze=False)
     for ax, tr in zip(axes[0], trajs):
         for c in ctrls:
-            E = res.errors[(tr, c)]
-            with np.errstate(invalid="ignore"):
+            E = np.array(res.errors[(tr, c)], dtype=float)
+            # failed or diverged runs (inf, or beyond 1e6 m) are left out of the bands
+            E[~np.isfinite(E) | (E > 1e6)] = np.nan
+            if np.all(np.isnan(E)):
+                continue
+            with np.errstate(invalid="ignore"), warnings.catch_warnings():
+                warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN columns after a failure
                 ax.semilogy(res.t, np.nanmedian(E, axis=0), label=f"{c} median")
                 ax.fill_between(res.t, np.nanmin(E, axis=0), np.nanmax(E, axis=0), alpha=0.25)
         ax.set(title=tr, xlabel="t (s)", ylabel="||p − r|| (m)")
