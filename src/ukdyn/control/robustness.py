@@ -9,22 +9,25 @@ parameter (``rollout_fn``) so that a compiled rollout can be plugged in.
 
 from __future__ import annotations
 
-import csv
-import json
 import math
-import warnings
 import os
-import shutil
-import tempfile
+import warnings
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
+from ..io import atomic_output_dir, write_json, write_rows_csv
 from ..planning import Plan, paper_eight, paper_ellipse
 from ..robots.unicycle import unicycle
-from .closed_loop import Disturbances, make_ekf, perturbed_initial_state, rollout, tracking_metrics
+from .closed_loop import (
+    Disturbances,
+    make_ekf,
+    perturbed_initial_state,
+    rollout,
+    tracking_metrics,
+)
 from .plant import FastLaw, ParametricPlant
 from .regular import paper_law, regular_law, travel_direction
 
@@ -275,7 +278,10 @@ def write_study(res: StudyResult, out_dir: str | os.PathLike, *, figures: bool =
     """Write ``results.csv``, ``summary.json`` and the figures atomically.
 
     Everything is written to a temporary directory next to ``out_dir`` and
-    renamed at the end; on any failure nothing is left at ``out_dir``.
+    renamed at the end (:func:`ukdyn.io.atomic_output_dir`); on any failure
+    nothing is left at ``out_dir``.  A figure that cannot be drawn does not
+    discard the tables: the reason is recorded in ``summary.json`` under
+    ``figures_error`` and a warning is issued.
 
     Raises
     ------
@@ -285,28 +291,17 @@ def write_study(res: StudyResult, out_dir: str | os.PathLike, *, figures: bool =
     out = Path(out_dir)
     if out.exists() and not overwrite:
         raise FileExistsError(f"output directory {out} exists; pass overwrite=True (--overwrite) or another path")
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
-    try:
+    with atomic_output_dir(out, overwrite=True) as tmp:
         cols = ["trajectory", "controller", "case", *METRICS]
-        with open(tmp / "results.csv", "w", newline="") as fh:
-            w = csv.DictWriter(fh, fieldnames=cols)
-            w.writeheader()
-            for r in res.rows:
-                w.writerow({k: r[k] for k in cols})
+        write_rows_csv(tmp / "results.csv", cols, [[r[k] for k in cols] for r in res.rows])
         files = ["results.csv", "summary.json"]
+        extra: dict = {}
         if figures:
-            files += _figures(res, tmp)
-        with open(tmp / "summary.json", "w") as fh:
-            json.dump(_json_safe({"settings": res.settings, "summary": res.summary(), "files": files}), fh, indent=2)
-        if out.exists():
-            old = Path(tempfile.mkdtemp(prefix=f".{out.name}.old.", dir=out.parent))
-            os.rename(out, old / "x")
-            os.rename(tmp, out)
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            os.rename(tmp, out)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
+            try:
+                files += _figures(res, tmp)
+            except Exception as exc:  # noqa: BLE001 - keep the tables, report the figure problem
+                extra["figures_error"] = f"{type(exc).__name__}: {exc}"
+                warnings.warn(f"robustness figures not written: {extra['figures_error']}", RuntimeWarning, stacklevel=2)
+        write_json(tmp / "summary.json",
+                   _json_safe({"settings": res.settings, "summary": res.summary(), "files": files, **extra}))
     return out
