@@ -133,17 +133,18 @@ def _plots(spec: DemoSpec, res: SimulationResult, summary: dict, out: Path, *, a
         files.append(name)
 
     names = res.coordinate_names
+    units = [_coordinate_unit(nm) for nm in names]
     fig, ax = plt.subplots(figsize=(7, 4))
     for i, nm in enumerate(names[:12]):
-        ax.plot(res.t, res.q[:, i], label=nm)
-    ax.set(xlabel="t [s]", ylabel="q", title=f"{spec.name}: motion")
+        ax.plot(res.t, res.q[:, i], label=f"{nm} ({units[i]})")
+    ax.set(xlabel="t [s]", ylabel="q [m or rad]", title=f"{spec.name}: motion")
     ax.legend(fontsize=7, ncol=2)
     save(fig, "motion.png")
 
     fig, ax = plt.subplots(figsize=(7, 4))
     for i, nm in enumerate(names[:12]):
-        ax.plot(res.t, res.Qc[:, i], label=nm)
-    ax.set(xlabel="t [s]", ylabel="Q_c", title=f"{spec.name}: constraint force, Eq. (26)")
+        ax.plot(res.t, res.Qc[:, i], label=f"along {nm} ({'N m' if units[i] == 'rad' else 'N'})")
+    ax.set(xlabel="t [s]", ylabel="Q_c [N or N m]", title=f"{spec.name}: constraint force, Eq. (26)")
     ax.legend(fontsize=7, ncol=2)
     save(fig, "forces.png")
 
@@ -151,7 +152,7 @@ def _plots(spec: DemoSpec, res: SimulationResult, summary: dict, out: Path, *, a
         fig, ax = plt.subplots(figsize=(7, 4))
         for i, nm in enumerate(res.input_names):
             ax.plot(res.t, res.u[:, i], label=nm)
-        ax.set(xlabel="t [s]", ylabel="u", title=f"{spec.name}: inputs")
+        ax.set(xlabel="t [s]", ylabel="u [N for a force, N m for a torque]", title=f"{spec.name}: inputs")
         ax.legend()
         save(fig, "inputs.png")
 
@@ -201,6 +202,15 @@ def _plots(spec: DemoSpec, res: SimulationResult, summary: dict, out: Path, *, a
         plt.close(fig)
         files.append("animation.gif")
     return files
+
+
+_ANGLES = ("theta", "phi", "psi", "alpha", "beta", "th")
+
+
+def _coordinate_unit(name: str) -> str:
+    """'rad' for angle-like coordinate names (theta1, phi, psi_2, ...), else 'm'."""
+    base = name.rstrip("0123456789_").lower()
+    return "rad" if base in _ANGLES or base.startswith(("theta", "phi", "psi")) else "m"
 
 
 def run_demo(name: str, out_dir: str | os.PathLike, *, t_final: float | None = None, dt: float | None = None,
