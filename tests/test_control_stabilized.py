@@ -45,17 +45,16 @@ def test_regular_At_is_well_conditioned_for_every_heading():
     plan = ukdyn.paper_ellipse()
     law = regular_law(direction=travel_direction(plan))
     paper = paper_law()
-    fr, fp = FastLaw(law, plan.reference), FastLaw(paper, plan.reference)
     conds = []
     for th in np.linspace(0, 2 * np.pi, 73):
         q = np.array([1.5, 0.0, th])
         qd = np.array([0.0, 1.0, 6.0])
-        A = fr._k["A"](0.0, q, qd, fr._ref(0.0))
+        A = law.constraint_terms(0.0, q, qd, plan.reference)[0]
         A = A / np.linalg.norm(A, axis=1)[:, None]
         conds.append(np.linalg.cond(A))
     assert max(conds) < 1e4
     q = np.array([1.5, 0.0, -math.pi / 2])
-    Ap = fp._k["A"](0.0, q, np.array([0.0, 1.0, 6.0]), fp._ref(0.0))
+    Ap = paper.constraint_terms(0.0, q, np.array([0.0, 1.0, 6.0]), plan.reference)[0]
     assert np.abs(Ap).max() > 1e12  # the paper's -m tan θ entry of Eq. (79)
 
 

@@ -255,8 +255,31 @@ class TrackingLaw:
                 ) from exc
         return out
 
-    def control(self, t: float, q: np.ndarray, qd: np.ndarray, reference: Reference) -> tuple[np.ndarray, np.ndarray]:
+    def constraint_terms(self, t: float, q: np.ndarray, qd: np.ndarray,
+                         reference: Reference) -> tuple[np.ndarray, np.ndarray]:
+        """Numeric A_t, shape (n_c, n), and b_t, shape (n_c,), of Eq. (78) at (t, q, q')."""
+        k = self._kernels
+        r = self.reference_vector(reference, t)
+        return k["A"](t, q, qd, r), k["b"](t, q, qd, r).reshape(-1)
+
+    def applied_force(self, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        """Numeric Q_b = applied forces + Q_r (Eq. (69)), shape (n,)."""
+        return self._kernels["Q"](t, q, qd).reshape(-1)
+
+    def control(self, t: float, q: np.ndarray, qd: np.ndarray, reference: Reference, *,
+                on_singular: str = "raise") -> tuple[np.ndarray, np.ndarray]:
         """Numeric Q_t and u at (t, q, q'), Eqs. (81), (84).
+
+        Parameters
+        ----------
+        t, q, qd
+            Time and state.
+        reference : callable
+            Reference provider (:data:`Reference`).
+        on_singular : {"raise", "least_squares"}
+            At an inconsistent A_t q'' = b_t (or an unrealizable Q_t): raise, or
+            apply the least-squares solution (a Monte-Carlo study of a law that
+            is expected to fail uses this to record the torque it demands).
 
         Returns
         -------
@@ -267,16 +290,20 @@ class TrackingLaw:
         ------
         SingularConfigurationError
             Where A_t q'' = b_t is inconsistent (unbounded control force).
+        UnrealizableTrajectoryError
+            Where the inputs cannot produce Q_t.
         """
+        if on_singular not in ("raise", "least_squares"):
+            raise ValueError(f"on_singular must be 'raise' or 'least_squares', got {on_singular!r}")
+        lsq = on_singular == "least_squares"
         k = self._kernels
         s = self.system
-        r = self.reference_vector(reference, t)
-        A = k["A"](t, q, qd, r)
-        b = k["b"](t, q, qd, r).reshape(-1)
+        A, b = self.constraint_terms(t, q, qd, reference)
         M = s.numeric.mass_matrix(t, q)
-        Qb = k["Q"](t, q, qd).reshape(-1)
+        Qb = self.applied_force(t, q, qd)
         try:
-            res = udwadia_kalaba(M, Qb, A, b, rtol=self.singular_rtol, equilibrate=True)
+            res = udwadia_kalaba(M, Qb, A, b, rtol=self.singular_rtol, equilibrate=True,
+                                 on_inconsistent="ignore" if lsq else "raise")
         except InconsistentConstraintsError as exc:
             raise SingularConfigurationError(
                 f"the tracking constraints are singular at t = {t:.6g}, q = {np.asarray(q).tolist()}, "
@@ -290,7 +317,7 @@ class TrackingLaw:
         cond = res.cond if np.isfinite(res.cond) else 1.0 / self.singular_rtol
         atol = (self.input_rtol + 10.0 * np.finfo(float).eps * cond) * scale
         try:
-            rec = recover_inputs(k["B"](t, q), res.Qc, rtol=self.input_rtol, atol=atol)
+            rec = recover_inputs(k["B"](t, q), res.Qc, rtol=self.input_rtol, atol=np.inf if lsq else atol)
         except UnrealizableTrajectoryError as exc:
             raise UnrealizableTrajectoryError(f"at t = {t:.6g}, q = {np.asarray(q).tolist()}: {exc}") from exc
         if self.formulation == "augmented":  # w = [u; -λ_p]: keep the actuator part

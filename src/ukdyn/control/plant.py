@@ -22,7 +22,7 @@ from typing import Callable, Mapping, Sequence
 import numpy as np
 import sympy as sp
 
-from ..errors import ModelError, ParameterError, ShapeError
+from ..errors import ModelError, ParameterError
 from ..inverse import TrackingLaw
 from ..model import MechanicalSystem
 
@@ -195,57 +195,26 @@ class ParametricPlant:
 
 @dataclass(frozen=True, eq=False)
 class FastLaw:
-    """Numeric Udwadia–Kalaba + UEP control of a :class:`~ukdyn.TrackingLaw`, Eqs. (81), (84).
+    """A :class:`~ukdyn.TrackingLaw` bound to its reference, as ``u = law(t, q, qd)``.
 
-    Q_t = A_tᵀ K⁺ (b_t − A_t M⁻¹ Q_b), K = A_t M⁻¹ A_tᵀ, with the rows of
-    (A_t, b_t) equilibrated first and singular values of K below
-    ``rcond · σ_max`` treated as zero (the tolerance policy of
-    :class:`~ukdyn.TrackingLaw`, without its consistency check: where the
-    paper's constraints become inconsistent, the least-squares force is
-    applied and shows up as a torque spike instead of an exception).
-    Inputs by least squares B_u u = Q_t.
+    The control is :meth:`ukdyn.TrackingLaw.control` with
+    ``on_singular="least_squares"``: where the paper's constraints become
+    inconsistent, the least-squares force is applied and shows up as a torque
+    spike instead of an exception, so a Monte-Carlo study can record it.
 
     Parameters
     ----------
     law : TrackingLaw
     reference : callable ``t -> {name: [value, d/dt, d2/dt2]}``
-    rcond : float
-        Relative pseudoinverse tolerance on the singular values of K.
     """
 
     law: TrackingLaw
     reference: Callable[[float], Mapping[str, Sequence[float]]]
-    rcond: float = 1e-12
-
-    @cached_property
-    def _k(self) -> dict:
-        k = self.law._kernels  # compiled A_t, b_t, Q_b of the law (ukdyn.inverse)
-        num = self.law.system.numeric
-        return {"A": k["A"], "b": k["b"], "Q": k["Q"], "M": num.mass_matrix, "B": num.input_influence}
-
-    def _ref(self, t: float) -> np.ndarray:
-        return self.law.reference_vector(self.reference, t)
 
     def force(self, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """Q_t, shape (n,), Eq. (81)."""
-        k = self._k
-        r = self._ref(t)
-        A = k["A"](t, q, qd, r)
-        b = k["b"](t, q, qd, r).reshape(-1)
-        M = k["M"](t, q)
-        Qb = k["Q"](t, q, qd).reshape(-1)
-        scale = np.linalg.norm(A, axis=1)
-        scale[scale == 0] = 1.0
-        A = A / scale[:, None]
-        b = b / scale
-        Minv_AT = np.linalg.solve(M, A.T)
-        e = b - A @ np.linalg.solve(M, Qb)
-        K = A @ Minv_AT
-        lam = np.linalg.lstsq(K, e, rcond=self.rcond)[0]
-        return A.T @ lam
+        return self.law.control(t, q, qd, self.reference, on_singular="least_squares")[0]
 
     def __call__(self, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """u, shape (n_u,), with B_u u = Q_t (least squares), Eq. (84)."""
-        Qt = self.force(t, q, qd)
-        B = self._k["B"](t, q)
-        return np.linalg.lstsq(B, Qt, rcond=None)[0]
+        return self.law.control(t, q, qd, self.reference, on_singular="least_squares")[1]

@@ -12,14 +12,11 @@ simulation is run with the law's forces.
 
 from __future__ import annotations
 
-import weakref
 from dataclasses import dataclass
-from functools import cached_property
 from typing import Callable, Sequence
 
 import numpy as np
 
-from ..compile import compile_kernel
 from ..errors import ShapeError, UnrealizableTrajectoryError
 from ..inverse import TrackingLaw
 from ..simulate import SimulationResult, simulate
@@ -86,30 +83,6 @@ class FeasibilityReport:
                 "compatible with the unactuated dynamics")
 
 
-@dataclass(frozen=True, eq=False)
-class _Numeric:
-    law: TrackingLaw
-
-    @cached_property
-    def kernels(self) -> tuple:
-        s = self.law.system
-        f = self.law.index_one
-        sig = self.law.signals
-        return (compile_kernel(f.A, s.coords, s.parameters, signals=sig),
-                compile_kernel(f.b, s.coords, s.parameters, signals=sig),
-                compile_kernel(self.law.total_force, s.coords, s.parameters))
-
-
-_NUMERIC: "weakref.WeakKeyDictionary[TrackingLaw, _Numeric]" = weakref.WeakKeyDictionary()
-
-
-def _numeric(law: TrackingLaw) -> _Numeric:
-    hit = _NUMERIC.get(law)
-    if hit is None:
-        hit = _NUMERIC[law] = _Numeric(law)
-    return hit
-
-
 def tracking_residual(law: TrackingLaw, reference: Reference, t: float, q: np.ndarray,
                       qd: np.ndarray) -> tuple[float, float, float, int]:
     """Residuals of the tracking constraints at one state.
@@ -119,13 +92,10 @@ def tracking_residual(law: TrackingLaw, reference: Reference, t: float, q: np.nd
     residual, relative_residual, input_residual : float
     rank : int
     """
-    A_k, b_k, Q_k = _numeric(law).kernels
     s = law.system
-    r = law.reference_vector(reference, t)
-    A = A_k(t, q, qd, r)
-    b = b_k(t, q, qd, r).reshape(-1)
+    A, b = law.constraint_terms(t, q, qd, reference)
     M = s.numeric.mass_matrix(t, q)
-    Qb = Q_k(t, q, qd).reshape(-1)
+    Qb = law.applied_force(t, q, qd)
     res = udwadia_kalaba(M, Qb, A, b, rtol=law.singular_rtol, equilibrate=True, on_inconsistent="ignore")
     scale = float(np.linalg.norm(A) * np.linalg.norm(res.qdd) + np.linalg.norm(b)) + np.finfo(float).tiny
     B = s.numeric.input_influence(t, q)
