@@ -48,7 +48,7 @@ def med(fn, k=7):
 
 def main():
     rng = np.random.default_rng(0)
-    print(f"{'N':>4s} {'n':>4s} {'n_c':>4s} {'ukdyn SVD [ms]':>15s} {'fast dense [ms]':>16s} {'fast sparse [ms]':>17s} {'max|dqdd|':>10s}")
+    print(f"{'N':>4s} {'n':>4s} {'n_c':>4s} {'ukdyn.udwadia_kalaba [ms]':>15s} {'fast dense [ms]':>16s} {'fast sparse [ms]':>17s} {'max|dqdd|':>10s}")
     for N in (1, 2, 3, 5, 10, 20, 30, 50, 70, 100):
         M, Q, A, b = chain(N, rng)
         Ms, As = sps.csc_matrix(M), sps.csr_matrix(A)

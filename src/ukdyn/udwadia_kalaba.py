@@ -11,7 +11,11 @@ value σᵢ(K) = sᵢ² is treated as zero when
     σᵢ(K) <= rtol · σ_max(K),   rtol = max(n_c, n) · ε  by default,
 
 which is the resolution at which K itself is known in double precision.  The
-rank of K is the number of singular values kept.  Redundant constraints
+rank of K is the number of singular values kept.  The SVD is taken only where
+the rank is in doubt: a Cholesky factor K = R Rᵀ with
+||R⁻¹||_F² · trace K · rtol < 1 proves λ_min(K) > rtol · λ_max(K), and then
+K⁺ = K⁻¹ is applied through R directly (same answer, several times faster for
+large systems).  Redundant constraints
 (repeated or dependent rows, also across the f / g / h levels) therefore give
 exactly the q'' of the non-redundant set, and the minimum-norm λ.
 
@@ -79,9 +83,9 @@ class UKResult:
         Constraint feedback matrix K⁺, Eq. (25).
     rank : int
         Numerical rank of K under ``rtol``.
-    singular_values : ndarray
-        Singular values of K, largest first (length min(n_c, n); K has
-        n_c - n further zero singular values when n_c > n).
+    sv : ndarray or None
+        Singular values of K from the SVD path (None when the certified
+        Cholesky path was taken; see :attr:`singular_values`).
     residual : float
         Consistency residual ||A q'' - b||.
     rtol : float
@@ -102,18 +106,30 @@ class UKResult:
     K: np.ndarray
     F: np.ndarray
     rank: int
-    singular_values: np.ndarray
+    sv: np.ndarray | None
     residual: float
     rtol: float
     groups: Mapping[str, slice] = field(default_factory=dict)
     mass_singular: bool = False
     M: np.ndarray = field(default=None, repr=False)  # type: ignore[assignment]
     A: np.ndarray = field(default=None, repr=False)  # type: ignore[assignment]
+    K_solved: np.ndarray | None = field(default=None, repr=False)
+    """The (row-equilibrated) K whose pseudoinverse was taken, when it differs from K."""
 
     @property
     def n_constraints(self) -> int:
         """Number of constraint rows n_c = n_f + n_g + n_h, Eq. (5)."""
         return int(self.e.shape[0])
+
+    @cached_property
+    def singular_values(self) -> np.ndarray:
+        """Singular values of K, largest first (length min(n_c, n); K has
+        n_c - n further zero singular values when n_c > n)."""
+        if self.sv is not None:
+            return self.sv
+        K = self.K if self.K_solved is None else self.K_solved
+        w = np.linalg.eigvalsh(0.5 * (K + K.T)) if K.size else np.zeros(0)
+        return np.clip(w[::-1], 0.0, None)
 
     @property
     def cond(self) -> float:
@@ -175,10 +191,44 @@ def _groups_to_slices(groups: Mapping[str, int] | Sequence[tuple[str, int]] | No
     return out
 
 
+def _certified_cholesky(K: np.ndarray, rtol: float) -> tuple[np.ndarray, np.ndarray] | None:
+    """(R⁻¹, R) with K = R Rᵀ when every eigenvalue of K provably exceeds rtol·λ_max.
+
+    λ_min ≥ 1/||R⁻¹||_F² and λ_max ≤ trace K, so ||R⁻¹||_F² · trace K · rtol < 1
+    certifies that the rank decision of the SVD path would keep every singular
+    value; then K⁺ = K⁻¹ and the SVD is skipped (it is used only where rank is in
+    doubt).  Returns None otherwise.
+    """
+    try:
+        R = np.linalg.cholesky(K)
+    except np.linalg.LinAlgError:
+        return None
+    Rinv = np.linalg.solve(R, np.eye(K.shape[0]))
+    if not np.all(np.isfinite(Rinv)):
+        return None
+    if float(np.sum(Rinv * Rinv)) * float(np.trace(K)) * rtol < 1.0:
+        return Rinv, R
+    return None
+
+
 def _cho_solve(L: np.ndarray, v: np.ndarray) -> np.ndarray:
     """(L Lᵀ)⁻¹ v by two triangular solves (numpy's gesv: far less call overhead than
     scipy's wrappers for the small systems of a simulation loop)."""
+    if _is_diagonal(L):
+        return v / (np.diag(L) ** 2)
     return np.linalg.solve(L.T, np.linalg.solve(L, v))
+
+
+def _is_diagonal(L: np.ndarray) -> bool:
+    return L.shape[0] < 2 or not np.any(L[np.tril_indices(L.shape[0], -1)])
+
+
+def _solve_lower(L: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """L⁻¹ B (a diagonal L, common for multibody models in absolute coordinates, is a scaling)."""
+    if _is_diagonal(L):
+        d = np.diag(L)
+        return B / (d[:, None] if B.ndim == 2 else d)
+    return np.linalg.solve(L, B)
 
 
 def _factor_mass(M: np.ndarray, symmetry_rtol: float) -> np.ndarray | None:
@@ -319,12 +369,12 @@ def udwadia_kalaba(
     if m == 0:
         K = np.zeros((0, 0))
         return UKResult(qdd=a_b, lam=np.zeros(0), Qc=np.zeros(n), a_b=a_b, a_c=np.zeros(n), e=e,
-                        K=K, F=K, rank=0, singular_values=np.zeros(0), residual=0.0, rtol=rtol,
+                        K=K, F=K, rank=0, sv=np.zeros(0), residual=0.0, rtol=rtol,
                         groups=slices, mass_singular=mass_singular, M=M, A=A)
 
     # G = A L^-T, K = G Gᵀ.  np.linalg.solve, not scipy's solve_triangular: the latter
     # costs ~10 ms per tiny call under multithreaded OpenBLAS on a busy machine (measured)
-    G = np.linalg.solve(L, A.T).T
+    G = _solve_lower(L, A.T).T
     if equilibrate:
         rn = np.linalg.norm(G, axis=1)
         d = np.where(rn > 0, 1.0 / np.where(rn > 0, rn, 1.0), 1.0)
@@ -333,17 +383,27 @@ def udwadia_kalaba(
     else:
         d = None
         e_s = e
-    U, s, _ = np.linalg.svd(G, full_matrices=False)
-    sK = s * s
-    keep = sK > rtol * sK[0] if sK[0] > 0 else np.zeros_like(sK, dtype=bool)
-    r = int(np.sum(keep))
-    Ur = U[:, keep]
-    F = (Ur / sK[keep]) @ Ur.T  # K⁺, Eq. (25)
     K = G @ G.T
+    chol = _certified_cholesky(K, rtol) if m <= n else None
+    if chol is not None:
+        # every eigenvalue of K is provably above rtol·λ_max: K⁺ = K⁻¹, no SVD needed
+        Rinv, _ = chol
+        F = Rinv.T @ Rinv
+        r, sK = m, None
+    else:
+        U, s, _ = np.linalg.svd(G, full_matrices=False)
+        sK = s * s
+        keep = sK > rtol * sK[0] if sK[0] > 0 else np.zeros_like(sK, dtype=bool)
+        r = int(np.sum(keep))
+        Ur = U[:, keep]
+        F = (Ur / sK[keep]) @ Ur.T  # K⁺, Eq. (25)
     lam = -F @ e_s  # Eq. (22)
-    if d is not None:  # back to the original rows: λ = D λ_s, K = D⁻¹ K_s D⁻¹ (F for the scaled rows)
+    K_solved = None
+    if d is not None:  # back to the original rows: λ = D λ_s, K = D⁻¹ K_s D⁻¹, F = D F_s D
         lam = d * lam
+        K_solved = K
         K = K / np.outer(d, d)
+        F = F * np.outer(d, d)
     Qc = -A.T @ lam  # Eq. (21), (26)
     a_c = _cho_solve(L, Qc)  # Eq. (27)
     qdd = a_b + a_c
@@ -362,5 +422,5 @@ def udwadia_kalaba(
         warnings.warn(msg, RuntimeWarning, stacklevel=2)
     _check_finite(qdd, "constrained acceleration q''")
     return UKResult(qdd=qdd, lam=lam, Qc=Qc, a_b=a_b, a_c=a_c, e=e, K=K, F=F, rank=r,
-                    singular_values=sK, residual=residual, rtol=rtol, groups=slices,
-                    mass_singular=mass_singular, M=M, A=A)
+                    sv=sK, residual=residual, rtol=rtol, groups=slices,
+                    mass_singular=mass_singular, M=M, A=A, K_solved=K_solved)
