@@ -1,7 +1,7 @@
 """Issue 4: Udwadia–Kalaba solve time vs size for an N-link planar chain in absolute
 coordinates (n = 3N, M block diagonal, 2N joint constraints, A banded).
 
-Prints N, n, n_c and the median solve time of ukdyn.udwadia_kalaba (SVD-based),
+Prints N, n, n_c and the median solve time of ukdyn.udwadia_kalaba (certified Cholesky, SVD where rank is in doubt),
 ukdyn.fast.uk_solve (Cholesky + solves, pinv only where rank is in doubt) and
 ukdyn.fast.uk_solve_sparse (sparse LU), plus the max |q''| difference.
 Run: python benchmarks/uk_scaling.py
@@ -48,7 +48,7 @@ def med(fn, k=7):
 
 def main():
     rng = np.random.default_rng(0)
-    print(f"{'N':>4s} {'n':>4s} {'n_c':>4s} {'ukdyn.udwadia_kalaba [ms]':>15s} {'fast dense [ms]':>16s} {'fast sparse [ms]':>17s} {'max|dqdd|':>10s}")
+    print(f"{'N':>4s} {'n':>4s} {'n_c':>4s} {'udwadia_kalaba [ms]':>20s} {'fast dense [ms]':>16s} {'fast sparse [ms]':>17s} {'max|dqdd|':>10s}")
     for N in (1, 2, 3, 5, 10, 20, 30, 50, 70, 100):
         M, Q, A, b = chain(N, rng)
         Ms, As = sps.csc_matrix(M), sps.csr_matrix(A)
@@ -56,7 +56,7 @@ def main():
         t1, r1 = med(lambda: uk_solve(M, Q, A, b))
         t2, r2 = med(lambda: uk_solve_sparse(Ms, Q, As, b))
         d = max(np.abs(r1.qdd - r0.qdd).max(), np.abs(r2.qdd - r0.qdd).max())
-        print(f"{N:4d} {3 * N:4d} {2 * N:4d} {t0 * 1e3:15.3f} {t1 * 1e3:16.3f} {t2 * 1e3:17.3f} {d:10.1e}")
+        print(f"{N:4d} {3 * N:4d} {2 * N:4d} {t0 * 1e3:20.3f} {t1 * 1e3:16.3f} {t2 * 1e3:17.3f} {d:10.1e}")
 
 
 if __name__ == "__main__":
