@@ -95,3 +95,21 @@ def test_errors_during_simulation_name_the_time():
     s = NumericSystem(n=1, mass_matrix=M, forces=lambda t, q, qd: np.zeros(1))
     with pytest.raises(ukdyn.MassMatrixError, match=r"^at t = 0\.25"):
         ukdyn.simulate(s, np.zeros(1), np.zeros(1), t_final=1.0, dt=0.25)
+
+
+def test_initial_state_off_the_constraints_is_refused():
+    """README pendulum started at |q| = 2 with l = 1: f(q0) = 3 would stay violated forever."""
+    import sympy as sp
+
+    import ukdyn
+
+    c = ukdyn.coordinates("x y")
+    x, y = c.q
+    s = ukdyn.MechanicalSystem(coords=c, mass_matrix=sp.eye(2), forces=sp.Matrix([0, -9.81]),
+                               constraints=[ukdyn.HolonomicConstraint(x**2 + y**2 - 1)])
+    with pytest.raises(ukdyn.ConstraintError, match=r"f\(q0\) = \[3\.0\]"):
+        ukdyn.simulate(s, [2.0, 0.0], [0.0, 0.0], t_final=0.1, dt=0.01)
+    with pytest.raises(ukdyn.ConstraintError, match="velocity-level"):
+        ukdyn.simulate(s, [1.0, 0.0], [0.5, 0.0], t_final=0.1, dt=0.01)  # moving off the circle
+    res = ukdyn.simulate(s, [2.0, 0.0], [0.0, 0.0], t_final=0.1, dt=0.01, check_initial=False)
+    assert res.residual_f[-1, 0] == pytest.approx(3.0, abs=1e-9)

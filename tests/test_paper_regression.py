@@ -53,7 +53,9 @@ def test_runs_are_finite_and_consistent(runs):
 def test_rounded_table_ics_change_the_eight_by_two_orders(tracking):
     plan = paper_plans()["eight"]
     q0, qd0 = rounded_initial_state("eight")
-    r = run_tracking(plan, tracking=tracking, q0=q0, qd0=qd0, t_final=5.0)
+    with pytest.raises(ukdyn.ConstraintError, match="violates the constraints"):
+        run_tracking(plan, tracking=tracking, q0=q0, qd0=qd0, t_final=5.0)  # they violate pure rolling
+    r = run_tracking(plan, tracking=tracking, q0=q0, qd0=qd0, t_final=5.0, check_initial=False)
     assert r.y_rms / PAPER_RMS["eight"]["y_rms"] > 100
 
 

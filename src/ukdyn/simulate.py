@@ -9,7 +9,7 @@ from typing import Callable
 import numpy as np
 
 from .dynamics import Controller, _state, forward_dynamics, state_function
-from .errors import NonFiniteError, UkdynError
+from .errors import ConstraintError, NonFiniteError, UkdynError
 from .integrators import RK4, ButcherTableau, integrate_fixed_step
 from .model import MechanicalSystem, NumericSystem, as_numeric
 
@@ -107,6 +107,8 @@ def simulate(
     ode_rtol: float = 1e-9,
     ode_atol: float = 1e-11,
     progress: Callable[[int, int], None] | None = None,
+    check_initial: bool = True,
+    initial_atol: float = 1e-8,
 ) -> SimulationResult:
     """Simulate a constrained (and possibly controlled) mechanical system.
 
@@ -129,6 +131,13 @@ def simulate(
         Tolerances of adaptive scipy methods.
     progress : callable ``(done, total)``, optional
         Called about 100 times during a fixed-step run.
+    check_initial : bool
+        Refuse initial conditions that violate the constraints (enforced or
+        monitored): |f(q0, t0)| and |f_q q'0 + f_t|, |g(q0, q'0, t0)| must not
+        exceed ``initial_atol`` scaled by max(1, ||q0||) resp. max(1, ||q'0||).
+        The index-one form only keeps f'' = 0 and g' = 0, so a violated
+        constraint stays violated for the whole run.
+    initial_atol : float
 
     Returns
     -------
@@ -142,6 +151,8 @@ def simulate(
     sysn = as_numeric(system)
     q0, qd0 = _state(sysn, q0, qd0)
     n_steps = time_grid(t_final, dt, t0=t0)
+    if check_initial:
+        _check_initial_state(sysn, t0, q0, qd0, initial_atol)
     f_raw = state_function(sysn, controller=controller, rtol=rtol)
 
     def f(t: float, z: np.ndarray) -> np.ndarray:
@@ -176,6 +187,27 @@ def simulate(
         bad = int(np.argmax(~np.all(np.isfinite(Z), axis=1)))
         raise NonFiniteError(f"state became NaN/inf at t = {t[bad]:.6g}; try a smaller dt")
     return _record(sysn, t, Z, controller, rtol, status, message, method_name)
+
+
+def _check_initial_state(sysn: NumericSystem, t0: float, q0: np.ndarray, qd0: np.ndarray, atol: float) -> None:
+    problems = []
+    if sysn.position_residual is not None:
+        f = np.asarray(sysn.position_residual(t0, q0), dtype=float).reshape(-1)
+        tol = atol * max(1.0, float(np.linalg.norm(q0)))
+        if f.size and np.max(np.abs(f)) > tol:
+            problems.append(f"position constraints f(q0) = {f.tolist()} (tolerance {tol:.1e})")
+    if sysn.velocity_residual is not None:
+        g = np.asarray(sysn.velocity_residual(t0, q0, qd0), dtype=float).reshape(-1)
+        tol = atol * max(1.0, float(np.linalg.norm(qd0)))
+        if g.size and np.max(np.abs(g)) > tol:
+            problems.append(f"velocity-level constraints (f_q q' + f_t, g) = {g.tolist()} (tolerance {tol:.1e})")
+    if problems:
+        raise ConstraintError(
+            f"{sysn.name}: the initial state violates the constraints: " + "; ".join(problems)
+            + f". q0 = {q0.tolist()}, qd0 = {qd0.tolist()}. The index-one form (Eqs. 13-17) keeps a "
+            "violation constant, it never removes it: start on the constraint manifold, or pass "
+            "check_initial=False to simulate the violated case on purpose"
+        )
 
 
 def _record(sysn: NumericSystem, t: np.ndarray, Z: np.ndarray, controller: Controller | None,

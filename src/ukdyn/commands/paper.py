@@ -46,7 +46,7 @@ def run(args: argparse.Namespace) -> int:
         if not args.no_rounded:
             q0, qd0 = rounded_initial_state(name)
             rounded[name] = run_tracking(plan, name=f"{name}-rounded-ics", dt=args.dt, t_final=args.t_final,
-                                         tracking=tracking, q0=q0, qd0=qd0,
+                                         tracking=tracking, q0=q0, qd0=qd0, check_initial=False,
                                          progress=progress_printer(f"{name} (rounded)", enabled=not args.quiet))
     with atomic_output_dir(out, overwrite=args.overwrite) as tmp:
         for name, r in runs.items():

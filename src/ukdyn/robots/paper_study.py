@@ -100,6 +100,7 @@ def run_tracking(
     parameters: Mapping[str, float] | None = None,
     method: str = "rk4",
     progress: Callable[[int, int], None] | None = None,
+    check_initial: bool = True,
 ) -> TrackingRun:
     """Simulate the unicycle under the tracking law of Eq. (88) for a plan.
 
@@ -121,6 +122,10 @@ def run_tracking(
     method : str
         ``"rk4"`` or a scipy solve_ivp method.
     progress : callable ``(done, total)``, optional
+    check_initial : bool
+        Refuse initial conditions that violate pure rolling (see
+        :func:`ukdyn.simulate`); the rounded ICs of Tables 2–3 do (by 3.7e-6 m/s
+        for the ellipse), so reproducing them needs False.
 
     Returns
     -------
@@ -132,7 +137,7 @@ def run_tracking(
     q0 = p0 if q0 is None else np.asarray(q0, dtype=float)
     qd0 = v0 if qd0 is None else np.asarray(qd0, dtype=float)
     res = simulate(plant, q0, qd0, t_final=t_final, dt=dt, method=method,
-                   controller=tr.controller(plan), progress=progress)
+                   controller=tr.controller(plan), progress=progress, check_initial=check_initial)
     ref = plan.evaluate(res.t)
     u = res.u if res.u is not None else np.zeros((res.t.size, 2))
     v = np.column_stack([u[:, 0] + u[:, 1], u[:, 0] - u[:, 1]])  # Eq. (61)
