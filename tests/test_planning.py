@@ -105,6 +105,18 @@ def test_cusp_is_reported_with_time_and_gamma():
         Plan(plan_path, TimeLaw(T), heading="forward")  # cusp at t0 itself
 
 
+def test_cusp_between_grid_points_is_found():
+    # astroid: r' = 0 at gamma = pi/2, reached at t = pi/2 - 0.3 = 1.2708 (not a grid point)
+    p = Plan(Path(sp.cos(GAMMA) ** 3, sp.sin(GAMMA) ** 3), TimeLaw(T + 0.3), heading="forward")
+    with pytest.raises(ukdyn.PlanningError, match=r"cusp.*t = 1\.2708, γ = 1\.5708"):
+        p.heading(np.linspace(0, 2, 201))
+
+
+def test_undefined_path_is_not_called_a_cusp():
+    with pytest.raises(ukdyn.PlanningError, match="not finite"):
+        Plan(Path(sp.log(GAMMA), GAMMA), TimeLaw(T), heading="forward")
+
+
 def test_plan_rejects_free_symbols():
     with pytest.raises(ukdyn.PlanningError, match="a"):
         Path(sp.Symbol("a") * sp.cos(GAMMA), sp.sin(GAMMA))

@@ -159,14 +159,51 @@ class Plan:
 
     def _check_regular(self, t: np.ndarray) -> None:
         raw = self._raw(t)
-        speed = raw[9]
-        scale = float(np.nanmax(speed)) if speed.size else 0.0
-        bad = ~np.isfinite(speed) | (speed <= 1e-10 * max(scale, 1e-300))
+        speed = np.atleast_1d(raw[9])
+        gam = np.atleast_1d(raw[10])
+        tt = np.atleast_1d(t)
+        nonfinite = ~np.isfinite(speed) | ~np.isfinite(gam)
+        if np.any(nonfinite):
+            i = int(np.argmax(nonfinite))
+            raise PlanningError(
+                f"{self.name}: the path or its derivative r'(γ) is not finite at t = {tt[i]:.6g}, "
+                f"γ = {gam[i]:.6g} (e.g. log or sqrt outside its domain, or overflow); "
+                "the path must be smooth and defined over the whole interval"
+            )
+        scale = float(np.max(speed)) if speed.size else 0.0
+        bad = speed <= 1e-10 * max(scale, 1e-300)
         if np.any(bad):
             i = int(np.argmax(bad))
             raise PlanningError(
-                f"{self.name}: r'(γ) = 0 (a cusp) at t = {t[i]:.6g}, γ = {raw[10][i]:.6g}; the heading "
+                f"{self.name}: r'(γ) = 0 (a cusp) at t = {tt[i]:.6g}, γ = {gam[i]:.6g}; the heading "
                 "of Eq. (55) is undefined there. Change the path or the interval so that it avoids the cusp"
+            )
+
+    def _psi(self, t: float) -> float:
+        return float(self._raw(float(t))[8])
+
+    def _localize_jump(self, a: float, b: float) -> None:
+        """Bisect a heading jump between grid points a < b; raise at a cusp.
+
+        Along a regular path the tangent angle ψ = atan2(η', ξ') is continuous,
+        so a jump that survives bisection down to 1e-12 s is a reversal of r'
+        through zero (a cusp that fell between grid points).
+        """
+        wrap = lambda x: math.remainder(x, 2 * math.pi)  # noqa: E731
+        for _ in range(80):
+            if b - a <= 1e-12 * max(1.0, abs(a)):
+                break
+            mid = 0.5 * (a + b)
+            if abs(wrap(self._psi(mid) - self._psi(a))) >= abs(wrap(self._psi(b) - self._psi(mid))):
+                b = mid
+            else:
+                a = mid
+        if abs(wrap(self._psi(b) - self._psi(a))) > 1.0:
+            tc = 0.5 * (a + b)
+            raise PlanningError(
+                f"{self.name}: the tangent r'(γ) reverses (a cusp, r' = 0) at t = {tc:.6g}, "
+                f"γ = {float(self._raw(tc)[10]):.6g}; the heading of Eq. (55) jumps by π there. "
+                "Change the path or the interval so that it avoids the cusp"
             )
 
     def _branch_offset(self, heading: HeadingChoice | float) -> float:
@@ -201,11 +238,19 @@ class Plan:
             while True:
                 grid = np.linspace(self.t0, horizon, n)
                 self._check_regular(grid)
-                psi = self._raw(grid)[8]
-                if np.max(np.abs(np.diff(np.unwrap(psi)))) < 0.5 or n > 2_000_000:
+                psi_u = np.unwrap(self._raw(grid)[8])
+                jumps = np.abs(np.diff(psi_u))
+                if np.max(jumps) < 0.5:
                     break
+                i = int(np.argmax(jumps))
+                self._localize_jump(float(grid[i]), float(grid[i + 1]))  # raises at a cusp
+                if n > 200_000:
+                    raise PlanningError(
+                        f"{self.name}: the heading turns by {jumps[i]:.2f} rad between t = {grid[i]:.6g} "
+                        f"and {grid[i + 1]:.6g} s even on a {n}-point grid; the path is too sharp to plan"
+                    )
                 n = 2 * n - 1
-            self._table = (grid, np.unwrap(psi))
+            self._table = (grid, psi_u)
         return self._table
 
     # ---------------------------------------------------------------- public

@@ -63,7 +63,7 @@ def run_summary(run: TrackingRun) -> dict[str, float]:
     out = {
         "x_rms": run.x_rms, "y_rms": run.y_rms,
         "final_position_error": float(np.hypot(r.q[-1, 0] - ref["xi"][-1], r.q[-1, 1] - ref["eta"][-1])),
-        "max_heading_error": float(np.max(np.abs(r.q[:, 2] - ref["phi"]))),
+        "max_heading_error": float(np.max(np.abs(np.remainder(r.q[:, 2] - ref["phi"] + np.pi, 2 * np.pi) - np.pi))),
         "peak_u1": float(np.max(np.abs(u[:, 0]))), "peak_u2": float(np.max(np.abs(u[:, 1]))),
     }
     if r.residual_g is not None:
