@@ -23,6 +23,7 @@ def test_accepts_arithmetic(text, expected):
 @pytest.mark.parametrize("text", [
     "__import__('os').system('true')", "gamma.__class__", "[1][0]", "lambda: 1", "x", "open('f')",
     "gamma if 1 else 0", "1 < gamma", "cos(gamma, k=1)", "2**1000", "'text'", "True", "1/0", "", "1 +",
+    "abs(gamma)",  # not smooth: its second derivative is a DiracDelta
     "a" * 3000,
 ])
 def test_rejects(text):

@@ -32,8 +32,17 @@ def test_tables_4_and_5(runs, name, key):
     ours = getattr(runs[name], key)
     # three significant digits of the paper
     assert ours == pytest.approx(PAPER_RMS[name][key], rel=1e-3)
-    # and our own value, pinned tighter (changes here need an explanation)
-    assert ours == pytest.approx(OURS[name][key], rel=1e-4)
+    # and our own value, pinned tighter (changes here need an explanation); x_RMS ~ 1e-11 m is
+    # rounding-level and moves by ~1e-4 relative with the order of floating-point operations
+    assert ours == pytest.approx(OURS[name][key], rel=3e-4 if key == "x_rms" else 1e-6)
+    # averaged over all N+1 samples (t^0 included), every printed digit of the paper comes out
+    from ukdyn.robots.paper_study import rms_all_samples
+
+    i, ref = (0, "xi") if key == "x_rms" else (1, "eta")
+    alls = rms_all_samples(runs[name].result.q[:, i], runs[name].reference[ref])
+    printed = PAPER_RMS[name][key]
+    half_digit = 0.5 * 10 ** (math.floor(math.log10(printed)) - 3)
+    assert abs(alls - printed) < half_digit
 
 
 def test_runs_are_finite_and_consistent(runs):
@@ -168,3 +177,30 @@ def test_paper_law_under_adaptive_integration_stops_with_a_clear_error(tracking)
     with pytest.raises(ukdyn.SingularConfigurationError, match=r"at t = 1\.570"):
         ukdyn.simulate(plant, q0, qd0, t_final=2.0, dt=5e-3, method="RK45", ode_rtol=1e-10, ode_atol=1e-12,
                        controller=tracking.controller(plan))
+
+
+@pytest.mark.parametrize("argv, msg", [
+    (["simulate", "--param", "R=0"], "R = 0.0 (must be > 0)"),
+    (["simulate", "--param", "sigma=-1"], "sigma = -1.0"),
+    (["simulate", "--heading", "1e400"], "finite"),
+    (["simulate", "--trajectory", "custom", "--xi", "abs(gamma)", "--eta", "gamma", "--gamma-law", "t"], "'abs' is not allowed"),
+])
+def test_cli_user_errors_are_one_line(capsys, argv, msg):
+    from ukdyn.cli import main
+
+    try:
+        rc = main([*argv, "--T", "0.1", "--quiet"])
+    except SystemExit as exc:
+        rc = exc.code
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and msg in err and len(err.splitlines()) == 1, err
+
+
+def test_cli_output_path_is_a_file(tmp_path, capsys):
+    from ukdyn.cli import main
+
+    f = tmp_path / "afile"
+    f.write_text("x")
+    assert main(["paper", "--out", str(f), "--quiet"]) == 2
+    assert "not a directory" in capsys.readouterr().err
+    assert f.read_text() == "x"

@@ -36,6 +36,7 @@ def test_errors_leave_no_output(tmp_path, capsys):
         run_demo("pendulum", tmp_path / "x", t_final=0.5, dt=0.3)  # T not a multiple of dt
     assert list(tmp_path.iterdir()) == []
     (tmp_path / "exists").mkdir()
+    (tmp_path / "exists" / "keep.txt").write_text("user data")
     assert main(["gallery", "sleigh", "--out", str(tmp_path / "exists")]) == 2
     assert "exists" in capsys.readouterr().err
 

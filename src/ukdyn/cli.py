@@ -59,9 +59,17 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     try:
         return int(args._run(args) or 0)
-    except (UkdynError, ValueError) as exc:
+    except (UkdynError, ValueError, OSError) as exc:
+        if isinstance(exc, BrokenPipeError):  # e.g. `ukdyn closed-forms | head`: not an error
+            import os
+
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+            return 0
         print(f"ukdyn {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print(f"ukdyn {args.command}: interrupted (nothing was written)", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":  # pragma: no cover

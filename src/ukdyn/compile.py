@@ -86,8 +86,13 @@ def resolve_parameters(
     by_name = {s.name: s for s in free}
     out: dict[sp.Symbol, float] = {}
     problems = []
+    seen: set[str] = set()
     for key, val in parameters.items():
         name = key.name if isinstance(key, sp.Symbol) else str(key)
+        if name in seen:
+            problems.append(f"parameter {name!r} is given twice (as a symbol and as a name)")
+            continue
+        seen.add(name)
         if name not in by_name:
             import difflib
 

@@ -83,6 +83,11 @@ def coordinates(names: str | Sequence[str], *, time: str = "t") -> Coordinates:
             problems.append(f"coordinate name {n!r} is not an identifier")
     if time in names:
         problems.append(f"time symbol {time!r} is also a coordinate name")
+    derived = {n + suffix for n in names for suffix in ("dot", "ddot")}
+    clash = sorted(set(names) & derived)
+    if clash:
+        problems.append(f"coordinate names {clash} collide with the generated velocity/acceleration "
+                        "symbols (<name>dot, <name>ddot); rename them")
     if problems:
         raise ModelError("invalid coordinates: " + "; ".join(problems))
     q = tuple(sp.Symbol(n, real=True) for n in names)

@@ -21,6 +21,7 @@ __all__ = [
     "UnrealizableTrajectoryError",
     "ExpressionError",
     "PlanningError",
+    "OutputExistsError",
 ]
 
 
@@ -83,3 +84,7 @@ class ExpressionError(UkdynError, ValueError):
 class PlanningError(UkdynError, ValueError):
     """A planned path or time law is unusable (e.g. a cusp r'(gamma) = 0 where
     the heading of Eq. (55) is undefined)."""
+
+
+class OutputExistsError(UkdynError, FileExistsError):
+    """An output path already exists (a file, or a non-empty directory without overwrite)."""

@@ -21,8 +21,10 @@ __all__ = ["parse_expression", "FUNCTIONS"]
 FUNCTIONS: dict[str, object] = {
     "sin": sp.sin, "cos": sp.cos, "tan": sp.tan, "asin": sp.asin, "acos": sp.acos, "atan": sp.atan,
     "atan2": sp.atan2, "sinh": sp.sinh, "cosh": sp.cosh, "tanh": sp.tanh, "exp": sp.exp, "log": sp.log,
-    "sqrt": sp.sqrt, "abs": sp.Abs, "sec": sp.sec, "csc": sp.csc, "cot": sp.cot,
+    "sqrt": sp.sqrt, "sec": sp.sec, "csc": sp.csc, "cot": sp.cot,
 }
+"""Smooth functions only: paths and time laws are differentiated three times, so
+non-smooth ones (abs, sign, floor, ...) are not offered."""
 _CONSTANTS = {"pi": sp.pi, "E": sp.E}
 _MAX_LEN = 2000
 _MAX_EXPONENT = 64
@@ -108,7 +110,7 @@ class _Builder:
             raise self.fail(f"operator {type(op).__name__} is not allowed")
         if isinstance(node, ast.Call):
             if not isinstance(node.func, ast.Name) or node.func.id not in FUNCTIONS:
-                name = node.func.id if isinstance(node.func, ast.Name) else ast.dump(node.func)[:40]
+                name = node.func.id if isinstance(node.func, ast.Name) else ast.unparse(node.func)[:40]
                 raise self.fail(f"function {name!r} is not allowed")
             if node.keywords:
                 raise self.fail("keyword arguments are not allowed")

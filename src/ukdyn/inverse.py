@@ -325,8 +325,17 @@ class TrackingLaw:
             return s.numeric.input_influence(t, q) @ u, u
         return res.Qc, rec.u
 
-    def controller(self, reference: Reference) -> Callable[[float, np.ndarray, np.ndarray], np.ndarray]:
-        """A controller ``u = law(t, q, qd)`` for :func:`ukdyn.simulate`."""
+    def controller(self, reference: "Reference | object") -> Callable[[float, np.ndarray, np.ndarray], np.ndarray]:
+        """A controller ``u = law(t, q, qd)`` for :func:`ukdyn.simulate`.
+
+        ``reference`` is a reference provider, or any object with a
+        ``reference`` method (a :class:`ukdyn.Plan`).
+        """
+        if not callable(reference) and callable(getattr(reference, "reference", None)):
+            reference = reference.reference  # type: ignore[union-attr]
+        if not callable(reference):
+            raise TypeError(f"reference must be callable t -> {{name: [value, d/dt, d2/dt2]}} or a Plan, "
+                            f"got {type(reference).__name__}")
 
         def law(t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
             return self.control(t, q, qd, reference)[1]

@@ -13,7 +13,26 @@ from typing import Iterator, Mapping, Sequence
 
 import numpy as np
 
-__all__ = ["atomic_output_dir", "write_csv", "write_json"]
+from .errors import OutputExistsError
+
+__all__ = ["atomic_output_dir", "check_output_dir", "write_csv", "write_json", "write_rows_csv"]
+
+
+def check_output_dir(out: str | os.PathLike[str], *, overwrite: bool = False) -> Path:
+    """Check, before any work is done, that ``out`` can become an output directory.
+
+    Raises
+    ------
+    OutputExistsError
+        If ``out`` is an existing file, or a non-empty directory and not ``overwrite``.
+    """
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise OutputExistsError(f"output path {out} exists and is not a directory; choose another path")
+    if out.is_dir() and any(out.iterdir()) and not overwrite:
+        raise OutputExistsError(f"output directory {out} exists and is not empty; "
+                                "pass --overwrite (overwrite=True) or choose another")
+    return out
 
 
 @contextlib.contextmanager
@@ -25,14 +44,15 @@ def atomic_output_dir(out: str | os.PathLike[str], *, overwrite: bool = False) -
 
     Raises
     ------
-    FileExistsError
-        If ``out`` exists, is not empty, and ``overwrite`` is False.
+    OutputExistsError
+        If ``out`` is a file, or exists, is not empty, and ``overwrite`` is False.
     """
-    out = Path(out).resolve()
-    if out.exists() and any(out.iterdir()) and not overwrite:
-        raise FileExistsError(f"output directory {out} exists and is not empty; pass --overwrite or choose another")
+    out = check_output_dir(out, overwrite=overwrite).resolve()
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent))
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, 0o777 & ~umask)  # mkdtemp makes 0700; the result should follow the umask
     try:
         yield tmp
     except BaseException:

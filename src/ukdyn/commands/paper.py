@@ -5,9 +5,10 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+import warnings
 from pathlib import Path
 
-from ..io import atomic_output_dir, write_json, write_rows_csv
+from ..io import atomic_output_dir, check_output_dir, write_json, write_rows_csv
 from ..simulate import time_grid
 from ._common import positive_float, progress_printer
 
@@ -34,8 +35,7 @@ def run(args: argparse.Namespace) -> int:
 
     time_grid(args.t_final, args.dt)  # validate before anything is written
     out = Path(args.out)
-    if out.exists() and any(out.iterdir()) and not args.overwrite:
-        raise ValueError(f"output directory {out} exists and is not empty; pass --overwrite or choose another --out")
+    check_output_dir(out, overwrite=args.overwrite)
     t_start = time.perf_counter()
     print("ukdyn paper: deriving the tracking law (Eqs. 50-88) symbolically ...", file=sys.stderr)
     tracking = unicycle_tracking()
@@ -45,9 +45,11 @@ def run(args: argparse.Namespace) -> int:
                                   progress=progress_printer(name, enabled=not args.quiet))
         if not args.no_rounded:
             q0, qd0 = rounded_initial_state(name)
-            rounded[name] = run_tracking(plan, name=f"{name}-rounded-ics", dt=args.dt, t_final=args.t_final,
-                                         tracking=tracking, q0=q0, qd0=qd0, check_initial=False,
-                                         progress=progress_printer(f"{name} (rounded)", enabled=not args.quiet))
+            with warnings.catch_warnings():  # the rounded ICs are off the plan on purpose
+                warnings.simplefilter("ignore", RuntimeWarning)
+                rounded[name] = run_tracking(plan, name=f"{name}-rounded-ics", dt=args.dt, t_final=args.t_final,
+                                             tracking=tracking, q0=q0, qd0=qd0, check_initial=False,
+                                             progress=progress_printer(f"{name} (rounded)", enabled=not args.quiet))
     with atomic_output_dir(out, overwrite=args.overwrite) as tmp:
         for name, r in runs.items():
             label, figs = _FIGS[name]
@@ -60,17 +62,30 @@ def run(args: argparse.Namespace) -> int:
         for n, r in runs.items():
             for k in ("x_rms", "y_rms"):
                 rr = rounded.get(n)
-                rows.append([n, k, repr(getattr(r, k)), PAPER_RMS[n][k], repr(getattr(rr, k)) if rr else ""])
-        write_rows_csv(tmp / "rms.csv", ["trajectory", "quantity", "ukdyn [m]", "paper [m]", "ukdyn_rounded_ics [m]"], rows)
+                rows.append([n, k, repr(getattr(r, k)), repr(_all_samples(r, k)), PAPER_RMS[n][k],
+                             repr(getattr(rr, k)) if rr else "not run"])
+        write_rows_csv(tmp / "rms.csv", ["trajectory", "quantity", "ukdyn Eq. (100) [m]",
+                                         "ukdyn over all N+1 samples [m]", "paper [m]",
+                                         "ukdyn from the rounded ICs [m]"], rows)
         write_json(tmp / "summary.json", {
             "dt": args.dt, "T": args.t_final,
             "runs": {n: run_summary(r) for n, r in runs.items()},
             "rounded_ics_runs": {n: run_summary(r) for n, r in rounded.items()},
             "paper_tables_4_5": PAPER_RMS,
         })
+    if (args.dt, args.t_final) != (5e-3, 5.0):
+        print(f"note: the paper's Tables 4-5 are for dt = 5e-3 s and T = 5 s; this run used dt = {args.dt}, "
+              f"T = {args.t_final}, so the comparison below is not like for like")
     _print_tables(runs, rounded, PAPER_RMS)
     print(f"wrote {out} in {time.perf_counter() - t_start:.1f} s")
     return 0
+
+
+def _all_samples(run, key: str) -> float:
+    from ..robots.paper_study import rms_all_samples
+
+    i, ref = (0, "xi") if key == "x_rms" else (1, "eta")
+    return rms_all_samples(run.result.q[:, i], run.reference[ref])
 
 
 def _print_tables(runs: dict, rounded: dict, paper: dict) -> None:
@@ -79,9 +94,14 @@ def _print_tables(runs: dict, rounded: dict, paper: dict) -> None:
         if name not in runs:
             continue
         print(f"{tab} — RMS deviations, {name} (m)")
-        print(f"  {'':6s} {'paper':>12s} {'ukdyn':>14s} {'rel. diff':>10s} {'rounded ICs':>14s}")
+        print(f"  {'':6s} {'paper':>10s} {'ukdyn Eq.100':>13s} {'rel. diff':>9s} {'over N+1':>11s} {'rel. diff':>9s}"
+              f" {'rounded ICs':>12s}")
         for k in ("x_rms", "y_rms"):
             ours, ref = getattr(runs[name], k), paper[name][k]
-            rr = f"{getattr(rounded[name], k):14.4e}" if name in rounded else ""
-            print(f"  {k:6s} {ref:12.3e} {ours:14.4e} {abs(ours - ref) / ref:10.1e} {rr}")
+            alls = _all_samples(runs[name], k)
+            rr = f"{getattr(rounded[name], k):12.4e}" if name in rounded else f"{'not run':>12s}"
+            print(f"  {k:6s} {ref:10.3e} {ours:13.4e} {abs(ours - ref) / ref:9.1e} {alls:11.4e}"
+                  f" {abs(alls - ref) / ref:9.1e} {rr}")
         print()
+    print("Eq. (100) averages over t^1..t^N; averaging over all N+1 samples (t^0 included) reproduces "
+          "every printed digit of Tables 4-5.")

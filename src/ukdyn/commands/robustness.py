@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 
 __all__ = ["add_arguments", "run"]
 
@@ -52,6 +51,9 @@ def run(args: argparse.Namespace) -> int:
                         measure_every=args.measure_every,
                         process_noise=(args.process_noise,) * 3 if args.process_noise else (),
                         torque_limit=args.torque_limit)
+    from ..io import check_output_dir
+
+    check_output_dir(args.out, overwrite=args.overwrite)  # before minutes of computing
     trajs = ("ellipse", "eight") if args.trajectory == "both" else (args.trajectory,)
     res = robustness_study(trajectories=trajs, runs=args.runs, seed=args.seed, disturbances=dist,
                            controllers=tuple(c.strip() for c in args.controllers.split(",") if c.strip()),

@@ -28,18 +28,24 @@ def _param(text: str) -> tuple[str, float]:
         raise argparse.ArgumentTypeError(f"{text!r}: expected NAME=VALUE, e.g. m=3.3")
     k, v = text.split("=", 1)
     try:
-        return k.strip(), float(v)
+        val = float(v)
     except ValueError:
         raise argparse.ArgumentTypeError(f"{text!r}: {v!r} is not a number") from None
+    if not math.isfinite(val):
+        raise argparse.ArgumentTypeError(f"{text!r}: the value must be finite")
+    return k.strip(), val
 
 
 def _heading(text: str) -> str | float:
     if text in ("forward", "backward", "arctan"):
         return text
     try:
-        return float(text)
+        v = float(text)
     except ValueError:
         raise argparse.ArgumentTypeError("heading must be forward, backward, arctan or an angle in rad") from None
+    if not math.isfinite(v):
+        raise argparse.ArgumentTypeError(f"heading angle must be finite, got {text}")
+    return v
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -95,7 +101,7 @@ def build_plan(args: argparse.Namespace):
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..io import atomic_output_dir, write_json
+    from ..io import atomic_output_dir, check_output_dir, write_json
     from ..robots import TABLE1, unicycle_tracking
     from ..robots.paper_study import run_tracking
     from ..simulate import time_grid
@@ -108,8 +114,8 @@ def run(args: argparse.Namespace) -> int:
             raise ValueError(f"unknown robot parameter {k!r}; known: {sorted(params)}")
         params[k] = v
     out = Path(args.out) if args.out else None
-    if out is not None and out.exists() and any(out.iterdir()) and not args.overwrite:
-        raise ValueError(f"output directory {out} exists and is not empty; pass --overwrite or choose another --out")
+    if out is not None:
+        check_output_dir(out, overwrite=args.overwrite)
     plan = build_plan(args)
     run_ = run_tracking(plan, name=plan.name, dt=args.dt, t_final=args.t_final, q0=args.q0, qd0=args.qd0,
                         tracking=unicycle_tracking(params), method=args.method,

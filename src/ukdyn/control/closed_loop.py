@@ -47,6 +47,9 @@ class Disturbances:
     process_noise : sequence of float, shape (n,)
         Standard deviation of a random generalized force per coordinate
         (N, N, N m), redrawn every step.
+    divergence_torque : float
+        A demanded input above this (N m) marks the run as diverged and stops it
+        (status -1), before the numbers overflow.
     torque_limit : float, optional
         Actuator saturation |u_i| ≤ limit (N m).
     """
@@ -167,7 +170,8 @@ def rollout(plant: ParametricPlant, controller: Controller, q0: np.ndarray, qd0:
             t_final: float, dt: float, t0: float = 0.0, true_parameters: np.ndarray | None = None,
             estimator: ExtendedKalmanFilter | None = None, zhat0: np.ndarray | None = None,
             P0: np.ndarray | None = None, sensor_noise: np.ndarray | None = None,
-            process_force: np.ndarray | None = None, torque_limit: float | None = None) -> Rollout:
+            process_force: np.ndarray | None = None, torque_limit: float | None = None,
+            divergence_torque: float = 1e9) -> Rollout:
     """Integrate the closed loop by RK4 (module docstring).
 
     Parameters
@@ -225,6 +229,7 @@ def rollout(plant: ParametricPlant, controller: Controller, q0: np.ndarray, qd0:
         return uc, ud, bool(np.any(uc != ud))
 
     status, message = 0, "closed loop finished"
+    err_state = np.seterr(all="ignore")  # a diverging run is reported by status, not by warnings
     try:
         for k in range(N + 1):
             Z[k], ZH[k] = z, zh
@@ -232,6 +237,9 @@ def rollout(plant: ParametricPlant, controller: Controller, q0: np.ndarray, qd0:
             U[k], UD[k], sat[k] = u, ud, s
             if not (np.all(np.isfinite(z)) and np.all(np.isfinite(zh)) and np.all(np.isfinite(u))):
                 raise FloatingPointError(f"state or input became NaN/inf at t = {t[k]:.6g}")
+            if np.max(np.abs(ud)) > divergence_torque:
+                raise FloatingPointError(f"diverged: demanded input {np.max(np.abs(ud)):.3g} N m "
+                                         f"> {divergence_torque:.1g} at t = {t[k]:.6g}")
             if k == N:
                 break
             w = None if process_force is None else process_force[k]
@@ -268,6 +276,8 @@ def rollout(plant: ParametricPlant, controller: Controller, q0: np.ndarray, qd0:
                 zh, P = estimator.update(t[k + 1], zh_pred, P, np.concatenate(ys) if ys else np.zeros(0), active)
     except (UkdynError, np.linalg.LinAlgError, FloatingPointError, ValueError, OverflowError) as exc:
         status, message = -1, f"closed loop failed at t = {t[k]:.6g}: {exc}"
+    finally:
+        np.seterr(**err_state)
     return Rollout(t=t, z=Z, zhat=ZH, u=U, u_demand=UD, saturated=sat, status=status, message=message)
 
 

@@ -99,6 +99,24 @@ def _controller(name: str, plan: Plan, *, omega: float, zeta: float, kappa: floa
     raise ValueError(f"unknown controller {name!r}; choose from {('paper', 'paper-stabilized', 'regular')}")
 
 
+class _PlainProgress:
+    """Minimal stand-in for a tqdm bar: a line on stderr every 10 %."""
+
+    def __init__(self, total: int) -> None:
+        self.total, self.done, self._next = max(total, 1), 0, 0.1
+
+    def update(self, k: int = 1) -> None:
+        import sys
+
+        self.done += k
+        if self.done / self.total >= self._next - 1e-12:
+            sys.stderr.write(f"  robustness: {self.done}/{self.total} runs\n")
+            self._next += 0.1
+
+    def close(self) -> None:
+        return None
+
+
 def robustness_study(*, trajectories: Sequence[str] = ("ellipse", "eight"), runs: int = 10, seed: int = 0,
                      disturbances: Disturbances = COMBINED, controllers: Sequence[str] = CONTROLLERS,
                      t_final: float = 5.0, dt: float = 5e-3, window: tuple[float, float] = (2.0, 5.0),
@@ -146,9 +164,13 @@ def robustness_study(*, trajectories: Sequence[str] = ("ellipse", "eight"), runs
     if progress:
         try:
             from tqdm import tqdm
-        except ImportError as exc:  # pragma: no cover - depends on the environment
-            raise ImportError("the progress bar needs tqdm: pip install 'ukdyn[control]'") from exc
-        bar = tqdm(total=total, desc="robustness", unit="run")
+        except ImportError:  # the control extra is optional: plain progress lines instead
+            import sys
+
+            sys.stderr.write("ukdyn: tqdm not installed (pip install 'ukdyn[control]'); plain progress lines\n")
+            bar = _PlainProgress(total)
+        else:
+            bar = tqdm(total=total, desc="robustness", unit="run")
     rows: list[dict] = []
     errors: dict = {}
     paths: dict = {}
@@ -285,13 +307,11 @@ def write_study(res: StudyResult, out_dir: str | os.PathLike, *, figures: bool =
 
     Raises
     ------
-    FileExistsError
-        If ``out_dir`` exists and ``overwrite`` is False.
+    OutputExistsError
+        If ``out_dir`` is a file, or a non-empty directory and ``overwrite`` is False.
     """
     out = Path(out_dir)
-    if out.exists() and not overwrite:
-        raise FileExistsError(f"output directory {out} exists; pass overwrite=True (--overwrite) or another path")
-    with atomic_output_dir(out, overwrite=True) as tmp:
+    with atomic_output_dir(out, overwrite=overwrite) as tmp:
         cols = ["trajectory", "controller", "case", *METRICS]
         write_rows_csv(tmp / "results.csv", cols, [[r[k] for k in cols] for r in res.rows])
         files = ["results.csv", "summary.json"]

@@ -8,6 +8,7 @@ Everything here is built on the public API: the unicycle model
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass
 from typing import Callable, Mapping
 
@@ -23,6 +24,7 @@ __all__ = [
     "TABLE3",
     "TrackingRun",
     "rms_deviation",
+    "rms_all_samples",
     "run_tracking",
     "paper_plans",
     "rounded_initial_state",
@@ -88,6 +90,20 @@ def rms_deviation(actual: np.ndarray, desired: np.ndarray) -> float:
     return float(math.sqrt(np.mean((a[1:] - d[1:]) ** 2)))
 
 
+def rms_all_samples(actual: np.ndarray, desired: np.ndarray) -> float:
+    """sqrt( (1/(N+1)) Σ_{n=0..N} (a(t^n) - d(t^n))² ): Eq. (100) over every sample, t^0 included.
+
+    This variant reproduces all four values of Tables 4–5 to every printed
+    digit (the paper's code presumably averaged over the whole time grid);
+    it differs from Eq. (100) by the factor sqrt(N/(N+1)) (5.0e-4 for N = 1000).
+    """
+    a = np.asarray(actual, dtype=float)
+    d = np.asarray(desired, dtype=float)
+    if a.shape != d.shape or a.ndim != 1 or a.size < 1:
+        raise ValueError(f"rms_all_samples needs two equal 1-D histories, got {a.shape} and {d.shape}")
+    return float(math.sqrt(np.mean((a - d) ** 2)))
+
+
 def run_tracking(
     plan: Plan,
     *,
@@ -136,6 +152,13 @@ def run_tracking(
     p0, v0 = plan.initial_state()
     q0 = p0 if q0 is None else np.asarray(q0, dtype=float)
     qd0 = v0 if qd0 is None else np.asarray(qd0, dtype=float)
+    off = float(np.max(np.abs(np.r_[q0 - p0, qd0 - v0])))
+    if off > 1e-9:
+        warnings.warn(
+            f"the initial state differs from the plan's by up to {off:.3g} (q0 = {q0.tolist()}, plan "
+            f"{p0.tolist()}; qd0 = {qd0.tolist()}, plan {v0.tolist()}): the paper's law (Eq. 88) has no "
+            "feedback and never corrects it; near cos θ = 0 it may need an unbounded force",
+            RuntimeWarning, stacklevel=2)
     res = simulate(plant, q0, qd0, t_final=t_final, dt=dt, method=method,
                    controller=tr.controller(plan), progress=progress, check_initial=check_initial)
     ref = plan.evaluate(res.t)

@@ -14,6 +14,7 @@ import sympy as sp
 
 from ..constraints import HolonomicConstraint, VelocityConstraint
 from ..coordinates import coordinates
+from ..errors import ParameterError
 from ..inverse import TrackingLaw
 from ..model import MechanicalSystem
 from ..planning import Plan
@@ -54,6 +55,12 @@ def unicycle(parameters: Mapping[str, float] | None = None) -> MechanicalSystem:
                      [L / R, -L / R]])  # Eq. (60)
     p = dict(TABLE1 if parameters is None else parameters)
     p.pop("H", None)  # geometric only: not in the dynamics
+    bad = [f"{k} = {v!r} (must be > 0)" for k, v in p.items()
+           if k in ("L", "R", "m", "I_zz") and not (isinstance(v, (int, float)) and v > 0)]
+    bad += [f"sigma = {p['sigma']!r} (must be >= 0: a negative damping feeds energy in)"
+            for _ in [0] if "sigma" in p and not (isinstance(p["sigma"], (int, float)) and p["sigma"] >= 0)]
+    if bad:
+        raise ParameterError("invalid unicycle parameters: " + "; ".join(bad))
     return MechanicalSystem(coords=c, mass_matrix=M, forces=Q_sigma, parameters=p, constraints=(g_r,),
                             input_matrix=B_u, input_names=("u1", "u2"), name="unicycle")
 

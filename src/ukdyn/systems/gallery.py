@@ -18,10 +18,7 @@ Matplotlib is imported lazily with the Agg backend.
 
 from __future__ import annotations
 
-import json
 import os
-import shutil
-import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -30,6 +27,7 @@ from typing import Callable, Literal
 import numpy as np
 
 from ..errors import ModelError
+from ..io import atomic_output_dir, check_output_dir, write_json
 from ..model import MechanicalSystem
 from ..simulate import SimulationResult, simulate
 from . import acrobot, cartpole, nlink, pendulum, rolling_disk, sleigh, trailer
@@ -242,25 +240,17 @@ def run_demo(name: str, out_dir: str | os.PathLike, *, t_final: float | None = N
     Raises
     ------
     ModelError
-        Unknown name or stabilization, or ``out_dir`` exists.
+        Unknown name or stabilization.
+    OutputExistsError
+        If ``out_dir`` is a file, or a non-empty directory without ``overwrite``.
     """
     spec = _spec(name)
-    out = Path(out_dir)
-    if out.exists() and not overwrite:
-        raise ModelError(f"output directory {out} exists; choose another or pass overwrite=True")
+    out = check_output_dir(out_dir, overwrite=overwrite)
     if not (isinstance(fps, int) and fps > 0):
         raise ModelError(f"fps must be a positive integer, got {fps!r}")
     res, summary = simulate_demo(spec, t_final=t_final, dt=dt, stabilization=stabilization, alpha=alpha)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
-    try:
+    with atomic_output_dir(out, overwrite=overwrite) as tmp:
         files = _plots(spec, res, summary, tmp, animation=animation, fps=fps)
-        (tmp / "summary.json").write_text(json.dumps(summary, indent=2))
+        write_json(tmp / "summary.json", summary)
         files.append("summary.json")
-        if out.exists():
-            shutil.rmtree(out)
-        os.replace(tmp, out)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
     return GalleryOutput(out_dir=out, files=tuple(files), result=res, summary=summary)
