@@ -49,6 +49,24 @@ def _as_column(exprs: object, what: str) -> sp.Matrix:
     raise ConstraintError(f"{what} must be a SymPy expression or a list of them, got {type(exprs).__name__}")
 
 
+def jacobian(exprs: sp.MatrixBase, variables: sp.MatrixBase) -> sp.Matrix:
+    """∂exprs/∂variables, differentiating only by the variables an entry contains.
+
+    Same result as ``Matrix.jacobian``; multibody constraint matrices are sparse
+    (an N-link chain's joint rows touch two bodies), and skipping the structural
+    zeros makes building a model with hundreds of coordinates practical.
+    """
+    e = sp.Matrix(exprs)
+    v = list(variables)
+    e = e.reshape(e.shape[0] * e.shape[1], 1)
+    out = sp.zeros(e.shape[0], len(v))
+    index = {x: j for j, x in enumerate(v)}
+    for i, ex in enumerate(e):
+        for x in ex.free_symbols & index.keys():
+            out[i, index[x]] = sp.diff(ex, x)
+    return out
+
+
 @dataclass(frozen=True)
 class IndexOneForm:
     """A q'' = b for a group of constraints (Eq. 17).
@@ -114,15 +132,15 @@ class Constraint:
         q, qd, qdd, t = coords.q_vec, coords.qd_vec, coords.qdd_vec, coords.t
         e = self.exprs
         if self.kind == "holonomic":
-            f_q = e.jacobian(q)
+            f_q = jacobian(e, q)
             A = f_q
-            b = -(f_q * qd).jacobian(q) * qd - 2 * f_q.diff(t) * qd - e.diff(t, 2)  # Eq. (14)
+            b = -jacobian(f_q * qd, q) * qd - 2 * f_q.diff(t) * qd - e.diff(t, 2)  # Eq. (14)
         elif self.kind == "velocity":
-            A = e.jacobian(qd)
-            b = -e.jacobian(q) * qd - e.diff(t)  # Eq. (16)
+            A = jacobian(e, qd)
+            b = -jacobian(e, q) * qd - e.diff(t)  # Eq. (16)
         else:
-            A = e.jacobian(qdd)
-            second = A.reshape(A.shape[0] * A.shape[1], 1).jacobian(qdd)  # every d²h_i/dq''²
+            A = jacobian(e, qdd)
+            second = jacobian(A, qdd)  # every d²h_i/dq''²
             nonlinear = [s for s in second if sp.simplify(s) != 0]
             if nonlinear:
                 raise NotLinearInAccelerationError(

@@ -16,7 +16,7 @@ import numpy as np
 import sympy as sp
 
 from .compile import Kernel, compile_kernel, resolve_parameters
-from .constraints import Constraint, IndexOneForm, index_one_form
+from .constraints import Constraint, IndexOneForm, index_one_form, jacobian
 from .coordinates import Coordinates
 from .errors import ModelError, ShapeError
 
@@ -253,7 +253,7 @@ class MechanicalSystem:
         out: list[sp.Expr] = []
         for con in self.constraints:
             if con.kind == "holonomic":
-                out.extend(con.exprs.jacobian(c.q_vec) * c.qd_vec + con.exprs.diff(c.t))
+                out.extend(jacobian(con.exprs, c.q_vec) * c.qd_vec + con.exprs.diff(c.t))
             elif con.kind == "velocity":
                 out.extend(con.exprs)
         return out
@@ -324,7 +324,7 @@ class MechanicalSystem:
         if hol:
             k["f"] = compile_kernel(sp.Matrix(hol), c, p, velocities=False)
             fm = sp.Matrix(hol)
-            k["fdot"] = compile_kernel(fm.jacobian(c.q_vec) * c.qd_vec + fm.diff(c.t), c, p)
+            k["fdot"] = compile_kernel(jacobian(fm, c.q_vec) * c.qd_vec + fm.diff(c.t), c, p)
         if vel:
             k["g"] = compile_kernel(sp.Matrix(vel), c, p)
         for name, kern in k.items():
