@@ -119,6 +119,7 @@ def tracking_error_figure(run: "TrackingRun") -> "Figure":
     axs[1].set_xlabel("time t (s)")
     for ax in axs:
         ax.grid(True, alpha=0.3)
+        ax.ticklabel_format(axis="y", style="sci", scilimits=(-3, 3))
     fig.suptitle(f"Tracking deviations ({run.name})")
     fig.tight_layout()
     return fig

@@ -36,6 +36,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--overwrite", action="store_true")
     parser.add_argument("--no-figures", action="store_true")
     parser.add_argument("--no-progress", action="store_true")
+    for action in parser._actions:  # show every default in --help
+        if action.dest != "help" and action.default is not argparse.SUPPRESS and "default" not in (action.help or ""):
+            action.help = ((action.help + " ") if action.help else "") + "(default: %(default)s)"
 
 
 def run(args: argparse.Namespace) -> int:

@@ -122,7 +122,11 @@ def run(args: argparse.Namespace) -> int:
                         progress=progress_printer(plan.name, enabled=not args.quiet))
     from ..report import run_summary, write_history, write_run_figures
 
-    summary = {"trajectory": plan.name, "dt": args.dt, "T": args.t_final, "parameters": params,
+    q0, qd0 = run_.result.q[0], run_.result.qd[0]
+    summary = {"trajectory": plan.name, "dt": args.dt, "T": args.t_final, "method": args.method,
+               "parameters": params,
+               "path": {"xi": str(plan.path.xi), "eta": str(plan.path.eta), "gamma(t)": str(plan.law.gamma)},
+               "heading0": float(q0[2]), "q0": q0.tolist(), "qd0": qd0.tolist(),
                "status": run_.result.status, "message": run_.result.message, **run_summary(run_)}
     if out is not None:
         import matplotlib
