@@ -29,3 +29,16 @@ def test_accepts_arithmetic(text, expected):
 def test_rejects(text):
     with pytest.raises(ExpressionError):
         parse_expression(text, {"gamma": g})
+
+
+def test_library_never_sympifies_text():
+    """Strings handed to the API are refused, not passed to sympify (which uses eval)."""
+    import ukdyn
+
+    with pytest.raises(ExpressionError, match="parse_expression"):
+        ukdyn.HolonomicConstraint(["__import__('os').getcwd()"])
+    from ukdyn.expressions import as_expr
+
+    assert as_expr(2) == 2 and as_expr(0.5) == sp.Float(0.5)
+    with pytest.raises(ExpressionError):
+        as_expr(True)

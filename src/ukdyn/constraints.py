@@ -18,6 +18,7 @@ import sympy as sp
 
 from .coordinates import Coordinates
 from .errors import ConstraintError, NotLinearInAccelerationError
+from .expressions import as_expr
 
 __all__ = [
     "Constraint",
@@ -43,7 +44,7 @@ def _as_column(exprs: object, what: str) -> sp.Matrix:
                 raise ConstraintError(f"{what} must be a vector of expressions, got a {mat.shape} matrix")
         return mat
     if isinstance(exprs, (list, tuple)):
-        return sp.Matrix([sp.sympify(e) if not isinstance(e, sp.Basic) else e for e in exprs])
+        return sp.Matrix([as_expr(e, what) for e in exprs])
     if isinstance(exprs, sp.Basic):
         return sp.Matrix([exprs])
     raise ConstraintError(f"{what} must be a SymPy expression or a list of them, got {type(exprs).__name__}")

@@ -16,7 +16,22 @@ import sympy as sp
 
 from .errors import ExpressionError
 
-__all__ = ["parse_expression", "FUNCTIONS"]
+__all__ = ["parse_expression", "as_expr", "FUNCTIONS"]
+
+
+def as_expr(value: object, what: str = "expression") -> sp.Basic:
+    """A SymPy object from a SymPy object or a plain number; text is refused.
+
+    ``sympy.sympify`` evaluates strings with ``eval``; the library never passes
+    text to it.  Parse text with :func:`parse_expression` instead.
+    """
+    if isinstance(value, sp.Basic):
+        return value
+    if isinstance(value, bool) or isinstance(value, str) or not isinstance(value, (int, float)):
+        hint = " (parse text with ukdyn.expressions.parse_expression)" if isinstance(value, str) else ""
+        raise ExpressionError(f"{what} must be a SymPy expression or a number, got {type(value).__name__} "
+                              f"{value!r}{hint}")
+    return sp.Integer(value) if isinstance(value, int) else sp.Float(value)
 
 FUNCTIONS: dict[str, object] = {
     "sin": sp.sin, "cos": sp.cos, "tan": sp.tan, "asin": sp.asin, "acos": sp.acos, "atan": sp.atan,

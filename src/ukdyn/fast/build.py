@@ -17,12 +17,19 @@ import numpy as np
 import sympy as sp
 
 from ..errors import ModelError, ParameterError
+from ..expressions import as_expr
 from ..integrators import RK4, ButcherTableau
 from ..inverse import TrackingLaw
 from ..model import MechanicalSystem
 from ..planning import Plan
 from .cache import source_fingerprint
-from .codegen import CODEGEN_VERSION, ClosedLoopSpec, replace_signals, signal_expressions, used_signals
+from .codegen import (
+    CODEGEN_VERSION,
+    ClosedLoopSpec,
+    replace_signals,
+    signal_expressions,
+    used_signals,
+)
 
 __all__ = ["cache_key", "build_spec", "parameter_table", "angle_state"]
 
@@ -43,7 +50,7 @@ def _reference_fingerprint(reference: object) -> list[str]:
     if isinstance(reference, Plan):
         return ["plan", _sr(reference.path.xi), _sr(reference.path.eta), _sr(reference.path.gamma),
                 _sr(reference.law.gamma), _sr(reference.law.t), repr(reference.t0)]
-    return ["map", *(f"{k}:{_sr(sp.sympify(v))}" for k, v in sorted(dict(reference).items()))]
+    return ["map", *(f"{k}:{_sr(as_expr(v, 'reference'))}" for k, v in sorted(dict(reference).items()))]
 
 
 def cache_key(system: MechanicalSystem, law: TrackingLaw | None, reference: object,
@@ -53,9 +60,10 @@ def cache_key(system: MechanicalSystem, law: TrackingLaw | None, reference: obje
     if law is not None:
         parts += ["law", *_system_fingerprint(law.system),
                   *(f"{c.kind}:{c.name}:{_sr(c.exprs)}" for c in law.trajectory),
-                  _sr(law.null_space), repr(law.singular_rtol), repr(law.input_rtol), repr(law.on_manifold)]
+                  _sr(law.null_space), repr(law.singular_rtol), repr(law.input_rtol), repr(law.on_manifold),
+                  repr(law.formulation)]
     parts += _reference_fingerprint(reference)
-    parts += [f"{k}:{_sr(sp.sympify(v))}" for k, v in (outputs or {}).items()]
+    parts += [f"{k}:{_sr(as_expr(v, 'output'))}" for k, v in (outputs or {}).items()]
     parts += [repr(tableau.c.tolist()), repr(tableau.a.tolist()), repr(tableau.b.tolist())]
     return hashlib.sha256("\x1f".join(parts).encode()).hexdigest()[:24]
 
@@ -126,7 +134,7 @@ def build_spec(system: MechanicalSystem, law: TrackingLaw | None, reference: obj
         lmats = {"M": law.system.mass_matrix, "Q": law.total_force, "A": f.A, "b": f.b, "B": law.system.input_matrix}
     else:
         lmats = {}
-    outs = {k: sp.sympify(v) for k, v in (outputs or {}).items()}
+    outs = {k: as_expr(v, f"output {k!r}") for k, v in (outputs or {}).items()}
     # reference signals actually used, and their expressions
     exprs_with_signals = [*(e for m in lmats.values() for e in m), *outs.values()]
     sig = used_signals(exprs_with_signals, t) if exprs_with_signals else ()

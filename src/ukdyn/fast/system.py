@@ -398,6 +398,8 @@ def compile_system(
             import types
 
             mod = types.ModuleType(f"ukdyn_fast_k_{key}_{be}_nocache")
+            # the source is ukdyn's own code generation from SymPy objects (never user text),
+            # the same text that the cached path imports from disk
             exec(compile(src.replace("cache=True", "cache=False"), f"<ukdyn.fast {key}>", "exec"), mod.__dict__)
     defaults = parameter_table(system, law)
     t0 = reference.t0 if hasattr(reference, "t0") else 0.0

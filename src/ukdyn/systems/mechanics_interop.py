@@ -33,9 +33,15 @@ from typing import Iterable, Mapping, Sequence
 
 import sympy as sp
 
-from ..constraints import AccelerationConstraint, Constraint, HolonomicConstraint, VelocityConstraint
+from ..constraints import (
+    AccelerationConstraint,
+    Constraint,
+    HolonomicConstraint,
+    VelocityConstraint,
+)
 from ..coordinates import Coordinates, coordinates
 from ..errors import ModelError
+from ..expressions import as_expr
 from ..model import MechanicalSystem
 
 __all__ = ["from_mechanics", "mechanics_substitution"]
@@ -74,7 +80,7 @@ def mechanics_substitution(q: Sequence[sp.Basic], coords: Coordinates,
 def _apply(expr: sp.Basic, rep: dict) -> sp.Basic:
     # derivatives first: xreplace matches whole nodes top-down, so Derivative(q(t), t)
     # is replaced before q(t) inside it would be
-    out = sp.sympify(expr).xreplace({k: v for k, v in rep.items() if isinstance(k, sp.Derivative)})
+    out = as_expr(expr, "model expression").xreplace({k: v for k, v in rep.items() if isinstance(k, sp.Derivative)})
     return out.xreplace({k: v for k, v in rep.items() if not isinstance(k, sp.Derivative)})
 
 
