@@ -29,6 +29,7 @@ import sympy as sp
 from sympy.printing.pycode import PythonCodePrinter
 
 from ..compile import reference_signals
+from ..expressions import as_expr
 from ..integrators import RK4, ButcherTableau
 from . import _emit as E
 
@@ -120,7 +121,7 @@ def signal_expressions(reference: object, signals: Sequence[tuple[str, int]], t:
         derivs["phi"] = reference.phidot.xreplace({pt: t})  # Eq. (56)
     elif isinstance(reference, Mapping):
         for name, e in reference.items():
-            e = sp.sympify(e)
+            e = as_expr(e, f"reference {name!r}")
             ts = [s for s in e.free_symbols if isinstance(s, sp.Symbol)]
             bad = [s for s in ts if s.name != t.name]
             if bad:
