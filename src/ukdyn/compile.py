@@ -20,6 +20,7 @@ import sympy as sp
 
 from .coordinates import Coordinates
 from .errors import ParameterError
+from .expressions import as_expr
 
 __all__ = ["Kernel", "compile_kernel", "reference_signals", "resolve_parameters"]
 
@@ -34,7 +35,7 @@ def reference_signals(exprs: Iterable[sp.Basic], t: sp.Symbol) -> tuple[tuple[st
     """
     found: set[tuple[str, int]] = set()
     for e in exprs:
-        e = sp.sympify(e)
+        e = as_expr(e)
         for d in e.atoms(sp.Derivative):
             if isinstance(d.expr, sp.core.function.AppliedUndef) and d.expr.args == (t,):
                 found.add((d.expr.func.__name__, int(d.derivative_count)))
@@ -80,7 +81,7 @@ def resolve_parameters(
     """
     free: set[sp.Symbol] = set()
     for e in exprs:
-        free |= {s for s in sp.sympify(e).free_symbols if isinstance(s, sp.Symbol)}
+        free |= {s for s in as_expr(e).free_symbols if isinstance(s, sp.Symbol)}
     free -= allowed
     free = {s for s in free if not s.name.startswith("__ref_")}
     by_name = {s.name: s for s in free}

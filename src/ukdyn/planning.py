@@ -18,6 +18,7 @@ import numpy as np
 import sympy as sp
 
 from .errors import PlanningError
+from .expressions import as_expr
 
 __all__ = [
     "Path",
@@ -46,7 +47,7 @@ class Path:
 
     def __post_init__(self) -> None:
         for nm in ("xi", "eta"):
-            e = sp.sympify(getattr(self, nm))
+            e = as_expr(getattr(self, nm), f"path component {nm}")
             extra = e.free_symbols - {self.gamma}
             if extra:
                 raise PlanningError(f"path component {nm} may depend on {self.gamma} only, found {sorted(map(str, extra))}; substitute the path constants")
@@ -62,7 +63,7 @@ class TimeLaw:
     name: str = "time law"
 
     def __post_init__(self) -> None:
-        e = sp.sympify(self.gamma)
+        e = as_expr(self.gamma, "time law")
         extra = e.free_symbols - {self.t}
         if extra:
             raise PlanningError(f"time law may depend on {self.t} only, found {sorted(map(str, extra))}")

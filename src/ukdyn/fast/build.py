@@ -151,7 +151,8 @@ def build_spec(system: MechanicalSystem, law: TrackingLaw | None, reference: obj
     by_name = {nm: sp.Symbol(f"_p{j}", real=True) for j, nm in enumerate(pnames)}
 
     def prep(e: sp.Basic) -> sp.Basic:
-        e = replace_signals(sp.sympify(e), t, values) if values else sp.sympify(e)
+        e = as_expr(e, "model expression")
+        e = replace_signals(e, t, values) if values else e
         reps = dict(ren)
         for s in e.free_symbols:
             if s not in reps and isinstance(s, sp.Symbol):

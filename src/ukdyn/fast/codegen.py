@@ -163,7 +163,7 @@ def used_signals(exprs: Sequence[sp.Basic], t: sp.Symbol) -> tuple[tuple[str, in
         f = sp.Function(name)(t)
         target = f.diff(t, k) if k else f
         for e in exprs:
-            e = sp.sympify(e)
+            e = as_expr(e, "model expression")
             if k:
                 if target in e.atoms(sp.Derivative):
                     keep.add((name, k))
@@ -313,7 +313,7 @@ def _rhs_source(spec: ClosedLoopSpec) -> str:
     if law is not None:
         mats += [law["M"], law["Q"], law["A"], law["b"], law["B"]]
     exprs = [e for m in mats for e in m]
-    free = set().union(*(sp.sympify(e).free_symbols for e in exprs)) if exprs else set()
+    free = set().union(*(as_expr(e).free_symbols for e in exprs)) if exprs else set()
     _prologue(em, spec, free, params=False)
     table = _cse_block(em, exprs, "_c")
     Lp = E.cholesky(em, _matrix_vals(spec.plant_M, table), "return 4")
@@ -355,7 +355,7 @@ def _rhs_source(spec: ClosedLoopSpec) -> str:
 def _outputs_source(spec: ClosedLoopSpec) -> str:
     em = E.Emitter(prefix="_o")
     exprs = [e for _, e in spec.outputs]
-    free = set().union(*(sp.sympify(e).free_symbols for e in exprs)) if exprs else set()
+    free = set().union(*(as_expr(e).free_symbols for e in exprs)) if exprs else set()
     _prologue(em, spec, free, params=True)
     table = _cse_block(em, exprs, "_d")
     for k, e in enumerate(exprs):
