@@ -34,6 +34,19 @@ def med(fn, k):
     return statistics.median(ts), out
 
 
+def rk4_ellipse_y_rms(f, plan):
+    """Hand-written RK4 loop (Eqs. 93-95) and the ellipse's y_RMS of Eq. (100), η = 0.5 sin(2t)."""
+    q0, qd0 = plan.initial_state()
+    z = np.r_[q0, qd0]
+    err = 0.0
+    for i in range(N):
+        t = i * DT
+        k1 = f(t, z); k2 = f(t + DT / 2, z + DT / 2 * k1); k3 = f(t + DT / 2, z + DT / 2 * k2); k4 = f(t + DT, z + DT * k3)
+        z = z + DT / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        err += (z[1] - 0.5 * np.sin(2.0 * (i + 1) * DT)) ** 2
+    return np.sqrt(err / N)
+
+
 def numpy_loop(plan):
     """Hand-written loop like the paper's MATLAB code: closed forms typed in by hand.
 
@@ -65,15 +78,7 @@ def numpy_loop(plan):
         thdd = (v2 * L / R) / Izz
         return np.array([xd, yd, thd, xdd, ydd, thdd])
 
-    q0, qd0 = plan.initial_state()
-    z = np.r_[q0, qd0]
-    err = 0.0
-    for i in range(N):
-        t = i * DT
-        k1 = f(t, z); k2 = f(t + DT / 2, z + DT / 2 * k1); k3 = f(t + DT / 2, z + DT / 2 * k2); k4 = f(t + DT, z + DT * k3)
-        z = z + DT / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-        err += (z[1] - b * np.sin(beta * (i + 1) * DT)) ** 2
-    return np.sqrt(err / N)
+    return rk4_ellipse_y_rms(f, plan)
 
 
 def lambdify_loop(tr, plant, plan):
@@ -94,15 +99,7 @@ def lambdify_loop(tr, plant, plan):
         r = fr(tt)
         return np.r_[z[3:], np.asarray(acc(*z, r[0], r[1]), dtype=float).ravel()]
 
-    q0, qd0 = plan.initial_state()
-    z = np.r_[q0, qd0]
-    err = 0.0
-    for i in range(N):
-        tt = i * DT
-        k1 = f(tt, z); k2 = f(tt + DT / 2, z + DT / 2 * k1); k3 = f(tt + DT / 2, z + DT / 2 * k2); k4 = f(tt + DT, z + DT * k3)
-        z = z + DT / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-        err += (z[1] - 0.5 * np.sin(2.0 * (i + 1) * DT)) ** 2
-    return np.sqrt(err / N)
+    return rk4_ellipse_y_rms(f, plan)
 
 
 CHILD = r"""

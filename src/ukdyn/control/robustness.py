@@ -243,7 +243,14 @@ def _figures(res: StudyResult, out: Path) -> list[str]:
 
     trajs = list(res.references)
     ctrls = res.settings["controllers"]
-    names = []
+    names: list[str] = []
+
+    def save(fig, name: str) -> None:
+        fig.tight_layout()
+        fig.savefig(out / name, dpi=110)
+        plt.close(fig)
+        names.append(name)
+
     fig, axes = plt.subplots(1, len(trajs), figsize=(6 * len(trajs), 4), squeeze=False)
     for ax, tr in zip(axes[0], trajs):
         for c in ctrls:
@@ -258,10 +265,7 @@ def _figures(res: StudyResult, out: Path) -> list[str]:
                 ax.fill_between(res.t, np.nanmin(E, axis=0), np.nanmax(E, axis=0), alpha=0.25)
         ax.set(title=tr, xlabel="t (s)", ylabel="||p − r|| (m)")
         ax.legend()
-    fig.tight_layout()
-    fig.savefig(out / "error_vs_time.png", dpi=110)
-    plt.close(fig)
-    names.append("error_vs_time.png")
+    save(fig, "error_vs_time.png")
     fig, axes = plt.subplots(1, len(trajs), figsize=(6 * len(trajs), 4.5), squeeze=False)
     for ax, tr in zip(axes[0], trajs):
         r = res.references[tr]
@@ -273,10 +277,7 @@ def _figures(res: StudyResult, out: Path) -> list[str]:
             ax.plot(p[ok, 0], p[ok, 1], lw=1, label=f"{c} (run 0)")
         ax.set(title=tr, xlabel="x (m)", ylabel="y (m)", aspect="equal")
         ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(out / "paths.png", dpi=110)
-    plt.close(fig)
-    names.append("paths.png")
+    save(fig, "paths.png")
     fig, axes = plt.subplots(1, len(trajs), figsize=(6 * len(trajs), 4), squeeze=False)
     for ax, tr in zip(axes[0], trajs):
         data = []
@@ -288,10 +289,7 @@ def _figures(res: StudyResult, out: Path) -> list[str]:
         ax.boxplot(data, tick_labels=ctrls)
         ax.set_yscale("log")
         ax.set(title=f"{tr}: position RMS over t ∈ {res.settings['window']}", ylabel="m")
-    fig.tight_layout()
-    fig.savefig(out / "error_distribution.png", dpi=110)
-    plt.close(fig)
-    names.append("error_distribution.png")
+    save(fig, "error_distribution.png")
     return names
 
 
