@@ -220,7 +220,8 @@ def _cho_solve(L: np.ndarray, v: np.ndarray) -> np.ndarray:
 
 
 def _is_diagonal(L: np.ndarray) -> bool:
-    return L.shape[0] < 2 or not np.any(L[np.tril_indices(L.shape[0], -1)])
+    # no off-diagonal nonzero: as many nonzeros as on the diagonal (cheaper than index arrays)
+    return L.shape[0] < 2 or np.count_nonzero(L) == np.count_nonzero(np.diagonal(L))
 
 
 def _solve_lower(L: np.ndarray, B: np.ndarray) -> np.ndarray:

@@ -148,7 +148,7 @@ def run_tracking(
     TrackingRun
     """
     tr = tracking if tracking is not None else unicycle_tracking(parameters)
-    plant = tr.system.eliminate_constraints(on_manifold=True)
+    plant = tr.plant
     p0, v0 = plan.initial_state()
     q0 = p0 if q0 is None else np.asarray(q0, dtype=float)
     qd0 = v0 if qd0 is None else np.asarray(qd0, dtype=float)

@@ -81,6 +81,14 @@ class UnicycleTracking:
     law: TrackingLaw
 
     @cached_property
+    def plant(self) -> MechanicalSystem:
+        """M q'' = Q_σ + Q_r + Q_u with the rolling force Q_r in closed form (Eqs. (51), (58)).
+
+        ``system.eliminate_constraints(on_manifold=True)``, derived once and cached.
+        """
+        return self.system.eliminate_constraints(on_manifold=True)
+
+    @cached_property
     def B_vu(self) -> sp.Matrix:
         """Change of inputs v = B_vu u, Eqs. (61)–(62)."""
         return sp.Matrix([[1, 1], [1, -1]])
