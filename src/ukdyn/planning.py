@@ -299,13 +299,21 @@ class Plan:
                 "eta": [float(v["eta"]), float(v["eta_d"]), float(v["eta_dd"])],
                 "phi": [float(v["phi"]), float(v["phi_d"]), float(v["phi_dd"])]}
 
+    def state(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """Planned state of the unicycle at t: q_r = [ξ, η, φ], q'_r = [ξ̇, η̇, φ̇] (Eqs. (53)–(56)).
+
+        It satisfies pure rolling (Eq. (47)) and is the state about which the
+        feedforward of :class:`ukdyn.control.SampledFeedback` is evaluated.
+        """
+        v = self.evaluate(float(t))
+        q = np.array([v["xi"], v["eta"], v["phi"]], dtype=float).reshape(3)
+        qd = np.array([v["xi_d"], v["eta_d"], v["phi_d"]], dtype=float).reshape(3)
+        return q, qd
+
     def initial_state(self) -> tuple[np.ndarray, np.ndarray]:
         """Consistent initial conditions q0 = [ξ, η, φ], q'0 = [ξ̇, η̇, φ̇] at t0
         (Eq. (40); Tables 2 and 3 for the paper's plans)."""
-        v = self.evaluate(self.t0)
-        q0 = np.array([v["xi"], v["eta"], v["phi"]], dtype=float).reshape(3)
-        qd0 = np.array([v["xi_d"], v["eta_d"], v["phi_d"]], dtype=float).reshape(3)
-        return q0, qd0
+        return self.state(self.t0)
 
     def arc_length(self, t: np.ndarray | float) -> np.ndarray:
         """s = ∫_0^γ(t) ||r'(γ̄)|| dγ̄, Eq. (52) (signed: negative where γ < 0)."""

@@ -6,6 +6,8 @@
 * :func:`linearize`, :func:`manifold_basis`, :func:`lqr_gain`, :func:`place_gain`,
   :class:`LQRTracking` — Jacobian linearization about the reference and gains.
 * :class:`ExtendedKalmanFilter`, :func:`pose_sensor`, :func:`odometry_sensor`.
+* :class:`SampledFeedback` — UK/UEP feedforward on the plan plus a feedback
+  correction sampled once per control period.
 * :class:`Disturbances`, :func:`rollout`, :func:`tracking_metrics`.
 * :func:`robustness_study`, :func:`write_study`.
 """
@@ -17,11 +19,12 @@ from .linear import LQRTracking, linearize, lqr_gain, manifold_basis, place_gain
 from .plant import FastLaw, ParametricPlant
 from .regular import paper_law, regular_law, travel_direction
 from .robustness import COMBINED, StudyResult, robustness_study, write_study
+from .sampled import SampledFeedback, SamplingError
 from .stabilized import baumgarte, check_second_order_gains
 
 __all__ = [
     "COMBINED", "Disturbances", "EstimatorError", "ExtendedKalmanFilter", "FastLaw", "GainDesignError",
-    "LQRTracking", "ObservabilityError", "ParametricPlant", "Rollout", "Sensor", "StudyResult", "baumgarte",
+    "LQRTracking", "ObservabilityError", "ParametricPlant", "Rollout", "SampledFeedback", "SamplingError", "Sensor", "StudyResult", "baumgarte",
     "check_second_order_gains", "linearize", "lqr_gain", "make_ekf", "manifold_basis", "observability_matrix",
     "odometry_sensor", "paper_law", "perturbed_initial_state", "place_gain", "pose_sensor", "regular_law",
     "robustness_study", "rollout", "tracking_metrics", "travel_direction", "write_study",

@@ -4,7 +4,9 @@ The plant (:class:`ParametricPlant` with the *true* parameters) and, when an
 estimator is used, the estimate ẑ (the *model* with nominal parameters, driven
 by the same input) are integrated together by RK4 with step Δt; the controller
 is evaluated at every stage on ẑ (on z without an estimator), so that with no
-noise and no mismatch ẑ ≡ z and the loop is the paper's continuous law.  At
+noise and no mismatch ẑ ≡ z and the loop is the paper's continuous law.  A
+sampled controller (:class:`~ukdyn.control.SampledFeedback`) is additionally
+sampled once at every step start, like a digital controller with period Δt.  At
 every step end the EKF corrects ẑ with the active sensors (continuous–discrete
 EKF).  Process noise is a random generalized force held over each step.
 """
@@ -178,6 +180,10 @@ def rollout(plant: ParametricPlant, controller: Controller, q0: np.ndarray, qd0:
     ----------
     plant : ParametricPlant
     controller : callable ``(t, q, qd) -> u``
+        Evaluated at every RK stage (on ẑ with an estimator).  If it has a
+        ``sample(t, q, qd)`` method (:class:`~ukdyn.control.SampledFeedback`),
+        that is called once at the start of every step (sampling period Δt)
+        and ``reset()`` once before the run.
     q0, qd0 : ndarray, shape (n,)
         True initial state.
     t_final, dt, t0 : float
@@ -228,11 +234,18 @@ def rollout(plant: ParametricPlant, controller: Controller, q0: np.ndarray, qd0:
         uc = np.clip(ud, -lim, lim)
         return uc, ud, bool(np.any(uc != ud))
 
+    sample = getattr(controller, "sample", None)  # a sampled controller (SampledFeedback): once per step
+    if sample is not None and hasattr(controller, "reset"):
+        controller.reset()
     status, message = 0, "closed loop finished"
     err_state = np.seterr(all="ignore")  # a diverging run is reported by status, not by warnings
     try:
         for k in range(N + 1):
             Z[k], ZH[k] = z, zh
+            if sample is not None:
+                if not np.all(np.isfinite(zh)):
+                    raise FloatingPointError(f"state estimate became NaN/inf at t = {t[k]:.6g}")
+                sample(t[k], zh[:n], zh[n:])
             u, ud, s = u_of(t[k], zh)
             U[k], UD[k], sat[k] = u, ud, s
             if not (np.all(np.isfinite(z)) and np.all(np.isfinite(zh)) and np.all(np.isfinite(u))):

@@ -30,11 +30,16 @@ from .closed_loop import (
 )
 from .plant import FastLaw, ParametricPlant
 from .regular import paper_law, regular_law, travel_direction
+from .sampled import SampledFeedback
 
 __all__ = ["StudyResult", "robustness_study", "write_study", "TRAJECTORIES", "CONTROLLERS", "COMBINED"]
 
 TRAJECTORIES: dict[str, Callable[[], Plan]] = {"ellipse": paper_ellipse, "eight": paper_eight}
 CONTROLLERS = ("paper", "regular")
+ALL_CONTROLLERS = ("paper", "paper-stabilized", "regular", "regular-continuous")
+"""``regular``: feedforward along the plan plus the regular law's correction sampled
+once per step (:class:`~ukdyn.control.SampledFeedback`); ``regular-continuous``:
+the same law evaluated at every RK stage."""
 COMBINED = Disturbances(parameter_scale={"m": 1.1, "I_zz": 1.1}, lateral=0.05, heading=0.05,
                         position_noise=1e-3, heading_noise=1e-3)
 """The issue's combined perturbation: m and I_zz +10 %, 5 cm lateral and 0.05 rad
@@ -93,10 +98,11 @@ def _controller(name: str, plan: Plan, *, omega: float, zeta: float, kappa: floa
         return FastLaw(paper_law(), plan.reference)
     if name == "paper-stabilized":
         return FastLaw(paper_law(omega=omega, zeta=zeta), plan.reference)
-    if name == "regular":
-        return FastLaw(regular_law(direction=travel_direction(plan), omega=omega, zeta=zeta, kappa=kappa),
-                       plan.reference)
-    raise ValueError(f"unknown controller {name!r}; choose from {('paper', 'paper-stabilized', 'regular')}")
+    if name in ("regular", "regular-continuous"):
+        law = FastLaw(regular_law(direction=travel_direction(plan), omega=omega, zeta=zeta, kappa=kappa),
+                      plan.reference)
+        return SampledFeedback(law, plan.state) if name == "regular" else law
+    raise ValueError(f"unknown controller {name!r}; choose from {ALL_CONTROLLERS}")
 
 
 class _PlainProgress:
@@ -132,7 +138,7 @@ def robustness_study(*, trajectories: Sequence[str] = ("ellipse", "eight"), runs
         Monte-Carlo runs per trajectory (≥ 1).
     seed : int
     disturbances : Disturbances
-    controllers : sequence of {"paper", "paper-stabilized", "regular"}
+    controllers : sequence of {"paper", "paper-stabilized", "regular", "regular-continuous"}
     t_final, dt : float
     window : (float, float)
         Time window of ``pos_rms``.

@@ -1,0 +1,109 @@
+"""Feedforward on the plan plus feedback sampled once per step (SampledFeedback, issue 5 item 1)."""
+
+import math
+
+import numpy as np
+import pytest
+
+import ukdyn
+from ukdyn.control import (Disturbances, FastLaw, ParametricPlant, SampledFeedback, SamplingError,
+                           perturbed_initial_state, regular_law, rollout, tracking_metrics, travel_direction)
+from ukdyn.robots.unicycle import unicycle, unicycle_tracking
+
+
+@pytest.fixture(scope="module")
+def plant():
+    return ParametricPlant(unicycle().eliminate_constraints(on_manifold=True))
+
+
+def _sampled(plan, **gains):
+    law = FastLaw(regular_law(direction=travel_direction(plan), **gains), plan.reference)
+    return SampledFeedback(law, plan.state), law
+
+
+def test_feedforward_is_the_papers_inverse_dynamics_on_the_plan():
+    """u_ff(t) of the regular law on the planned state = the paper's Eq. (87) law there (tol 1e-10 rel).
+
+    Two different constraint sets (tangential/heading with Baumgarte terms vs x, θ of
+    Eq. (77)) must give the same torques on a feasible planned motion, away from cos θ = 0
+    where the paper's law is singular.
+    """
+    plan = ukdyn.paper_ellipse()
+    sf, _ = _sampled(plan)
+    paper = unicycle_tracking().controller(plan)
+    for t in np.linspace(0.1, 4.9, 13):
+        q, qd = plan.state(t)
+        if abs(math.cos(q[2])) < 0.2:
+            continue
+        u_p = np.asarray(paper(t, q, qd), float)
+        np.testing.assert_allclose(sf.feedforward(t), u_p, rtol=1e-10, atol=1e-12 * np.abs(u_p).max())
+
+
+def test_held_correction_vanishes_on_the_plan_and_is_held_between_samples():
+    plan = ukdyn.paper_eight()
+    sf, law = _sampled(plan)
+    q, qd = plan.state(1.0)
+    assert np.abs(sf.sample(1.0, q, qd)).max() <= 1e-12 * max(1.0, np.abs(sf.feedforward(1.0)).max())
+    q2 = q + np.array([0.01, -0.02, 0.05])
+    held = sf.sample(1.0, q2, qd)
+    np.testing.assert_allclose(held, law(1.0, q2, qd) - law(1.0, q, qd), rtol=1e-13, atol=1e-14)
+    # between samples the state argument is not used: u(t) = u_ff(t) + Δu_k
+    for t in (1.0, 1.0025, 1.005):
+        np.testing.assert_array_equal(sf(t, q2 * 7.0, qd), sf.feedforward(t) + held)
+
+
+def test_calls_before_sampling_or_back_in_time_are_refused():
+    plan = ukdyn.paper_ellipse()
+    sf, _ = _sampled(plan)
+    q, qd = plan.state(0.0)
+    with pytest.raises(SamplingError, match="before sample"):
+        sf(0.0, q, qd)
+    sf.sample(0.5, q, qd)
+    with pytest.raises(SamplingError, match="before its last sample"):
+        sf(0.25, q, qd)
+    sf.reset()
+    assert sf.held is None
+    with pytest.raises(TypeError):
+        SampledFeedback(None, plan.state)
+
+
+@pytest.mark.parametrize("name", ["ellipse", "eight"])
+def test_ideal_case_full_run(plant, name):
+    """Exact model and ICs, T = 5 s, RK4 dt = 5e-3: x_RMS, y_RMS (Eq. (100)) below 1e-8 (ellipse)
+    and 3e-8 (eight), and at least 4x below the continuously evaluated law (measured:
+    2.3e-9/2.4e-9 vs 5.7e-8/8.6e-8 on the ellipse, 1.8e-8/2.4e-8 vs 2.3e-7/1.4e-7 on the eight)."""
+    plan = getattr(ukdyn, f"paper_{name}")()
+    q0, qd0 = plan.initial_state()
+    sf, law = _sampled(plan)
+    m_s = tracking_metrics(plan, rollout(plant, sf, q0, qd0, t_final=5.0, dt=5e-3))
+    m_c = tracking_metrics(plan, rollout(plant, law, q0, qd0, t_final=5.0, dt=5e-3))
+    bound = 1e-8 if name == "ellipse" else 3e-8
+    assert m_s["x_rms"] < bound and m_s["y_rms"] < bound, m_s
+    assert 4 * max(m_s["x_rms"], m_s["y_rms"]) < max(m_c["x_rms"], m_c["y_rms"])
+    assert math.isfinite(m_s["peak_torque"]) and m_s["peak_torque"] < 10.0
+
+
+def test_sampled_law_converges_to_the_continuous_law_as_the_period_shrinks(plant):
+    """1 cm lateral + 0.02 rad offset, 0.3 s of the ellipse: the largest gap between the sampled
+    and continuous positions is O(Δt) (zero-order hold): halving Δt halves it (ratio in [1.8, 2.2];
+    measured 2.05, 2.03 for Δt = 5e-3, 2.5e-3, 1.25e-3)."""
+    plan = ukdyn.paper_ellipse()
+    q0, qd0 = perturbed_initial_state(plan, Disturbances(lateral=0.01, heading=0.02))
+    gaps = []
+    for dt in (5e-3, 2.5e-3, 1.25e-3):
+        sf, law = _sampled(plan)
+        zs = rollout(plant, sf, q0, qd0, t_final=0.3, dt=dt).z
+        zc = rollout(plant, law, q0, qd0, t_final=0.3, dt=dt).z
+        gaps.append(np.max(np.linalg.norm(zs[:, :2] - zc[:, :2], axis=1)))
+    assert gaps[0] > 0
+    for a, b in zip(gaps, gaps[1:]):
+        assert 1.8 < a / b < 2.2, gaps
+
+
+def test_sampled_law_corrects_offsets(plant):
+    """5 cm lateral and 0.05 rad heading offset on the eight: final error below 2 mm after 5 s."""
+    plan = ukdyn.paper_eight()
+    q0, qd0 = perturbed_initial_state(plan, Disturbances(lateral=0.05, heading=0.05))
+    sf, _ = _sampled(plan)
+    m = tracking_metrics(plan, rollout(plant, sf, q0, qd0, t_final=5.0, dt=5e-3))
+    assert m["final_error"] < 2e-3 and m["failed"] == 0.0
