@@ -156,3 +156,31 @@ def test_prescribed_signals_rejected_in_physical_model():
                          constraints=(HolonomicConstraint(c.q[0] - xi, name="track"),))
     with pytest.raises(ModelError, match="prescribed functions of time"):
         s.numeric
+
+
+def test_api_edges_from_the_new_user_review():
+    """n_inputs from B_u without names; unknown parameter symbol -> ParameterError (a KeyError);
+    a user controller's exception keeps its type and gains a note with t and the state."""
+    import ukdyn
+    from ukdyn.errors import ParameterError
+
+    sysn = ukdyn.NumericSystem(n=2, mass_matrix=lambda t, q: np.eye(2), forces=lambda t, q, qd: np.zeros(2),
+                               input_matrix=lambda t, q: np.array([[1.0], [0.0]]))
+    assert sysn.n_inputs == 1
+    bad = ukdyn.NumericSystem(n=2, mass_matrix=lambda t, q: np.eye(2), forces=lambda t, q, qd: np.zeros(2),
+                              input_matrix=lambda t, q: np.ones(3))
+    with pytest.raises(ukdyn.errors.ShapeError, match="input_matrix"):
+        bad.n_inputs
+    from ukdyn.robots.unicycle import unicycle
+
+    with pytest.raises(ParameterError, match="no parameter named 'mass'"):
+        unicycle().symbol("mass")
+
+    def ctrl(t, q, qd):
+        if t > 0.01:
+            raise RuntimeError("user bug")
+        return np.zeros(1)
+
+    with pytest.raises(RuntimeError, match="user bug") as info:
+        ukdyn.simulate(sysn, [0.0, 0.0], [0.0, 0.0], t_final=0.05, dt=0.01, controller=ctrl)
+    assert any("raised by the controller at t = " in n for n in info.value.__notes__)

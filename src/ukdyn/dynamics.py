@@ -6,11 +6,11 @@ from typing import Callable
 
 import numpy as np
 
-from .errors import NonFiniteError, ShapeError
+from .errors import NonFiniteError, ShapeError, UkdynError
 from .model import MechanicalSystem, NumericSystem, as_numeric
 from .udwadia_kalaba import InconsistencyPolicy, UKResult, udwadia_kalaba
 
-__all__ = ["forward_dynamics", "state_function", "Controller"]
+__all__ = ["forward_dynamics", "state_function", "call_controller", "Controller"]
 
 Controller = Callable[[float, np.ndarray, np.ndarray], np.ndarray]
 """A control law ``u = controller(t, q, qd)`` returning the n_u inputs of Eq. (29)."""
@@ -78,6 +78,20 @@ def forward_dynamics(
                           on_inconsistent=on_inconsistent)
 
 
+def call_controller(controller: Controller | None, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray | None:
+    """u = controller(t, q, qd); an exception from user code gets a note with t and the state."""
+    if controller is None:
+        return None
+    try:
+        return controller(t, q, qd)
+    except UkdynError:
+        raise
+    except Exception as exc:
+        exc.add_note(f"ukdyn: raised by the controller at t = {t:.6g}, q = {np.asarray(q).tolist()}, "
+                     f"qd = {np.asarray(qd).tolist()}")
+        raise
+
+
 def state_function(
     system: MechanicalSystem | NumericSystem,
     *,
@@ -103,7 +117,7 @@ def state_function(
 
     def N(t: float, z: np.ndarray) -> np.ndarray:
         q, qd = z[:n], z[n:]
-        u = controller(t, q, qd) if controller is not None else None
+        u = call_controller(controller, t, q, qd)
         res = forward_dynamics(sysn, t, q, qd, u=u, rtol=rtol)
         return np.concatenate([qd, res.qdd])
 

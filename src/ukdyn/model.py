@@ -18,7 +18,7 @@ import sympy as sp
 from .compile import Kernel, compile_kernel, resolve_parameters
 from .constraints import Constraint, IndexOneForm, index_one_form, jacobian
 from .coordinates import Coordinates
-from .errors import ModelError, ShapeError
+from .errors import ModelError, ParameterError, ShapeError
 
 __all__ = ["MechanicalSystem", "NumericSystem", "SystemTerms", "as_numeric"]
 
@@ -109,7 +109,19 @@ class NumericSystem:
 
     @property
     def n_inputs(self) -> int:
-        return len(self.input_names) if self.input_names else 0
+        """n_u: the number of input names, else the columns of B_u(0, 0) (0 without B_u)."""
+        if self.input_names:
+            return len(self.input_names)
+        if self.input_matrix is None:
+            return 0
+        try:
+            B = np.asarray(self.input_matrix(0.0, np.zeros(self.n)), dtype=float)
+        except Exception as exc:
+            raise ModelError(f"system {self.name!r}: cannot size the inputs from input_matrix(0, 0) ({exc}); "
+                             "give input_names") from exc
+        if B.ndim != 2 or B.shape[0] != self.n:
+            raise ShapeError(f"input_matrix of {self.name!r} must return shape ({self.n}, n_u), got {B.shape}")
+        return int(B.shape[1])
 
     def evaluate(self, t: float, q: np.ndarray, qd: np.ndarray) -> SystemTerms:
         """M, Q_b, A, b at (t, q, q'), with shapes checked."""
@@ -303,7 +315,7 @@ class MechanicalSystem:
         for s in self.parameters:
             if s.name == name:
                 return s
-        raise KeyError(f"no parameter named {name!r}; parameters are {sorted(s.name for s in self.parameters)}")
+        raise ParameterError(f"no parameter named {name!r}; parameters are {sorted(s.name for s in self.parameters)}")
 
     # ------------------------------------------------------------------ numeric
     @cached_property

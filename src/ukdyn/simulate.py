@@ -8,7 +8,7 @@ from typing import Callable
 
 import numpy as np
 
-from .dynamics import Controller, _state, forward_dynamics, state_function
+from .dynamics import Controller, _state, call_controller, forward_dynamics, state_function
 from .errors import ConstraintError, NonFiniteError, UkdynError
 from .integrators import RK4, ButcherTableau, integrate_fixed_step
 from .model import MechanicalSystem, NumericSystem, as_numeric
@@ -222,7 +222,7 @@ def _record(sysn: NumericSystem, t: np.ndarray, Z: np.ndarray, controller: Contr
     racc = np.empty(N)
     for i in range(N):
         try:
-            u = controller(t[i], q[i], qd[i]) if controller is not None else None
+            u = call_controller(controller, t[i], q[i], qd[i])
             res = forward_dynamics(sysn, t[i], q[i], qd[i], u=u, rtol=rtol)
         except UkdynError as exc:
             raise type(exc)(f"at t = {t[i]:.6g}: {exc}") from exc
