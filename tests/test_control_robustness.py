@@ -40,9 +40,9 @@ def test_saturation_reported():
     assert m["peak_torque"] > 0.1
 
 
-def _small(seed):
+def _small(seed, workers=None):
     return robustness_study(trajectories=("ellipse",), runs=2, seed=seed, disturbances=COMBINED,
-                            t_final=0.5, dt=5e-3, window=(0.0, 0.5), include_ideal=False)
+                            t_final=0.5, dt=5e-3, window=(0.0, 0.5), include_ideal=False, workers=workers)
 
 
 def test_study_reproducible_from_seed():
@@ -51,6 +51,18 @@ def test_study_reproducible_from_seed():
     assert [key(r) for r in a.rows] == [key(r) for r in b.rows]
     assert [key(r) for r in a.rows] != [key(r) for r in c.rows]
     assert {r["controller"] for r in a.rows} == {"paper", "regular"}
+
+
+def test_study_does_not_depend_on_the_number_of_workers():
+    """Forked workers (2) and the in-process loop (1) give identical rows, errors and paths."""
+    a, b = _small(3, workers=1), _small(3, workers=2)
+    assert a.rows == b.rows
+    assert a.errors.keys() == b.errors.keys()
+    for k in a.errors:
+        np.testing.assert_array_equal(a.errors[k], b.errors[k])
+        np.testing.assert_array_equal(a.paths[k], b.paths[k])
+    with pytest.raises(ValueError, match="workers"):
+        _small(3, workers=0)
 
 
 def test_write_study_atomic_and_refuses_existing(tmp_path):

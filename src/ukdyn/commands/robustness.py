@@ -32,6 +32,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--omega", type=float, default=40.0, help="constraint-error natural frequency (rad/s)")
     parser.add_argument("--zeta", type=float, default=1.0)
     parser.add_argument("--kappa", type=float, default=8.0, help="lateral gain (1/m)")
+    parser.add_argument("--workers", type=int, default=None,
+                        help="worker processes for the Monte-Carlo runs (default: one per CPU; 1 = in this process)")
     parser.add_argument("--out", default="robustness_out", help="output directory (written atomically)")
     parser.add_argument("--overwrite", action="store_true")
     parser.add_argument("--no-figures", action="store_true")
@@ -61,7 +63,7 @@ def run(args: argparse.Namespace) -> int:
     res = robustness_study(trajectories=trajs, runs=args.runs, seed=args.seed, disturbances=dist,
                            controllers=tuple(c.strip() for c in args.controllers.split(",") if c.strip()),
                            t_final=args.t_final, dt=args.dt, omega=args.omega, zeta=args.zeta, kappa=args.kappa,
-                           progress=not args.no_progress)
+                           progress=not args.no_progress, workers=args.workers)
     out = write_study(res, args.out, figures=not args.no_figures, overwrite=args.overwrite)
     summ = res.summary()
     print(f"{'trajectory/controller':28s} {'ideal x_rms':>11s} {'ideal y_rms':>11s} {'med rms':>9s} "

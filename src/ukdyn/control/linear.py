@@ -11,7 +11,7 @@ solvers are python-control's (``ukdyn[control]`` extra).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from functools import cached_property
 from typing import Callable, Sequence
 

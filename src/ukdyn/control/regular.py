@@ -28,7 +28,6 @@ from __future__ import annotations
 import math
 from typing import Mapping
 
-import numpy as np
 import sympy as sp
 
 from ..constraints import HolonomicConstraint

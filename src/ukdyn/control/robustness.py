@@ -123,12 +123,106 @@ class _PlainProgress:
         return None
 
 
+@dataclass(frozen=True, eq=False)
+class _Setup:
+    name: str
+    plan: Plan
+    q0: np.ndarray
+    qd0: np.ndarray
+    ekf: object
+    N: int
+    ctrls: dict
+    ev: dict
+
+
+@dataclass(frozen=True, eq=False)
+class _Context:
+    plant: ParametricPlant
+    p_true: np.ndarray
+    setups: list
+    seed: int
+    disturbances: Disturbances
+    t_final: float
+    dt: float
+    window: tuple[float, float]
+    rollout_fn: Callable
+
+
+_CASE_CONTEXT: _Context | None = None  # read by forked workers (set only while a study runs)
+
+
+def _run_case(case: tuple[int, int]) -> list[tuple]:
+    """All controllers on case i (-1: the ideal case) of trajectory j: (name, metrics, error, path, t)."""
+    ctx = _CASE_CONTEXT
+    if ctx is None:
+        raise RuntimeError("_run_case called outside robustness_study")
+    j, i = case
+    su = ctx.setups[j]
+    plan, plant, dist = su.plan, ctx.plant, ctx.disturbances
+    out = []
+    if i < 0:
+        q_ref0, qd_ref0 = plan.initial_state()
+        for c, law in su.ctrls.items():
+            ro = ctx.rollout_fn(plant, law, q_ref0, qd_ref0, t_final=ctx.t_final, dt=ctx.dt)
+            out.append((c, tracking_metrics(plan, ro, window=ctx.window), None, None, None))
+        return out
+    n, ekf, N = plant.n, su.ekf, su.N
+    q_ref0, qd_ref0 = plan.initial_state()
+    P0 = np.diag([max(dist.lateral, 1e-3) ** 2] * 2 + [max(dist.heading, 1e-3) ** 2] + [0.1**2] * n)
+    rng = np.random.default_rng([ctx.seed, j, i])
+    m_y = sum(sn.sigma.size for sn in ekf.sensors) if ekf is not None else 0
+    sensor_noise = rng.standard_normal((N + 1, m_y)) if ekf is not None else None
+    pn = np.asarray(dist.process_noise, float)
+    force = rng.standard_normal((N, n)) * pn if pn.size else None
+    for c, law in su.ctrls.items():
+        ro = ctx.rollout_fn(plant, law, su.q0, su.qd0, t_final=ctx.t_final, dt=ctx.dt, true_parameters=ctx.p_true,
+                            estimator=ekf, zhat0=np.concatenate([q_ref0, qd_ref0]),
+                            P0=P0 if ekf is not None else None, sensor_noise=sensor_noise,
+                            process_force=force, torque_limit=dist.torque_limit)
+        e = np.hypot(ro.z[:, 0] - su.ev["xi"], ro.z[:, 1] - su.ev["eta"])
+        out.append((c, tracking_metrics(plan, ro, window=ctx.window), e, ro.z[:, :2].copy() if i == 0 else None,
+                    ro.t))
+    return out
+
+
+def _resolve_workers(workers: int | None) -> int:
+    if workers is None:
+        return max(1, os.cpu_count() or 1)
+    if not isinstance(workers, int) or isinstance(workers, bool) or workers < 1:
+        raise ValueError(f"workers must be a positive integer, got {workers!r}")
+    return workers
+
+
+def _map_cases(cases: list[tuple[int, int]], workers: int):
+    """Results of :func:`_run_case` in the order of ``cases``, from forked workers if possible."""
+    import multiprocessing as mp
+
+    if workers > 1 and len(cases) > 1 and "fork" in mp.get_all_start_methods():
+        with mp.get_context("fork").Pool(workers) as pool:
+            yield from pool.imap(_run_case, cases)
+        return
+    for case in cases:
+        yield _run_case(case)
+
+
+def _progress_bar(total: int):
+    try:
+        from tqdm import tqdm
+    except ImportError:  # the control extra is optional: plain progress lines instead
+        import sys
+
+        sys.stderr.write("ukdyn: tqdm not installed (pip install 'ukdyn[control]'); plain progress lines\n")
+        return _PlainProgress(total)
+    tqdm.monitor_interval = 0  # no monitor thread: the workers are forked
+    return tqdm(total=total, desc="robustness", unit="run")
+
+
 def robustness_study(*, trajectories: Sequence[str] = ("ellipse", "eight"), runs: int = 10, seed: int = 0,
                      disturbances: Disturbances = COMBINED, controllers: Sequence[str] = CONTROLLERS,
                      t_final: float = 5.0, dt: float = 5e-3, window: tuple[float, float] = (2.0, 5.0),
                      omega: float = 40.0, zeta: float = 1.0, kappa: float = 8.0, accel_std: float = 20.0,
                      include_ideal: bool = True, progress: bool = False,
-                     rollout_fn: Callable = rollout) -> StudyResult:
+                     rollout_fn: Callable = rollout, workers: int | None = None) -> StudyResult:
     """Run every controller on the ideal case and on ``runs`` perturbed cases per trajectory.
 
     Parameters
@@ -152,6 +246,12 @@ def robustness_study(*, trajectories: Sequence[str] = ("ellipse", "eight"), runs
         Show a tqdm progress bar (needs the ``control`` extra).
     rollout_fn : callable
         Drop-in replacement of :func:`ukdyn.control.rollout`.
+    workers : int, optional
+        Worker processes for the Monte-Carlo cases (default ``os.cpu_count()``).
+        The cases are forked from this process (no re-derivation); where
+        ``fork`` is not available they run here, one after the other.  Every
+        case draws its own random numbers from ``[seed, j, i]``, so the result
+        does not depend on the number of workers.
 
     Returns
     -------
@@ -162,66 +262,46 @@ def robustness_study(*, trajectories: Sequence[str] = ("ellipse", "eight"), runs
     for tr in trajectories:
         if tr not in TRAJECTORIES:
             raise ValueError(f"unknown trajectory {tr!r}; choose from {sorted(TRAJECTORIES)}")
+    n_workers = _resolve_workers(workers)
     plant = ParametricPlant(unicycle().eliminate_constraints(on_manifold=True))
     p_true = plant.parameters(scale=disturbances.parameter_scale)
-    n = plant.n
     total = len(trajectories) * len(controllers) * (runs + int(include_ideal))
-    bar = None
-    if progress:
-        try:
-            from tqdm import tqdm
-        except ImportError:  # the control extra is optional: plain progress lines instead
-            import sys
-
-            sys.stderr.write("ukdyn: tqdm not installed (pip install 'ukdyn[control]'); plain progress lines\n")
-            bar = _PlainProgress(total)
-        else:
-            bar = tqdm(total=total, desc="robustness", unit="run")
+    bar = _progress_bar(total) if progress else None
+    setups = []
+    for tr in trajectories:
+        plan = TRAJECTORIES[tr]()
+        q0, qd0 = perturbed_initial_state(plan, disturbances)
+        ekf = make_ekf(plant, dt, disturbances, accel_std=accel_std) if disturbances.estimated else None
+        N = round(t_final / dt)
+        setups.append(_Setup(name=tr, plan=plan, q0=q0, qd0=qd0, ekf=ekf, N=N,
+                             ctrls={c: _controller(c, plan, omega=omega, zeta=zeta, kappa=kappa)
+                                    for c in controllers},
+                             ev=plan.evaluate(plan.t0 + dt * np.arange(N + 1))))
+    global _CASE_CONTEXT
+    _CASE_CONTEXT = _Context(plant=plant, p_true=p_true, setups=setups, seed=seed, disturbances=disturbances,
+                             t_final=t_final, dt=dt, window=window, rollout_fn=rollout_fn)
+    cases = [(j, i) for j in range(len(setups)) for i in ([-1] if include_ideal else []) + list(range(runs))]
     rows: list[dict] = []
     errors: dict = {}
     paths: dict = {}
-    refs: dict = {}
     t_grid = None
-    for j, tr in enumerate(trajectories):
-        plan = TRAJECTORIES[tr]()
-        q_ref0, qd_ref0 = plan.initial_state()
-        ctrls = {c: _controller(c, plan, omega=omega, zeta=zeta, kappa=kappa) for c in controllers}
-        q0, qd0 = perturbed_initial_state(plan, disturbances)
-        ekf = make_ekf(plant, dt, disturbances, accel_std=accel_std) if disturbances.estimated else None
-        N = round((t_final) / dt)
-        ev = plan.evaluate(plan.t0 + dt * np.arange(N + 1))
-        refs[tr] = np.column_stack([ev["xi"], ev["eta"]])
-        if include_ideal:
-            for c, law in ctrls.items():
-                ro = rollout_fn(plant, law, q_ref0, qd_ref0, t_final=t_final, dt=dt)
-                rows.append({"trajectory": tr, "controller": c, "case": "ideal",
-                             **tracking_metrics(plan, ro, window=window)})
+    try:
+        for (j, i), out in zip(cases, _map_cases(cases, n_workers)):
+            tr = setups[j].name
+            for c, met, e, path, tt in out:
+                rows.append({"trajectory": tr, "controller": c, "case": "ideal" if i < 0 else i, **met})
+                if i >= 0:
+                    errors.setdefault((tr, c), []).append(e)
+                    if i == 0:
+                        paths[(tr, c)] = path
+                    t_grid = tt
                 if bar is not None:
                     bar.update(1)
-        P0 = np.diag([max(disturbances.lateral, 1e-3) ** 2] * 2 + [max(disturbances.heading, 1e-3) ** 2]
-                     + [0.1**2] * n)
-        for i in range(runs):
-            rng = np.random.default_rng([seed, j, i])
-            m_y = sum(s.sigma.size for s in ekf.sensors) if ekf is not None else 0
-            sensor_noise = rng.standard_normal((N + 1, m_y)) if ekf is not None else None
-            pn = np.asarray(disturbances.process_noise, float)
-            force = rng.standard_normal((N, n)) * pn if pn.size else None
-            for c, law in ctrls.items():
-                ro = rollout_fn(plant, law, q0, qd0, t_final=t_final, dt=dt, true_parameters=p_true,
-                                estimator=ekf, zhat0=np.concatenate([q_ref0, qd_ref0]),
-                                P0=P0 if ekf is not None else None, sensor_noise=sensor_noise,
-                                process_force=force, torque_limit=disturbances.torque_limit)
-                met = tracking_metrics(plan, ro, window=window)
-                rows.append({"trajectory": tr, "controller": c, "case": i, **met})
-                e = np.hypot(ro.z[:, 0] - ev["xi"], ro.z[:, 1] - ev["eta"])
-                errors.setdefault((tr, c), []).append(e)
-                if i == 0:
-                    paths[(tr, c)] = ro.z[:, :2].copy()
-                t_grid = ro.t
-                if bar is not None:
-                    bar.update(1)
-    if bar is not None:
-        bar.close()
+    finally:
+        _CASE_CONTEXT = None
+        if bar is not None:
+            bar.close()
+    refs = {su.name: np.column_stack([su.ev["xi"], su.ev["eta"]]) for su in setups}
     settings = {"trajectories": list(trajectories), "runs": runs, "seed": seed, "controllers": list(controllers),
                 "t_final": t_final, "dt": dt, "window": list(window), "omega": omega, "zeta": zeta,
                 "kappa": kappa, "accel_std": accel_std,
