@@ -41,6 +41,14 @@ class Emitter:
         # pivot name -> name of its reciprocal, bound right after the pivot (same scope),
         # so triangular solves multiply instead of dividing (divisions dominate the cost)
         self.recips: dict[str, str] = {}
+        # appended to every ``return CODE`` emitted into ``lines`` (the function returns a tuple)
+        self.ret_tail = ""
+        # sizes m of the pseudoinverse fallbacks called (``_pinv{m}`` helpers of the module)
+        self.pinv_sizes: set[int] = set()
+
+    def fail(self, text: str) -> None:
+        """Emit a failure statement such as ``return 4`` (with :attr:`ret_tail`)."""
+        self.line(text + self.ret_tail if text.startswith("return") else text)
 
     def pivot(self, d: str) -> str:
         """``sqrt(d)`` bound to a name, with its reciprocal recorded in ``recips``."""
@@ -122,7 +130,8 @@ def cholesky(em: Emitter, M: list[list[Val]], fail: str | None = None, *,
                 em.line(f"{flag} = False  # structurally zero pivot")
                 s = "1.0"
             else:
-                em.line(f"{fail}  # structurally zero pivot")
+                em.line("# structurally zero pivot")
+                em.fail(str(fail))
                 s = "0.0"
         d = em.assign(s)
         if flag is not None:
@@ -133,8 +142,7 @@ def cholesky(em: Emitter, M: list[list[Val]], fail: str | None = None, *,
             em.pre.append(f"    if not {d} > 0.0:")
             em.pre.append(f"        {fail}")
         else:
-            em.line(f"if not {d} > 0.0:")
-            em.line(f"    {fail}")
+            fail_if(em, f"not {d} > 0.0", str(fail))
         L[j][j] = em.pivot(d)
         for i in range(j + 1, n):
             s = minus(M[i][j], total([mul(L[i][k], L[j][k]) for k in range(j)]))
@@ -192,6 +200,18 @@ def zero(v: Val) -> str:
     return "0.0" if v is None else v
 
 
+def sumsq(xs: Sequence[Val]) -> str:
+    """Text of the sum of squares of the nonzero entries."""
+    return zero(total([mul(x, x) for x in xs]))
+
+
+def fail_if(em: Emitter, cond: str, fail: str) -> None:
+    em.line(f"if {cond}:")
+    em.level += 1
+    em.fail(fail)
+    em.level -= 1
+
+
 def psd_solve(em: Emitter, K: list[list[Val]], v: Sequence[Val], rtol: float) -> tuple[list[str], str]:
     """w = K⁺ v for symmetric positive semi-definite K.
 
@@ -218,7 +238,7 @@ def psd_solve(em: Emitter, K: list[list[Val]], v: Sequence[Val], rtol: float) ->
             X[i][i] = em.recips[R[i][i]]
             for j in range(i):
                 s = total([mul(R[i][k], X[k][j]) for k in range(j, i)])
-                X[i][j] = em.assign(None if s is None else f"-({s}) / {R[i][i]}")
+                X[i][j] = em.assign(None if s is None else f"-({s}) * {em.recips[R[i][i]]}")
         fro = total([mul(X[i][j], X[i][j]) for i in range(m) for j in range(i + 1)])
         tr = total([K[i][i] for i in range(m)])
         em.line(f"if {ok} and not (({fro}) * ({tr}) * {rtol!r} < 1.0):")
@@ -233,16 +253,10 @@ def psd_solve(em: Emitter, K: list[list[Val]], v: Sequence[Val], rtol: float) ->
         em.line("else:")
         em.level += 1
     em.line(f"{fb} = True")
-    Kf, vf, wf = em.fresh(), em.fresh(), em.fresh()
-    em.line(f"{Kf} = np.empty(({m}, {m}))")
-    em.line(f"{vf} = np.empty({m})")
-    for i in range(m):
-        em.line(f"{vf}[{i}] = {zero(v[i])}")
-        for j in range(m):
-            em.line(f"{Kf}[{i}, {j}] = {zero(K[i][j])}")
-    em.line(f"{wf} = _sym_pinv_apply({Kf}, {vf}, {rtol!r})")
-    for i in range(m):
-        em.line(f"{w[i]} = {wf}[{i}]")
+    em.pinv_sizes.add(m)
+    Kt = ", ".join(zero(K[i][j]) for i in range(m) for j in range(m))
+    vt = ", ".join(zero(v[i]) for i in range(m))
+    em.line(f"{', '.join(w)}, = _pinv{m}(({Kt},), ({vt},), {rtol!r})")
     if not structural:
         em.level -= 1
     return w, fb
@@ -288,12 +302,11 @@ def udwadia_kalaba(em: Emitter, L: list[list[Val]], Q: Sequence[Val], A: list[li
         a_c = cho_solve(em, L, Qc)  # Eq. (27)
         qdd = [em.assign(total([a_b[j], a_c[j]])) for j in range(n)]
         r = [em.assign(minus(total([mul(A[i][j], qdd[j]) for j in range(n)]), b[i])) for i in range(m)]
-        res = f"math.sqrt({zero(total([mul(x, x) for x in r]))})"
-        nA = f"math.sqrt({zero(total([mul(A[i][j], A[i][j]) for i in range(m) for j in range(n)]))})"
-        nq = f"math.sqrt({zero(total([mul(x, x) for x in qdd]))})"
-        nb = f"math.sqrt({zero(total([mul(x, x) for x in b]))})"
-        em.line(f"if {res} > {consistency_rtol!r} * ({nA} * {nq} + {nb} + 2.2250738585072014e-308):")
-        em.line(f"    {fail_inconsistent}")
+        # ||r|| > rtol (||A||_F ||q''|| + ||b||) of :func:`ukdyn.udwadia_kalaba`, in squares (no square
+        # roots): (x + y)² ≥ x² + y², so this flags every case the unsquared test flags (at most √2 tighter)
+        nA2 = em.assign(sumsq([A[i][j] for i in range(m) for j in range(n)]))
+        fail_if(em, f"{sumsq(r)} > {consistency_rtol ** 2!r} * ({nA2} * ({sumsq(qdd)}) + {sumsq(b)})",
+                fail_inconsistent)
         return qdd
 
     if need_qdd:
@@ -317,8 +330,6 @@ def recover_inputs(em: Emitter, B: list[list[Val]], Qt: Sequence[Val], *, rtol: 
     eps = 2.220446049250313e-16
     u, _ = psd_solve(em, BtB, rhs, max(n, nu) * eps)
     r = [em.assign(minus(total([mul(B[i][j], u[j]) for j in range(nu)]), Qt[i])) for i in range(n)]
-    res = f"math.sqrt({zero(total([mul(x, x) for x in r]))})"
-    qn = f"math.sqrt({zero(total([mul(x, x) for x in Qt]))})"
-    em.line(f"if {res} > {atol!r} + {rtol!r} * {qn}:")
-    em.line(f"    {fail}")
+    # ||r|| > atol + rtol ||Q_t|| in squares: flags every case the unsquared test flags (at most √2 tighter)
+    fail_if(em, f"{sumsq(r)} > {atol ** 2!r} + {rtol ** 2!r} * ({sumsq(Qt)})", fail)
     return u

@@ -35,7 +35,7 @@ from . import _emit as E
 
 __all__ = ["ClosedLoopSpec", "ERRORS", "generate_source", "CODEGEN_VERSION"]
 
-CODEGEN_VERSION = "5"
+CODEGEN_VERSION = "6"
 _EPS = 2.220446049250313e-16
 
 ERRORS = {
@@ -283,7 +283,68 @@ def _cse_block(em: E.Emitter, exprs: list[sp.Basic], prefix: str) -> dict[sp.Bas
     return table
 
 
-def _prologue(em: E.Emitter, spec: ClosedLoopSpec, free: set[sp.Symbol], params: bool) -> None:
+def _pinv_helper(m: int) -> str:
+    """``_pinv{m}(K, v, rtol)``: K⁺ v with K (row major) and v as tuples, the result as a tuple, so
+    that the straight-line ``_rhs`` handles no arrays (no reference counting on its hot path)."""
+    res = ", ".join(f"x[{i}]" for i in range(m))
+    return (f"@_jit\ndef _pinv{m}(K, v, rtol):\n"
+            f"    a = np.empty(({m}, {m}))\n    w = np.empty({m})\n"
+            f"    for i in range({m}):\n        w[i] = v[i]\n"
+            f"        for j in range({m}):\n            a[i, j] = K[{m} * i + j]\n"
+            f"    x = _sym_pinv_apply(a, w, rtol)\n    return ({res},)\n")
+
+
+def _is_time_name(name: str) -> bool:
+    return name == "_t" or name.startswith("_ang_")
+
+
+def split_time(exprs: Sequence[sp.Basic]) -> tuple[list[sp.Basic], list[tuple[sp.Symbol, sp.Basic]]]:
+    """Replace every maximal subexpression of t (and parameters) alone by a symbol ``_T{k}``.
+
+    Time-only parts (the reference's closed forms, sin 2t, cos 2t, ...) are then
+    evaluated by the generated ``timeblock`` once per distinct stage time (RK4:
+    twice per step, t_n + dt/2 and t_n + dt, the latter reused at t_{n+1})
+    instead of once per right-hand side.  Time-only terms of a sum or product
+    are grouped into one symbol.  Returns the new expressions and the
+    (symbol, expression) pairs in order of first use.
+    """
+    found: dict[sp.Basic, sp.Symbol] = {}
+
+    def kind(e: sp.Basic) -> int:
+        # 0: no time; 1: time and parameters only; 2: depends on the state
+        names = [x.name for x in e.free_symbols]
+        if any(nm.startswith(("_q", "_v")) for nm in names):
+            return 2
+        return 1 if any(_is_time_name(nm) for nm in names) else 0
+
+    def sym(e: sp.Basic) -> sp.Symbol:
+        if e not in found:
+            found[e] = sp.Symbol(f"_T{len(found)}", real=True)
+        return found[e]
+
+    def walk(e: sp.Basic) -> sp.Basic:
+        if e.is_Symbol and e.name.startswith("_ang_"):
+            return sym(e)
+        if e.is_Atom:
+            return e
+        k = kind(e)
+        if k == 0:
+            return e
+        if k == 1:
+            return sym(e)
+        if e.is_Add or e.is_Mul:
+            timed = [x for x in e.args if not x.is_Atom and kind(x) == 1]
+            if len(timed) > 1:
+                rest = [walk(x) for x in e.args if x.is_Atom or kind(x) != 1]
+                return e.func(sym(e.func(*timed)), *rest)
+        return e.func(*[walk(x) for x in e.args])
+
+    out = [walk(as_expr(e)) if e != 0 else e for e in exprs]
+    return out, [(v, k) for k, v in found.items()]
+
+
+def _prologue(em: E.Emitter, spec: ClosedLoopSpec, free: set[sp.Symbol], *, params: bool,
+              angles: bool = False) -> None:
     names = {s.name for s in free}
     n = spec.n
     for i in range(n):
@@ -294,8 +355,11 @@ def _prologue(em: E.Emitter, spec: ClosedLoopSpec, free: set[sp.Symbol], params:
     for j in range(len(spec.param_names)):
         if params and f"_p{j}" in names:
             em.line(f"_p{j} = p[{j}]")
-    em.line("_t = t")
-    for k, (name, raw) in enumerate(spec.angles):
+    for k in sorted((s.name for s in free if s.name.startswith("_T")), key=lambda x: int(x[2:])):
+        em.line(f"{k} = T[{k[2:]}]")
+    if "_t" in names or angles:
+        em.line("_t = t")
+    for name, raw in (spec.angles if angles else ()):
         if f"_ang_{name}" in names:
             em.line(f"_ang_{name} = {_pr(raw)} + s[1]")
             em.line(f"_ang_{name} = _ang_{name} + 6.283185307179586 * math.floor((s[0] - _ang_{name}) "
@@ -303,9 +367,19 @@ def _prologue(em: E.Emitter, spec: ClosedLoopSpec, free: set[sp.Symbol], params:
             em.line(f"s[0] = _ang_{name}")
 
 
-def _rhs_source(spec: ClosedLoopSpec) -> str:
+def _free(exprs: Sequence[sp.Basic]) -> set[sp.Symbol]:
+    return set().union(*(as_expr(e).free_symbols for e in exprs)) if exprs else set()
+
+
+def _body(spec: ClosedLoopSpec) -> tuple[str, int]:
+    """Source of ``prepare``, ``timeblock``, ``_rhs``, ``rhs``, ``outputs`` (and the pseudoinverse
+    helpers), and the number of time-only values.
+
+    ``_rhs(t, T, z, p, pp)`` takes the state as a tuple and the time-only values ``T`` of
+    ``timeblock(t, p, pp, s)``; it returns ``(code, q''_0, ..., q''_{n-1}, u_0, ...)``.
+    ``rhs(t, z, p, pp, s, out, u)`` is the same with arrays (for :meth:`CompiledSystem.rhs`).
+    """
     n = spec.n
-    em = E.Emitter(prefix="_w", static={f"_p{j}" for j in range(len(spec.param_names))})
     law = spec.law
     mats: list[sp.Matrix] = [spec.plant_M, spec.plant_Q, spec.plant_A, spec.plant_b]
     if spec.plant_B is not None:
@@ -313,79 +387,117 @@ def _rhs_source(spec: ClosedLoopSpec) -> str:
     if law is not None:
         mats += [law["M"], law["Q"], law["A"], law["b"], law["B"]]
     exprs = [e for m in mats for e in m]
-    free = set().union(*(as_expr(e).free_symbols for e in exprs)) if exprs else set()
-    _prologue(em, spec, free, params=False)
+    outs = [e for _, e in spec.outputs]
+    split, timed = split_time(exprs + outs)
+    exprs, outs = split[: len(exprs)], split[len(exprs):]
+    sub = dict(zip([e for m in mats for e in m], exprs))
+
+    def sm(m: sp.Matrix | None) -> sp.Matrix | None:
+        return None if m is None else m.applyfunc(lambda e: sub.get(e, e))
+
+    static = {f"_p{j}" for j in range(len(spec.param_names))}
+    # time-only values, once per distinct stage time
+    et = E.Emitter(prefix="_x", static=set(static))
+    _prologue(et, spec, _free([e for _, e in timed]), params=False, angles=True)
+    ttab = _cse_block(et, [e for _, e in timed], "_e")
+    tvals = [ttab[e] for _, e in timed] or ["0.0"]
+    et.line(f"return ({', '.join(tvals)},)")
+    # the closed loop
+    nu = spec.n_inputs
+    em = E.Emitter(prefix="_w", static=set(static))
+    em.ret_tail = ", 0.0" * (n + nu)
+    _prologue(em, spec, _free(exprs), params=False)
     table = _cse_block(em, exprs, "_c")
-    Lp = E.cholesky(em, _matrix_vals(spec.plant_M, table), "return 4")
+    pM, pQ, pA, pb, pB = (sm(x) for x in (spec.plant_M, spec.plant_Q, spec.plant_A, spec.plant_b, spec.plant_B))
+    Lp = E.cholesky(em, _matrix_vals(pM, table), "return 4")
     u: list[str] = []
     if law is not None:
-        same_M = law["M"] == spec.plant_M
-        Ll = Lp if same_M else E.cholesky(em, _matrix_vals(law["M"], table), "return 1")
-        Qt, _ = E.udwadia_kalaba(em, Ll, _vec_vals(law["Q"], table), _matrix_vals(law["A"], table),
-                                 _vec_vals(law["b"], table), rtol=float(law["singular_rtol"]), equilibrate=True,
-                                 consistency_rtol=1e-8, fail_inconsistent="return 2", need_qdd=False)
-        u = E.recover_inputs(em, _matrix_vals(law["B"], table), Qt, rtol=float(law["input_rtol"]),
-                             atol=1e-10, fail="return 3")
-        for j, uj in enumerate(u):
-            em.line(f"u[{j}] = {uj}")
-    Qp = _vec_vals(spec.plant_Q, table)
+        lM, lQ, lA, lb, lB = (sm(law[k]) for k in ("M", "Q", "A", "b", "B"))
+        Ll = Lp if lM == pM else E.cholesky(em, _matrix_vals(lM, table), "return 1")
+        Qt, _ = E.udwadia_kalaba(em, Ll, _vec_vals(lQ, table), _matrix_vals(lA, table), _vec_vals(lb, table),
+                                 rtol=float(law["singular_rtol"]), equilibrate=True, consistency_rtol=1e-8,
+                                 fail_inconsistent="return 2", need_qdd=False)
+        u = E.recover_inputs(em, _matrix_vals(lB, table), Qt, rtol=float(law["input_rtol"]), atol=1e-10,
+                             fail="return 3")
+    Qp = _vec_vals(pQ, table)
     if u:
-        Bp = _matrix_vals(spec.plant_B, table)
+        Bp = _matrix_vals(pB, table)
         Bu = [E.total([E.mul(Bp[i][j], u[j]) for j in range(len(u))]) for i in range(n)]
         Qp = [em.assign(E.total([Qp[i], None if Bu[i] is None else f"({Bu[i]})"])) for i in range(n)]
-    m = spec.plant_A.shape[0]
-    _, qdd = E.udwadia_kalaba(em, Lp, Qp, _matrix_vals(spec.plant_A, table), _vec_vals(spec.plant_b, table),
+    m = pA.shape[0]
+    _, qdd = E.udwadia_kalaba(em, Lp, Qp, _matrix_vals(pA, table), _vec_vals(pb, table),
                               rtol=max(m, n, 1) * _EPS, equilibrate=False, consistency_rtol=1e-8,
                               fail_inconsistent="return 5", need_qdd=True)
-    for i in range(n):
-        em.line(f"out[{i}] = z[{n + i}]")
-        em.line(f"out[{n + i}] = {E.zero(qdd[i])}")  # type: ignore[index]
-    em.line("return 0")
-    used = set(E._IDENT.findall("\n".join(em.lines)))
-    head = [f"    _p{j} = p[{j}]" for j in range(len(spec.param_names)) if f"_p{j}" in used]
-    keep = [h for h in em.hoisted if h in used]
-    head += [f"    {h} = pp[{k}]" for k, h in enumerate(keep)]
-    pre = [f"    _p{j} = p[{j}]" for j in range(len(spec.param_names))] + em.pre
-    pre += [f"    pp[{k}] = {h}" for k, h in enumerate(keep)] + ["    return 0"]
-    return (f"NPP = {max(len(keep), 1)}\n\n\n@_jit\ndef prepare(p, pp):\n"
-            "    \"\"\"Parameter-only subexpressions (e.g. the Cholesky factor of a constant M), once per rollout.\"\"\"\n"
-            + "\n".join(pre) + "\n\n\n@_jit\ndef rhs(t, z, p, pp, s, out, u):\n" + "\n".join(head + em.lines) + "\n")
+    em.line(f"return 0, {', '.join([E.zero(x) for x in qdd] + list(u))}")  # type: ignore[union-attr]
+    # parameter-only values of both functions are computed once per rollout in ``prepare``
+    pre = [f"    _p{j} = p[{j}]" for j in range(len(spec.param_names))] + et.pre + em.pre
+    hoisted = et.hoisted + em.hoisted
 
+    def head(e: E.Emitter) -> list[str]:
+        used = set(E._IDENT.findall("\n".join(e.lines)))
+        h = [f"    _p{j} = p[{j}]" for j in range(len(spec.param_names)) if f"_p{j}" in used]
+        return h + [f"    {nm} = pp[{k}]" for k, nm in enumerate(hoisted) if nm in used]
 
-def _outputs_source(spec: ClosedLoopSpec) -> str:
-    em = E.Emitter(prefix="_o")
-    exprs = [e for _, e in spec.outputs]
-    free = set().union(*(as_expr(e).free_symbols for e in exprs)) if exprs else set()
-    _prologue(em, spec, free, params=True)
-    table = _cse_block(em, exprs, "_d")
-    for k, e in enumerate(exprs):
-        em.line(f"y[{k}] = {table.get(e, '0.0') if e != 0 else '0.0'}")
-    em.line("return 0")
-    return "@_jit\ndef outputs(t, z, p, s, y):\n" + "\n".join(em.lines) + "\n"
+    pre += [f"    pp[{k}] = {nm}" for k, nm in enumerate(hoisted)] + ["    return 0"]
+    src = [f"NPP = {max(len(hoisted), 1)}\nNT = {len(tvals)}\n\n"]
+    src += [_pinv_helper(k) + "\n\n" for k in sorted(em.pinv_sizes)]
+    src.append("@_jit\ndef prepare(p, pp):\n"
+               "    \"\"\"Parameter-only subexpressions (e.g. the Cholesky factor of a constant M), once per rollout.\"\"\"\n"
+               + "\n".join(pre) + "\n\n\n")
+    src.append("@_jit\ndef timeblock(t, p, pp, s):\n"
+               "    \"\"\"The subexpressions of t (and parameters) alone, as a tuple; unwraps the angle signals.\"\"\"\n"
+               + "\n".join(head(et) + et.lines) + "\n\n\n")
+    src.append("@_jit\ndef _rhs(t, T, z, p, pp):\n" + "\n".join(head(em) + em.lines) + "\n\n\n")
+    zt = ", ".join(f"z[{i}]" for i in range(2 * n))
+    w = ["@_jit", "def rhs(t, z, p, pp, s, out, u):",
+         "    \"\"\"z' = N(z, t) into ``out`` and the inputs into ``u``; returns the error code.\"\"\"",
+         f"    r = _rhs(t, timeblock(t, p, pp, s), ({zt},), p, pp)"]
+    w += [f"    out[{i}] = z[{n + i}]\n    out[{n + i}] = r[{1 + i}]" for i in range(n)]
+    w += [f"    u[{j}] = r[{1 + n + j}]" for j in range(nu)]
+    w.append("    return r[0]")
+    src.append("\n".join(w) + "\n\n\n")
+    eo = E.Emitter(prefix="_o")
+    _prologue(eo, spec, _free(outs), params=True)
+    otab = _cse_block(eo, outs, "_d")
+    ys = [otab.get(e, "0.0") if e != 0 else "0.0" for e in outs] or ["0.0"]
+    eo.line(f"return ({', '.join(ys)},)")
+    src.append("@_jit\ndef outputs(t, T, z, p):\n"
+               "    \"\"\"The outputs at (t, z), given the time-only values T of ``timeblock`` at t.\"\"\"\n"
+               + "\n".join(eo.lines) + "\n")
+    return "".join(src), len(tvals)
 
 
 def _rollout_source(spec: ClosedLoopSpec) -> str:
     """Fixed-step explicit RK rollout mirroring :func:`ukdyn.integrators.rk_step`
-    operation by operation (same Butcher coefficients, same summation order)."""
+    operation by operation (same Butcher coefficients, same summation order, the same
+    stage times), unrolled over the state in scalars.
+
+    The time-only values are evaluated once per distinct stage time; the block at
+    t_n + c dt with c = 1 is reused at the next step when t0 + (n+1) dt is the same
+    number (else it is evaluated again), so the results do not change.
+    """
     tab = spec.tableau
     st = tab.stages
+    n = spec.n
+    nz = 2 * n
+    nu = spec.n_inputs
+    ny = len(spec.outputs)
     L = []
     w = L.append
+    zs = [f"x{r}" for r in range(nz)]
     w("@_jit")
     w("def _run(z0, p, s, t0, dt, nsteps, Z, U, acc, record, zout):")
-    w("    nz = z0.shape[0]")
-    w("    z = z0.copy()")
-    w("    zi = np.empty(nz)")
-    w("    znew = np.empty(nz)")
-    w(f"    k = np.empty(({st}, nz))")
-    w("    u = np.zeros(NU if NU > 0 else 1)")
-    w("    y = np.empty(NY if NY > 0 else 1)")
     w("    pp = np.empty(NPP)")
     w("    code = prepare(p, pp)")
     w("    if code != 0:")
     w("        return code, 0")
+    for r in range(nz):
+        w(f"    x{r} = z0[{r}]")
     w("    if record:")
-    w("        Z[0, :] = z")
+    for r in range(nz):
+        w(f"        Z[0, {r}] = x{r}")
+    for r in range(ny):
+        w(f"    acc{r} = acc[{r}]")
     for i in range(st):
         for j in range(i):
             if tab.a[i, j] != 0.0:
@@ -393,94 +505,126 @@ def _rollout_source(spec: ClosedLoopSpec) -> str:
     for i in range(st):
         if tab.b[i] != 0.0:
             w(f"    hb{i} = dt * {float(tab.b[i])!r}")
+    cs = [float(c) for c in tab.c]
     for i in range(st):
-        w(f"    hc{i} = {float(tab.c[i])!r} * dt")
+        w(f"    hc{i} = {cs[i]!r} * dt")
+    first = {}  # distinct c -> first stage with it
+    for i, c in enumerate(cs):
+        first.setdefault(c, i)
+    one = first.get(1.0)
+    w("    TA = timeblock(t0, p, pp, s)")
     w("    for n in range(nsteps):")
     w("        t = t0 + dt * n")
+    for c, i in sorted(first.items()):
+        if c != 0.0:
+            w(f"        tc{i} = t + hc{i}")
+            w(f"        T{i} = timeblock(tc{i}, p, pp, s)")
     for i in range(st):
         terms = [j for j in range(i) if tab.a[i, j] != 0.0]
-        src = "z"
         if terms:
-            w("        for r in range(nz):")
-            acc_expr = "z[r]"
-            for j in terms:
-                acc_expr = f"({acc_expr} + ha{i}{j} * k[{j}, r])"
-            w(f"            zi[r] = {acc_expr}")
-            src = "zi"
-        w(f"        code = rhs(t + hc{i}, {src}, p, pp, s, k[{i}], u)")
+            for r in range(nz):
+                e = f"x{r}"
+                for j in terms:
+                    e = f"({e} + ha{i}{j} * k{j}_{r})"
+                w(f"        y{r} = {e}")
+            ys = [f"y{r}" for r in range(nz)]
+        else:
+            ys = zs
+        c = cs[i]
+        tname, Tname = ("t", "TA") if c == 0.0 else (f"tc{first[c]}", f"T{first[c]}")
+        res = [f"k{i}_{n + r}" for r in range(n)] + [f"u{j}" for j in range(nu)]
+        w(f"        code, {', '.join(res)} = _rhs({tname}, {Tname}, ({', '.join(ys)},), p, pp)")
         w("        if code != 0:")
         w("            return code, n")
-        if i == 0:
-            w("        if record and NU > 0:")
-            w("            for r in range(NU):")
-            w("                U[n, r] = u[r]")
-    w("        for r in range(nz):")
-    acc_expr = "z[r]"
-    for i in range(st):
-        if tab.b[i] != 0.0:
-            acc_expr = f"({acc_expr} + hb{i} * k[{i}, r])"
-    w(f"            znew[r] = {acc_expr}")
-    w("        for r in range(nz):")
-    w("            if not math.isfinite(znew[r]):")
-    w("                return 6, n")
-    w("            z[r] = znew[r]")
+        for r in range(n):
+            w(f"        k{i}_{r} = {ys[n + r]}")
+        if i == 0 and nu:
+            w("        if record:")
+            for j in range(nu):
+                w(f"            U[n, {j}] = u{j}")
+    for r in range(nz):
+        e = f"x{r}"
+        for i in range(st):
+            if tab.b[i] != 0.0:
+                e = f"({e} + hb{i} * k{i}_{r})"
+        w(f"        x{r} = {e}")
+    # x * 0.0 is 0 for finite x and NaN for inf/NaN: one test for the whole state
+    w(f"        if not math.isfinite({' + '.join(f'{z} * 0.0' for z in zs)}):")
+    w("            return 6, n")
     w("        if record:")
-    w("            Z[n + 1, :] = z")
-    w("        if NY > 0:")
-    w("            outputs(t0 + dt * (n + 1), z, p, s, y)")
-    w("            for r in range(NY):")
-    w("                acc[r] += y[r] * y[r]")
-    w("    if record and NU > 0:")
-    w("        code = rhs(t0 + dt * nsteps, z, p, pp, s, k[0], u)")
-    w("        if code != 0:")
-    w("            return code, nsteps")
-    w("        for r in range(NU):")
-    w("            U[nsteps, r] = u[r]")
-    w("    for r in range(nz):")
-    w("        zout[r] = z[r]")
+    for r in range(nz):
+        w(f"            Z[n + 1, {r}] = x{r}")
+    w("        tn = t0 + dt * (n + 1)")
+    if one is not None:
+        w(f"        if tn == tc{one}:")
+        w(f"            TA = T{one}")
+        w("        else:")
+        w("            TA = timeblock(tn, p, pp, s)")
+    else:
+        w("        TA = timeblock(tn, p, pp, s)")
+    if ny:
+        w(f"        {', '.join(f'o{r}' for r in range(ny))}, = outputs(tn, TA, ({', '.join(zs)},), p)")
+        for r in range(ny):
+            w(f"        acc{r} += o{r} * o{r}")
+    for r in range(ny):
+        w(f"    acc[{r}] = acc{r}")
+    if nu:
+        res = [f"k0_{n + r}" for r in range(n)] + [f"u{j}" for j in range(nu)]
+        w("    if record:")
+        w(f"        code, {', '.join(res)} = _rhs(t0 + dt * nsteps, TA, ({', '.join(zs)},), p, pp)")
+        w("        if code != 0:")
+        w("            return code, nsteps")
+        for j in range(nu):
+            w(f"        U[nsteps, {j}] = u{j}")
+    for r in range(nz):
+        w(f"    zout[{r}] = x{r}")
     w("    return 0, nsteps")
-    w("")
-    w("")
-    w("@_jit")
-    w("def rollout(z0, p, s, t0, dt, nsteps, Z, U, acc):")
-    w("    return _run(z0, p, s, t0, dt, nsteps, Z, U, acc, True, np.empty(z0.shape[0]))")
-    w("")
-    w("")
-    w("@_pjit")
-    w("def rollout_batch(Z0, P, S0, t0, dt, nsteps, Zf, acc, status, fail_step):")
-    w("    nb = Z0.shape[0]")
-    w("    dummy = np.empty((1, 1))")
-    w("    for b in prange(nb):")
-    w("        s = S0.copy()")
-    w("        a = np.zeros(NY if NY > 0 else 1)")
-    w("        code, step = _run(Z0[b], P[b], s, t0, dt, nsteps, dummy, dummy, a, False, Zf[b])")
-    w("        status[b] = code")
-    w("        fail_step[b] = step")
-    w("        for r in range(NY):")
-    w("            acc[b, r] = a[r]")
-    w("    return 0")
-    w("")
-    w("")
-    w("@_pjit")
-    w("def rollout_batch_all(Z0, P, S0, t0, dt, nsteps, Zf, acc, status, fail_step):")
-    w("    nb = Z0.shape[0]")
-    w("    for b in prange(nb):")
-    w("        s = S0.copy()")
-    w("        a = np.zeros(NY if NY > 0 else 1)")
-    w("        Z = np.empty((nsteps + 1, Z0.shape[1]))")
-    w("        U = np.empty((nsteps + 1, NU if NU > 0 else 1))")
-    w("        code, step = _run(Z0[b], P[b], s, t0, dt, nsteps, Z, U, a, True, Z[nsteps])")
-    w("        status[b] = code")
-    w("        fail_step[b] = step")
-    w("        Zf[b, :, :] = Z")
-    w("        for r in range(NY):")
-    w("            acc[b, r] = a[r]")
-    w("    return 0")
-    return "\n".join(L) + "\n"
+    return "\n".join(L) + "\n" + _DRIVERS
+
+
+_DRIVERS = """
+
+@_jit
+def rollout(z0, p, s, t0, dt, nsteps, Z, U, acc):
+    return _run(z0, p, s, t0, dt, nsteps, Z, U, acc, True, np.empty(z0.shape[0]))
+
+
+@_pjit
+def rollout_batch(Z0, P, S0, t0, dt, nsteps, Zf, acc, status, fail_step):
+    nb = Z0.shape[0]
+    dummy = np.empty((1, 1))
+    for b in prange(nb):
+        s = S0.copy()
+        a = np.zeros(NY if NY > 0 else 1)
+        code, step = _run(Z0[b], P[b], s, t0, dt, nsteps, dummy, dummy, a, False, Zf[b])
+        status[b] = code
+        fail_step[b] = step
+        for r in range(NY):
+            acc[b, r] = a[r]
+    return 0
+
+
+@_pjit
+def rollout_batch_all(Z0, P, S0, t0, dt, nsteps, Zf, acc, status, fail_step):
+    nb = Z0.shape[0]
+    for b in prange(nb):
+        s = S0.copy()
+        a = np.zeros(NY if NY > 0 else 1)
+        Z = np.empty((nsteps + 1, Z0.shape[1]))
+        U = np.empty((nsteps + 1, NU if NU > 0 else 1))
+        code, step = _run(Z0[b], P[b], s, t0, dt, nsteps, Z, U, a, True, Z[nsteps])
+        status[b] = code
+        fail_step[b] = step
+        Zf[b, :, :] = Z
+        for r in range(NY):
+            acc[b, r] = a[r]
+    return 0
+"""
 
 
 def generate_source(spec: ClosedLoopSpec, backend: str) -> str:
     """The full module text for ``backend`` in {"numba", "python"}."""
+    body, _ = _body(spec)
     head = [
         f'"""Generated by ukdyn.fast (codegen {CODEGEN_VERSION}); key {spec.key}. Do not edit."""',
         "import math",
@@ -495,7 +639,4 @@ def generate_source(spec: ClosedLoopSpec, backend: str) -> str:
         f"OUTPUT_NAMES = {tuple(o for o, _ in spec.outputs)!r}",
         "",
     ]
-    return "\n".join(head) + _PINV + "\n\n" + _rhs_source(spec) + "\n\n" + _outputs_source(spec) + "\n\n" + \
-        _rollout_source(spec)
-
-
+    return "\n".join(head) + _PINV + "\n\n" + body + "\n\n" + _rollout_source(spec)
