@@ -107,3 +107,18 @@ def test_sampled_law_corrects_offsets(plant):
     sf, _ = _sampled(plan)
     m = tracking_metrics(plan, rollout(plant, sf, q0, qd0, t_final=5.0, dt=5e-3))
     assert m["final_error"] < 2e-3 and m["failed"] == 0.0
+
+
+def test_core_simulate_samples_the_controller_like_rollout(plant):
+    """ukdyn.simulate (generic UK path, RK4) with a SampledFeedback: same trajectory as
+    control.rollout to 1e-9 m over 1 s with a 1 cm offset; adaptive methods are refused."""
+    plan = ukdyn.paper_ellipse()
+    q0, qd0 = perturbed_initial_state(plan, Disturbances(lateral=0.01))
+    sf, _ = _sampled(plan)
+    model = unicycle().eliminate_constraints(on_manifold=True)
+    res = ukdyn.simulate(model, q0, qd0, t_final=1.0, dt=5e-3, controller=sf)
+    ro = rollout(plant, sf, q0, qd0, t_final=1.0, dt=5e-3)
+    np.testing.assert_allclose(res.q, ro.z[:, :3], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(res.u, ro.u, rtol=1e-7, atol=1e-9)
+    with pytest.raises(ValueError, match="fixed-step"):
+        ukdyn.simulate(model, q0, qd0, t_final=1.0, dt=5e-3, controller=sf, method="RK45")

@@ -95,8 +95,12 @@ def integrate_fixed_step(
     n_steps: int,
     tableau: ButcherTableau = RK4,
     progress: Callable[[int, int], None] | None = None,
+    before_step: Callable[[float, np.ndarray], None] | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Integrate z' = f(t, z) on the grid t^i = t0 + i Δt, Eq. (93).
+
+    ``before_step(t^i, z^i)``, if given, is called at the start of every step
+    (e.g. to sample a digital controller, :class:`ukdyn.control.SampledFeedback`).
 
     Returns
     -------
@@ -110,6 +114,8 @@ def integrate_fixed_step(
     t = t0 + dt * np.arange(n_steps + 1)
     every = max(1, n_steps // 100)
     for i in range(n_steps):
+        if before_step is not None:
+            before_step(t[i], Z[i])
         Z[i + 1] = rk_step(f, t[i], Z[i], dt, tableau)
         if progress is not None and (i + 1) % every == 0:
             progress(i + 1, n_steps)

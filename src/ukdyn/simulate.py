@@ -124,7 +124,10 @@ def simulate(
         ``"rk4"`` is the classical fixed-step RK4 of Eqs. (94)–(95).  scipy
         methods are adaptive and report on the grid t0 + i Δt.
     controller : callable ``(t, q, qd) -> u``, optional
-        Evaluated at every stage from the current state.
+        Evaluated at every stage from the current state.  A sampled controller
+        (one with ``sample(t, q, qd)``, e.g. :class:`ukdyn.control.SampledFeedback`)
+        is also sampled at every grid point t0 + i Δt (fixed-step methods only)
+        and ``reset()`` before the run.
     rtol : float, optional
         Pseudoinverse tolerance of the Udwadia–Kalaba solve.
     ode_rtol, ode_atol : float
@@ -164,10 +167,20 @@ def simulate(
             raise type(exc)(f"at t = {t:.6g}: {exc}") from exc
     z0 = np.concatenate([q0, qd0])
     status, message = 0, "integration finished"
-    if isinstance(method, ButcherTableau) or (isinstance(method, str) and method.lower() == "rk4"):
+    fixed = isinstance(method, ButcherTableau) or (isinstance(method, str) and method.lower() == "rk4")
+    sample = getattr(controller, "sample", None)
+    if sample is not None:
+        if not fixed:
+            raise ValueError(f"the controller is sampled (it has sample()), which needs a fixed-step method "
+                             f"with the step as sampling period; got method={method!r}: use 'rk4'")
+        if hasattr(controller, "reset"):
+            controller.reset()
+    if fixed:
         tab = method if isinstance(method, ButcherTableau) else RK4
         method_name = tab.name
-        t, Z = integrate_fixed_step(f, z0, t0=t0, dt=dt, n_steps=n_steps, tableau=tab, progress=progress)
+        step_hook = None if sample is None else (lambda tt, zz: sample(tt, zz[:sysn.n], zz[sysn.n:]))
+        t, Z = integrate_fixed_step(f, z0, t0=t0, dt=dt, n_steps=n_steps, tableau=tab, progress=progress,
+                                    before_step=step_hook)
     elif isinstance(method, str) and method in _SCIPY_METHODS:
         from scipy.integrate import solve_ivp
 
@@ -220,8 +233,13 @@ def _record(sysn: NumericSystem, t: np.ndarray, Z: np.ndarray, controller: Contr
     lam_rows: list[np.ndarray] = []
     u_rows: list[np.ndarray] = []
     racc = np.empty(N)
+    sample = getattr(controller, "sample", None)
+    if sample is not None and hasattr(controller, "reset"):
+        controller.reset()
     for i in range(N):
         try:
+            if sample is not None:  # the input applied from t^i on: sampled at t^i, as in the run
+                sample(t[i], q[i], qd[i])
             u = call_controller(controller, t[i], q[i], qd[i])
             res = forward_dynamics(sysn, t[i], q[i], qd[i], u=u, rtol=rtol)
         except UkdynError as exc:
