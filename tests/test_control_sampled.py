@@ -7,7 +7,8 @@ import pytest
 
 import ukdyn
 from ukdyn.control import (Disturbances, FastLaw, ParametricPlant, SampledFeedback, SamplingError,
-                           perturbed_initial_state, regular_law, rollout, tracking_metrics, travel_direction)
+                           is_sampled, perturbed_initial_state, regular_law, rollout, tracking_metrics,
+                           travel_direction)
 from ukdyn.robots.unicycle import unicycle, unicycle_tracking
 
 
@@ -39,7 +40,7 @@ def test_feedforward_is_the_papers_inverse_dynamics_on_the_plan():
         np.testing.assert_allclose(sf.feedforward(t), u_p, rtol=1e-10, atol=1e-12 * np.abs(u_p).max())
 
 
-def test_held_correction_vanishes_on_the_plan_and_is_held_between_samples():
+def test_correction_vanishes_on_the_plan_and_is_held_between_samples():
     plan = ukdyn.paper_eight()
     sf, law = _sampled(plan)
     q, qd = plan.state(1.0)
@@ -47,22 +48,21 @@ def test_held_correction_vanishes_on_the_plan_and_is_held_between_samples():
     q2 = q + np.array([0.01, -0.02, 0.05])
     held = sf.sample(1.0, q2, qd)
     np.testing.assert_allclose(held, law(1.0, q2, qd) - law(1.0, q, qd), rtol=1e-13, atol=1e-14)
-    # between samples the state argument is not used: u(t) = u_ff(t) + Δu_k
-    for t in (1.0, 1.0025, 1.005):
-        np.testing.assert_array_equal(sf(t, q2 * 7.0, qd), sf.feedforward(t) + held)
+    for t in (1.0, 1.0025, 1.005):  # u(t) = u_ff(t) + Δu_k
+        np.testing.assert_array_equal(sf.apply(t, held), sf.feedforward(t) + held)
+    np.testing.assert_array_equal(sf.apply(1.0, held), law(1.0, q, qd) + held)
 
 
-def test_calls_before_sampling_or_back_in_time_are_refused():
+def test_misuse_is_refused():
+    """No run state in the object: used as a plain controller or applied without a sample, it raises."""
     plan = ukdyn.paper_ellipse()
     sf, _ = _sampled(plan)
     q, qd = plan.state(0.0)
-    with pytest.raises(SamplingError, match="before sample"):
+    assert is_sampled(sf) and not is_sampled(lambda t, q, qd: q)
+    with pytest.raises(SamplingError, match="sampled controller"):
         sf(0.0, q, qd)
-    sf.sample(0.5, q, qd)
-    with pytest.raises(SamplingError, match="before its last sample"):
-        sf(0.25, q, qd)
-    sf.reset()
-    assert sf.held is None
+    with pytest.raises(SamplingError, match="correction returned by sample"):
+        sf.apply(0.0, None)
     with pytest.raises(TypeError):
         SampledFeedback(None, plan.state)
 

@@ -125,9 +125,9 @@ def simulate(
         methods are adaptive and report on the grid t0 + i Δt.
     controller : callable ``(t, q, qd) -> u``, optional
         Evaluated at every stage from the current state.  A sampled controller
-        (one with ``sample(t, q, qd)``, e.g. :class:`ukdyn.control.SampledFeedback`)
-        is also sampled at every grid point t0 + i Δt (fixed-step methods only)
-        and ``reset()`` before the run.
+        (with ``sample`` and ``apply``, e.g. :class:`ukdyn.control.SampledFeedback`)
+        is sampled at every grid point t0 + i Δt and applied with the held
+        correction in between (fixed-step methods only).
     rtol : float, optional
         Pseudoinverse tolerance of the Udwadia–Kalaba solve.
     ode_rtol, ode_atol : float
@@ -156,6 +156,11 @@ def simulate(
     n_steps = time_grid(t_final, dt, t0=t0)
     if check_initial:
         _check_initial_state(sysn, t0, q0, qd0, initial_atol)
+    sampled = callable(getattr(controller, "sample", None)) and callable(getattr(controller, "apply", None))
+    held: list = [None]  # a sampled controller's correction, held over each step
+    if sampled:
+        ctl = controller
+        controller = lambda tt, qq, qqd: ctl.apply(tt, held[0])  # noqa: E731
     f_raw = state_function(sysn, controller=controller, rtol=rtol)
 
     def f(t: float, z: np.ndarray) -> np.ndarray:
@@ -168,19 +173,18 @@ def simulate(
     z0 = np.concatenate([q0, qd0])
     status, message = 0, "integration finished"
     fixed = isinstance(method, ButcherTableau) or (isinstance(method, str) and method.lower() == "rk4")
-    sample = getattr(controller, "sample", None)
-    if sample is not None:
-        if not fixed:
-            raise ValueError(f"the controller is sampled (it has sample()), which needs a fixed-step method "
-                             f"with the step as sampling period; got method={method!r}: use 'rk4'")
-        if hasattr(controller, "reset"):
-            controller.reset()
+    if sampled and not fixed:
+        raise ValueError(f"the controller is sampled (it has sample() and apply()), which needs a fixed-step "
+                         f"method with the step as sampling period; got method={method!r}: use 'rk4'")
+
+    def step_hook(tt: float, zz: np.ndarray) -> None:
+        held[0] = ctl.sample(tt, zz[:sysn.n], zz[sysn.n:])
+
     if fixed:
         tab = method if isinstance(method, ButcherTableau) else RK4
         method_name = tab.name
-        step_hook = None if sample is None else (lambda tt, zz: sample(tt, zz[:sysn.n], zz[sysn.n:]))
         t, Z = integrate_fixed_step(f, z0, t0=t0, dt=dt, n_steps=n_steps, tableau=tab, progress=progress,
-                                    before_step=step_hook)
+                                    before_step=step_hook if sampled else None)
     elif isinstance(method, str) and method in _SCIPY_METHODS:
         from scipy.integrate import solve_ivp
 
@@ -199,7 +203,12 @@ def simulate(
     if not np.all(np.isfinite(Z)):
         bad = int(np.argmax(~np.all(np.isfinite(Z), axis=1)))
         raise NonFiniteError(f"state became NaN/inf at t = {t[bad]:.6g}; try a smaller dt")
-    return _record(sysn, t, Z, controller, rtol, status, message, method_name)
+    if sampled:
+        def record_hook(i: int) -> None:
+            step_hook(t[i], Z[i])
+    else:
+        record_hook = None
+    return _record(sysn, t, Z, controller, rtol, status, message, method_name, before=record_hook)
 
 
 def _check_initial_state(sysn: NumericSystem, t0: float, q0: np.ndarray, qd0: np.ndarray, atol: float) -> None:
@@ -224,7 +233,8 @@ def _check_initial_state(sysn: NumericSystem, t0: float, q0: np.ndarray, qd0: np
 
 
 def _record(sysn: NumericSystem, t: np.ndarray, Z: np.ndarray, controller: Controller | None,
-            rtol: float | None, status: int, message: str, method: str) -> SimulationResult:
+            rtol: float | None, status: int, message: str, method: str,
+            before: Callable[[int], None] | None = None) -> SimulationResult:
     n = sysn.n
     N = t.shape[0]
     q, qd = Z[:, :n], Z[:, n:]
@@ -233,13 +243,10 @@ def _record(sysn: NumericSystem, t: np.ndarray, Z: np.ndarray, controller: Contr
     lam_rows: list[np.ndarray] = []
     u_rows: list[np.ndarray] = []
     racc = np.empty(N)
-    sample = getattr(controller, "sample", None)
-    if sample is not None and hasattr(controller, "reset"):
-        controller.reset()
     for i in range(N):
         try:
-            if sample is not None:  # the input applied from t^i on: sampled at t^i, as in the run
-                sample(t[i], q[i], qd[i])
+            if before is not None:  # a sampled controller: the input applied from t^i on, as in the run
+                before(i)
             u = call_controller(controller, t[i], q[i], qd[i])
             res = forward_dynamics(sysn, t[i], q[i], qd[i], u=u, rtol=rtol)
         except UkdynError as exc:

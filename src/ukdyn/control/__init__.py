@@ -19,7 +19,7 @@ from .linear import LQRTracking, linearize, lqr_gain, manifold_basis, place_gain
 from .plant import FastLaw, ParametricPlant
 from .regular import paper_law, regular_law, travel_direction
 from .robustness import COMBINED, StudyResult, robustness_study, write_study
-from .sampled import SampledFeedback, SamplingError
+from .sampled import SampledFeedback, SamplingError, is_sampled
 from .stabilized import baumgarte, check_second_order_gains
 
 __all__ = [
@@ -27,5 +27,5 @@ __all__ = [
     "LQRTracking", "ObservabilityError", "ParametricPlant", "Rollout", "SampledFeedback", "SamplingError", "Sensor", "StudyResult", "baumgarte",
     "check_second_order_gains", "linearize", "lqr_gain", "make_ekf", "manifold_basis", "observability_matrix",
     "odometry_sensor", "paper_law", "perturbed_initial_state", "place_gain", "pose_sensor", "regular_law",
-    "robustness_study", "rollout", "tracking_metrics", "travel_direction", "write_study",
+    "is_sampled", "robustness_study", "rollout", "tracking_metrics", "travel_direction", "write_study",
 ]

@@ -25,6 +25,7 @@ from ..simulate import time_grid
 from .ekf import ExtendedKalmanFilter, Sensor, pose_sensor
 from .errors import EstimatorError
 from .plant import Controller, ParametricPlant
+from .sampled import is_sampled
 
 __all__ = ["Disturbances", "Rollout", "rollout", "perturbed_initial_state", "tracking_metrics", "make_ekf"]
 
@@ -180,10 +181,10 @@ def rollout(plant: ParametricPlant, controller: Controller, q0: np.ndarray, qd0:
     ----------
     plant : ParametricPlant
     controller : callable ``(t, q, qd) -> u``
-        Evaluated at every RK stage (on ẑ with an estimator).  If it has a
-        ``sample(t, q, qd)`` method (:class:`~ukdyn.control.SampledFeedback`),
-        that is called once at the start of every step (sampling period Δt)
-        and ``reset()`` once before the run.
+        Evaluated at every RK stage (on ẑ with an estimator).  A sampled
+        controller (:class:`~ukdyn.control.SampledFeedback`) is sampled once at
+        the start of every step (period Δt) and applied at the stages with the
+        held correction.
     q0, qd0 : ndarray, shape (n,)
         True initial state.
     t_final, dt, t0 : float
@@ -228,24 +229,23 @@ def rollout(plant: ParametricPlant, controller: Controller, q0: np.ndarray, qd0:
     lim = torque_limit
 
     def u_of(tt: float, zz: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool]:
-        ud = np.asarray(controller(tt, zz[:n], zz[n:]), dtype=float)
+        ud = np.asarray(controller.apply(tt, held) if sampled else controller(tt, zz[:n], zz[n:]), dtype=float)
         if lim is None:
             return ud, ud, False
         uc = np.clip(ud, -lim, lim)
         return uc, ud, bool(np.any(uc != ud))
 
-    sample = getattr(controller, "sample", None)  # a sampled controller (SampledFeedback): once per step
-    if sample is not None and hasattr(controller, "reset"):
-        controller.reset()
+    sampled = is_sampled(controller)  # SampledFeedback: sampled once per step, the correction held here
+    held = None
     status, message = 0, "closed loop finished"
     err_state = np.seterr(all="ignore")  # a diverging run is reported by status, not by warnings
     try:
         for k in range(N + 1):
             Z[k], ZH[k] = z, zh
-            if sample is not None:
+            if sampled:
                 if not np.all(np.isfinite(zh)):
                     raise FloatingPointError(f"state estimate became NaN/inf at t = {t[k]:.6g}")
-                sample(t[k], zh[:n], zh[n:])
+                held = controller.sample(t[k], zh[:n], zh[n:])
             u, ud, s = u_of(t[k], zh)
             U[k], UD[k], sat[k] = u, ud, s
             if not (np.all(np.isfinite(z)) and np.all(np.isfinite(zh)) and np.all(np.isfinite(u))):

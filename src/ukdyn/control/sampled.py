@@ -30,15 +30,15 @@ import numpy as np
 from ..errors import UkdynError
 from .plant import Controller
 
-__all__ = ["SampledFeedback", "SamplingError"]
+__all__ = ["SampledFeedback", "SamplingError", "is_sampled"]
 
 
-class SamplingError(UkdynError, RuntimeError):
-    """A sampled controller was evaluated before its first sample."""
+class SamplingError(UkdynError, TypeError):
+    """A sampled controller was used as a plain ``u(t, q, qd)`` controller."""
 
 
 class SampledFeedback:
-    """u(t) = u(t, z_r(t)) + [u(t_k, ẑ_k) − u(t_k, z_r(t_k))] for t in [t_k, t_k+1).
+    """u(t) = u(t, z_r(t)) + Δu_k,  Δu_k = u(t_k, ẑ_k) − u(t_k, z_r(t_k)),  t in [t_k, t_k+1).
 
     Parameters
     ----------
@@ -51,11 +51,13 @@ class SampledFeedback:
 
     Notes
     -----
-    :func:`ukdyn.control.rollout` calls :meth:`sample` at the start of every
-    step (the sampling period is the step Δt) with the state the controller
-    sees (the EKF estimate when an estimator is in the loop), then calls the
-    object at every RK stage.  The feedforward is cached for the last few
-    times, since RK4 stages share them.
+    The object holds no run state: :meth:`sample` returns the correction and
+    the caller keeps it until the next sample, passing it to :meth:`apply`.
+    :func:`ukdyn.control.rollout` and :func:`ukdyn.simulate` (fixed step) do
+    this with the step Δt as sampling period, sampling the state the
+    controller sees (the EKF estimate when an estimator is in the loop).
+    The feedforward of the last few times is memoized, since RK4 stages share
+    them.
     """
 
     def __init__(self, law: Controller, reference_state: Callable[[float], tuple[np.ndarray, np.ndarray]]) -> None:
@@ -63,57 +65,44 @@ class SampledFeedback:
             raise TypeError("SampledFeedback needs a callable law (t, q, qd) -> u and reference_state t -> (q, qd)")
         self.law = law
         self.reference_state = reference_state
-        self._held: np.ndarray | None = None
-        self._t_sample = float("nan")
-        self._cache: dict[float, np.ndarray] = {}
-
-    def reset(self) -> None:
-        """Forget the held correction (a new run starts)."""
-        self._held, self._t_sample = None, float("nan")
-        self._cache.clear()
+        self._memo: dict[float, np.ndarray] = {}
 
     def feedforward(self, t: float) -> np.ndarray:
         """u_ff(t) = u(t, z_r(t)), shape (n_u,): the paper's control on the planned state."""
         t = float(t)
-        u = self._cache.get(t)
+        u = self._memo.get(t)
         if u is None:
             q_r, qd_r = self.reference_state(t)
             u = np.asarray(self.law(t, q_r, qd_r), dtype=float)
-            if len(self._cache) >= 4:
-                self._cache.pop(next(iter(self._cache)))
-            self._cache[t] = u
-        return u
+            if len(self._memo) >= 4:
+                self._memo.pop(next(iter(self._memo)))
+            self._memo[t] = u
+        return u.copy()
 
     def sample(self, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
-        """Evaluate and hold Δu_k = u(t_k, q, qd) − u_ff(t_k) at the sampling instant t_k.
-
-        Returns
-        -------
-        ndarray, shape (n_u,)
-            The held correction Δu_k.
-        """
+        """Δu_k = u(t_k, q, qd) − u_ff(t_k) at the sampling instant t_k, shape (n_u,)."""
         u = np.asarray(self.law(float(t), np.asarray(q, float), np.asarray(qd, float)), dtype=float)
-        self._held = u - self.feedforward(t)
-        self._t_sample = float(t)
-        return self._held
+        return u - self.feedforward(t)
 
-    @property
-    def held(self) -> np.ndarray | None:
-        """The correction Δu_k held since the last :meth:`sample` (None before the first)."""
-        return self._held
-
-    def __call__(self, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
-        """u(t) = u_ff(t) + Δu_k; q and qd are not used between samples.
+    def apply(self, t: float, held: np.ndarray) -> np.ndarray:
+        """u(t) = u_ff(t) + Δu_k for t in [t_k, t_k+1), shape (n_u,).
 
         Raises
         ------
         SamplingError
-            Before the first :meth:`sample` or for t earlier than the last sample.
+            If ``held`` is None (no sample taken yet).
         """
-        if self._held is None:
-            raise SamplingError("SampledFeedback was called before sample(t_k, q, qd); call sample at every "
-                                "sampling instant (ukdyn.control.rollout does this at each step start)")
-        if float(t) < self._t_sample - 1e-12 * max(1.0, abs(self._t_sample)):
-            raise SamplingError(f"SampledFeedback evaluated at t = {t:.6g} before its last sample "
-                                f"t_k = {self._t_sample:.6g}; sample again before going back in time")
-        return self.feedforward(t) + self._held
+        if held is None:
+            raise SamplingError("SampledFeedback.apply needs the correction returned by sample(t_k, q, qd)")
+        return self.feedforward(t) + held
+
+    def __call__(self, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        raise SamplingError(
+            "SampledFeedback is a sampled controller: call sample(t_k, q, qd) once per period and "
+            "apply(t, held) in between, or pass it to ukdyn.control.rollout / ukdyn.simulate (RK4), "
+            "which do that with the step as period")
+
+
+def is_sampled(controller: object) -> bool:
+    """True for a sampled controller (one with ``sample`` and ``apply``, like :class:`SampledFeedback`)."""
+    return callable(getattr(controller, "sample", None)) and callable(getattr(controller, "apply", None))
