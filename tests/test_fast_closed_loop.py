@@ -129,3 +129,18 @@ def test_missing_backend_falls_back_with_notice(monkeypatch):
     assert len(rec) == 1 and "\n" not in str(rec[0].message)
     assert cs.backend == "python"
     assert cs.rollout([0.0, -0.7], [0.1, 0.0], t_final=0.1, dt=1e-2).success
+
+
+def test_batch_lockstep_groups_failure_and_remainder(paper):
+    """Rollouts run in lockstep groups; a group with a failing member and the odd remainder
+    run one by one: the failure is reported for that rollout only, the others are unchanged."""
+    _, _, plan, comp, pure = paper
+    q0, qd0 = plan.initial_state()
+    izz = np.array([0.0625, -1.0, 0.07, 0.0625, 0.05])  # I_zz < 0: mass matrix not positive definite
+    batch = comp.rollout_batch(q0, qd0, t_final=0.2, dt=5e-3, params={"I_zz": izz})
+    assert batch.status.tolist() == [0, 4, 0, 0, 0]
+    assert np.isnan(batch.z_final[1]).all() and np.isnan(batch.rms["y"][1])
+    for i in (0, 2, 3, 4):
+        single = pure.rollout(q0, qd0, t_final=0.2, dt=5e-3, params={"I_zz": izz[i]})
+        np.testing.assert_allclose(batch.z_final[i], single.z[-1], rtol=1e-12, atol=1e-14)
+        assert batch.rms["y"][i] == pytest.approx(single.rms["y"], rel=1e-12)

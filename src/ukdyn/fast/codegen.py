@@ -35,7 +35,7 @@ from . import _emit as E
 
 __all__ = ["ClosedLoopSpec", "ERRORS", "generate_source", "CODEGEN_VERSION"]
 
-CODEGEN_VERSION = "6"
+CODEGEN_VERSION = "7"
 _EPS = 2.220446049250313e-16
 
 ERRORS = {
@@ -467,7 +467,22 @@ def _body(spec: ClosedLoopSpec) -> tuple[str, int]:
     return "".join(src), len(tvals)
 
 
-def _rollout_source(spec: ClosedLoopSpec) -> str:
+LANES = 2  # rollouts advanced in lockstep per batch task (independent RHS calls overlap in the CPU)
+
+
+def _state_in(x: str, z: str, nz: int, acc: str, ny: int) -> list[str]:
+    """Lines loading the state scalars x{r}{x} and the output sums acc{r}{x} (templates in r)."""
+    return ([f"    x{r}{x} = {z.format(r=r)}" for r in range(nz)]
+            + [f"    acc{r}{x} = {acc.format(r=r)}" for r in range(ny)])
+
+
+def _state_out(x: str, z: str, nz: int, acc: str, ny: int) -> list[str]:
+    """Lines storing the final state and the output sums (templates in r)."""
+    return ([f"    {z.format(r=r)} = x{r}{x}" for r in range(nz)]
+            + [f"    {acc.format(r=r)} = acc{r}{x}" for r in range(ny)])
+
+
+def _run_source(spec: ClosedLoopSpec, lanes: int = 0) -> str:
     """Fixed-step explicit RK rollout mirroring :func:`ukdyn.integrators.rk_step`
     operation by operation (same Butcher coefficients, same summation order, the same
     stage times), unrolled over the state in scalars.
@@ -475,29 +490,42 @@ def _rollout_source(spec: ClosedLoopSpec) -> str:
     The time-only values are evaluated once per distinct stage time; the block at
     t_n + c dt with c = 1 is reused at the next step when t0 + (n+1) dt is the same
     number (else it is evaluated again), so the results do not change.
+
+    ``lanes = 0``: ``_run``, one rollout (optionally recording Z and U).
+    ``lanes = W``: ``_run{W}``, rollouts b0 .. b0+W-1 of a batch in lockstep, stage by
+    stage, with the same operations per rollout as ``_run``; it returns a nonzero code
+    when any of them fails (the caller then reruns those rollouts with ``_run``).
     """
     tab = spec.tableau
     st = tab.stages
     n = spec.n
     nz = 2 * n
-    nu = spec.n_inputs
+    nu = spec.n_inputs if not lanes else 0
     ny = len(spec.outputs)
-    L = []
+    sfx = [""] if not lanes else [f"_{j}" for j in range(lanes)]
+    L: list[str] = []
     w = L.append
-    zs = [f"x{r}" for r in range(nz)]
-    w("@_jit")
-    w("def _run(z0, p, s, t0, dt, nsteps, Z, U, acc, record, zout):")
-    w("    pp = np.empty(NPP)")
-    w("    code = prepare(p, pp)")
-    w("    if code != 0:")
-    w("        return code, 0")
-    for r in range(nz):
-        w(f"    x{r} = z0[{r}]")
-    w("    if record:")
-    for r in range(nz):
-        w(f"        Z[0, {r}] = x{r}")
-    for r in range(ny):
-        w(f"    acc{r} = acc[{r}]")
+    if lanes:
+        w(f"def _run{lanes}(Z0, P, S0, t0, dt, nsteps, Zf, acc, b0):")
+        for j, x in enumerate(sfx):
+            w(f"    p{x} = P[b0 + {j}]")
+            w(f"    s{x} = S0.copy()")
+            w(f"    pp{x} = np.empty(NPP)")
+            w(f"    if prepare(p{x}, pp{x}) != 0:")
+            w("        return 1")
+            L += _state_in(x, f"Z0[b0 + {j}, {{r}}]", nz, "0.0", ny)
+        fail = "1"
+    else:
+        w("def _run(z0, p, s, t0, dt, nsteps, Z, U, acc, record, zout):")
+        w("    pp = np.empty(NPP)")
+        w("    code = prepare(p, pp)")
+        w("    if code != 0:")
+        w("        return code, 0")
+        L += _state_in("", "z0[{r}]", nz, "acc[{r}]", ny)
+        w("    if record:")
+        for r in range(nz):
+            w(f"        Z[0, {r}] = x{r}")
+        fail = "code, n"
     for i in range(st):
         for j in range(i):
             if tab.a[i, j] != 0.0:
@@ -508,78 +536,92 @@ def _rollout_source(spec: ClosedLoopSpec) -> str:
     cs = [float(c) for c in tab.c]
     for i in range(st):
         w(f"    hc{i} = {cs[i]!r} * dt")
-    first = {}  # distinct c -> first stage with it
+    first: dict[float, int] = {}  # distinct c -> first stage with it
     for i, c in enumerate(cs):
         first.setdefault(c, i)
     one = first.get(1.0)
-    w("    TA = timeblock(t0, p, pp, s)")
+    for x in sfx:
+        w(f"    TA{x} = timeblock(t0, p{x}, pp{x}, s{x})")
     w("    for n in range(nsteps):")
     w("        t = t0 + dt * n")
     for c, i in sorted(first.items()):
         if c != 0.0:
             w(f"        tc{i} = t + hc{i}")
-            w(f"        T{i} = timeblock(tc{i}, p, pp, s)")
+            for x in sfx:
+                w(f"        T{i}{x} = timeblock(tc{i}, p{x}, pp{x}, s{x})")
     for i in range(st):
         terms = [j for j in range(i) if tab.a[i, j] != 0.0]
-        if terms:
-            for r in range(nz):
-                e = f"x{r}"
-                for j in terms:
-                    e = f"({e} + ha{i}{j} * k{j}_{r})"
-                w(f"        y{r} = {e}")
-            ys = [f"y{r}" for r in range(nz)]
-        else:
-            ys = zs
-        c = cs[i]
-        tname, Tname = ("t", "TA") if c == 0.0 else (f"tc{first[c]}", f"T{first[c]}")
-        res = [f"k{i}_{n + r}" for r in range(n)] + [f"u{j}" for j in range(nu)]
-        w(f"        code, {', '.join(res)} = _rhs({tname}, {Tname}, ({', '.join(ys)},), p, pp)")
-        w("        if code != 0:")
-        w("            return code, n")
-        for r in range(n):
-            w(f"        k{i}_{r} = {ys[n + r]}")
-        if i == 0 and nu:
-            w("        if record:")
-            for j in range(nu):
-                w(f"            U[n, {j}] = u{j}")
-    for r in range(nz):
-        e = f"x{r}"
-        for i in range(st):
-            if tab.b[i] != 0.0:
-                e = f"({e} + hb{i} * k{i}_{r})"
-        w(f"        x{r} = {e}")
-    # x * 0.0 is 0 for finite x and NaN for inf/NaN: one test for the whole state
-    w(f"        if not math.isfinite({' + '.join(f'{z} * 0.0' for z in zs)}):")
-    w("            return 6, n")
-    w("        if record:")
-    for r in range(nz):
-        w(f"            Z[n + 1, {r}] = x{r}")
+        for x in sfx:
+            if terms:
+                for r in range(nz):
+                    e = f"x{r}{x}"
+                    for j in terms:
+                        e = f"({e} + ha{i}{j} * k{j}_{r}{x})"
+                    w(f"        y{r}{x} = {e}")
+                ys = [f"y{r}{x}" for r in range(nz)]
+            else:
+                ys = [f"x{r}{x}" for r in range(nz)]
+            c = cs[i]
+            tname, Tname = ("t", f"TA{x}") if c == 0.0 else (f"tc{first[c]}", f"T{first[c]}{x}")
+            res = [f"k{i}_{n + r}{x}" for r in range(n)] + [f"u{j}" for j in range(spec.n_inputs)]
+            w(f"        code, {', '.join(res)} = _rhs({tname}, {Tname}, ({', '.join(ys)},), p{x}, pp{x})")
+            w("        if code != 0:")
+            w(f"            return {fail}")
+            for r in range(n):
+                w(f"        k{i}_{r}{x} = {ys[n + r]}")
+            if i == 0 and nu:
+                w("        if record:")
+                for j in range(nu):
+                    w(f"            U[n, {j}] = u{j}")
+    for x in sfx:
+        zs = [f"x{r}{x}" for r in range(nz)]
+        for r in range(nz):
+            e = zs[r]
+            for i in range(st):
+                if tab.b[i] != 0.0:
+                    e = f"({e} + hb{i} * k{i}_{r}{x})"
+            w(f"        x{r}{x} = {e}")
+        # x * 0.0 is 0 for finite x and NaN for inf/NaN: one test for the whole state
+        w(f"        if not math.isfinite({' + '.join(f'{z} * 0.0' for z in zs)}):")
+        w(f"            return {'6, n' if not lanes else '1'}")
+    if not lanes:
+        w("        if record:")
+        for r in range(nz):
+            w(f"            Z[n + 1, {r}] = x{r}")
     w("        tn = t0 + dt * (n + 1)")
-    if one is not None:
-        w(f"        if tn == tc{one}:")
-        w(f"            TA = T{one}")
-        w("        else:")
-        w("            TA = timeblock(tn, p, pp, s)")
-    else:
-        w("        TA = timeblock(tn, p, pp, s)")
-    if ny:
-        w(f"        {', '.join(f'o{r}' for r in range(ny))}, = outputs(tn, TA, ({', '.join(zs)},), p)")
-        for r in range(ny):
-            w(f"        acc{r} += o{r} * o{r}")
-    for r in range(ny):
-        w(f"    acc[{r}] = acc{r}")
+    for x in sfx:
+        zs = [f"x{r}{x}" for r in range(nz)]
+        if one is not None:
+            w(f"        if tn == tc{one}:")
+            w(f"            TA{x} = T{one}{x}")
+            w("        else:")
+            w(f"            TA{x} = timeblock(tn, p{x}, pp{x}, s{x})")
+        else:
+            w(f"        TA{x} = timeblock(tn, p{x}, pp{x}, s{x})")
+        if ny:
+            w(f"        {', '.join(f'o{r}' for r in range(ny))}, = outputs(tn, TA{x}, ({', '.join(zs)},), p{x})")
+            for r in range(ny):
+                w(f"        acc{r}{x} += o{r} * o{r}")
+    if lanes:
+        for j, x in enumerate(sfx):
+            L += _state_out(x, f"Zf[b0 + {j}, {{r}}]", nz, f"acc[b0 + {j}, {{r}}]", ny)
+        w("    return 0")
+        return "@_jit\n" + "\n".join(L) + "\n"
     if nu:
         res = [f"k0_{n + r}" for r in range(n)] + [f"u{j}" for j in range(nu)]
         w("    if record:")
-        w(f"        code, {', '.join(res)} = _rhs(t0 + dt * nsteps, TA, ({', '.join(zs)},), p, pp)")
+        w(f"        code, {', '.join(res)} = _rhs(t0 + dt * nsteps, TA, ({', '.join(f'x{r}' for r in range(nz))},), p, pp)")
         w("        if code != 0:")
         w("            return code, nsteps")
         for j in range(nu):
             w(f"        U[nsteps, {j}] = u{j}")
-    for r in range(nz):
-        w(f"    zout[{r}] = x{r}")
+    L += _state_out("", "zout[{r}]", nz, "acc[{r}]", ny)
     w("    return 0, nsteps")
-    return "\n".join(L) + "\n" + _DRIVERS
+    return "@_jit\n" + "\n".join(L) + "\n"
+
+
+def _rollout_source(spec: ClosedLoopSpec) -> str:
+    return _run_source(spec) + "\n\n" + _run_source(spec, LANES) + _DRIVERS.replace("{W}", str(LANES))
 
 
 _DRIVERS = """
@@ -589,18 +631,36 @@ def rollout(z0, p, s, t0, dt, nsteps, Z, U, acc):
     return _run(z0, p, s, t0, dt, nsteps, Z, U, acc, True, np.empty(z0.shape[0]))
 
 
+@_jit
+def _run_one(Z0, P, S0, t0, dt, nsteps, Zf, acc, status, fail_step, b):
+    dummy = np.empty((1, 1))
+    s = S0.copy()
+    a = np.zeros(NY if NY > 0 else 1)
+    code, step = _run(Z0[b], P[b], s, t0, dt, nsteps, dummy, dummy, a, False, Zf[b])
+    status[b] = code
+    fail_step[b] = step
+    for r in range(NY):
+        acc[b, r] = a[r]
+
+
 @_pjit
 def rollout_batch(Z0, P, S0, t0, dt, nsteps, Zf, acc, status, fail_step):
+    # groups of {W} rollouts in lockstep (_run{W}); a group with a failure, and the
+    # remainder, one by one (_run, which reports the error code and step)
     nb = Z0.shape[0]
-    dummy = np.empty((1, 1))
-    for b in prange(nb):
-        s = S0.copy()
-        a = np.zeros(NY if NY > 0 else 1)
-        code, step = _run(Z0[b], P[b], s, t0, dt, nsteps, dummy, dummy, a, False, Zf[b])
-        status[b] = code
-        fail_step[b] = step
-        for r in range(NY):
-            acc[b, r] = a[r]
+    ng = nb // {W}
+    for g in prange(ng + nb % {W}):
+        if g < ng:
+            b0 = {W} * g
+            if _run{W}(Z0, P, S0, t0, dt, nsteps, Zf, acc, b0) != 0:
+                for b in range(b0, b0 + {W}):
+                    _run_one(Z0, P, S0, t0, dt, nsteps, Zf, acc, status, fail_step, b)
+            else:
+                for b in range(b0, b0 + {W}):
+                    status[b] = 0
+                    fail_step[b] = nsteps
+        else:
+            _run_one(Z0, P, S0, t0, dt, nsteps, Zf, acc, status, fail_step, {W} * ng + g - ng)
     return 0
 
 
