@@ -17,7 +17,7 @@ On the plan Δu_k = 0 and u(t) is the paper's control; as the period goes to
 zero u(t) tends to the continuous law u(t, z).  With the integrator's step as
 period, the feedback no longer enters the RK4 stages (whose states deviate
 from the solution by O(Δt²)), so the stage errors are not amplified by the
-gains: on the paper's trajectories the ideal-case error drops 20–40×
+gains: on the paper's trajectories the ideal-case error drops 6–36×
 (see the README's closed-loop table).
 """
 
