@@ -10,7 +10,7 @@ from .errors import NonFiniteError, ShapeError, UkdynError
 from .model import MechanicalSystem, NumericSystem, as_numeric
 from .udwadia_kalaba import InconsistencyPolicy, UKResult, udwadia_kalaba
 
-__all__ = ["forward_dynamics", "state_function", "call_controller", "Controller"]
+__all__ = ["forward_dynamics", "state_function", "call_controller", "is_sampled", "Controller"]
 
 Controller = Callable[[float, np.ndarray, np.ndarray], np.ndarray]
 """A control law ``u = controller(t, q, qd)`` returning the n_u inputs of Eq. (29)."""
@@ -76,6 +76,12 @@ def forward_dynamics(
         Q = Q + ef
     return udwadia_kalaba(terms.M, Q, terms.A, terms.b, rtol=rtol, groups=terms.groups,
                           on_inconsistent=on_inconsistent)
+
+
+def is_sampled(controller: object) -> bool:
+    """True for a sampled (digital) controller: one with ``sample(t, q, qd) -> held`` and
+    ``apply(t, held) -> u``, like :class:`ukdyn.control.SampledFeedback`."""
+    return callable(getattr(controller, "sample", None)) and callable(getattr(controller, "apply", None))
 
 
 def call_controller(controller: Controller | None, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray | None:

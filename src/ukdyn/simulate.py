@@ -8,7 +8,7 @@ from typing import Callable
 
 import numpy as np
 
-from .dynamics import Controller, _state, call_controller, forward_dynamics, state_function
+from .dynamics import Controller, _state, call_controller, forward_dynamics, is_sampled, state_function
 from .errors import ConstraintError, NonFiniteError, UkdynError
 from .integrators import RK4, ButcherTableau, integrate_fixed_step
 from .model import MechanicalSystem, NumericSystem, as_numeric
@@ -156,7 +156,7 @@ def simulate(
     n_steps = time_grid(t_final, dt, t0=t0)
     if check_initial:
         _check_initial_state(sysn, t0, q0, qd0, initial_atol)
-    sampled = callable(getattr(controller, "sample", None)) and callable(getattr(controller, "apply", None))
+    sampled = is_sampled(controller)
     held: list = [None]  # a sampled controller's correction, held over each step
     if sampled:
         ctl = controller
@@ -178,7 +178,10 @@ def simulate(
                          f"method with the step as sampling period; got method={method!r}: use 'rk4'")
 
     def step_hook(tt: float, zz: np.ndarray) -> None:
-        held[0] = ctl.sample(tt, zz[:sysn.n], zz[sysn.n:])
+        try:
+            held[0] = ctl.sample(tt, zz[:sysn.n], zz[sysn.n:])
+        except UkdynError as exc:
+            raise type(exc)(f"at t = {tt:.6g} (sampling the controller): {exc}") from exc
 
     if fixed:
         tab = method if isinstance(method, ButcherTableau) else RK4

@@ -27,6 +27,7 @@ from typing import Callable
 
 import numpy as np
 
+from ..dynamics import is_sampled
 from ..errors import UkdynError
 from .plant import Controller
 
@@ -101,8 +102,3 @@ class SampledFeedback:
             "SampledFeedback is a sampled controller: call sample(t_k, q, qd) once per period and "
             "apply(t, held) in between, or pass it to ukdyn.control.rollout / ukdyn.simulate (RK4), "
             "which do that with the step as period")
-
-
-def is_sampled(controller: object) -> bool:
-    """True for a sampled controller (one with ``sample`` and ``apply``, like :class:`SampledFeedback`)."""
-    return callable(getattr(controller, "sample", None)) and callable(getattr(controller, "apply", None))
