@@ -105,3 +105,17 @@ def test_figures_survive_failed_and_diverged_runs(tmp_path):
                       references={"ellipse": ref}, settings={"controllers": ["paper", "regular"], "window": (0.2, 1.0)})
     names = _figures(res, tmp_path)
     assert all((tmp_path / n).stat().st_size > 0 for n in names)
+
+
+def test_cli_gain_pairs_and_bad_gains(tmp_path):
+    """--omega 'tangential,heading' reaches the law (settings record it); malformed values exit 2."""
+    out = tmp_path / "pair"
+    rc = main(["robustness", "--trajectory", "ellipse", "--runs", "1", "--t-final", "0.2", "--no-figures",
+               "--no-progress", "--controllers", "regular", "--omega", "80,40", "--kappa", "24",
+               "--max-heading-correction", "0.15", "--out", str(out)])
+    assert rc == 0
+    settings = json.loads((out / "summary.json").read_text())["settings"]
+    assert settings["omega"] == [80.0, 40.0] and settings["max_heading_correction"] == 0.15
+    with pytest.raises(SystemExit) as info:
+        main(["robustness", "--omega", "1,2,3", "--out", str(tmp_path / "bad")])
+    assert info.value.code == 2 and not (tmp_path / "bad").exists()

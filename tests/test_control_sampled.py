@@ -122,3 +122,28 @@ def test_core_simulate_samples_the_controller_like_rollout(plant):
     np.testing.assert_allclose(res.u, ro.u, rtol=1e-7, atol=1e-9)
     with pytest.raises(ValueError, match="fixed-step"):
         ukdyn.simulate(model, q0, qd0, t_final=1.0, dt=5e-3, controller=sf, method="RK45")
+
+
+def test_bounded_heading_correction():
+    """max_heading_correction c: slope κ at e_n = 0, |correction| ≤ c; refused outside (0, π/2)."""
+    import sympy as sp
+
+    from ukdyn.control import GainDesignError
+
+    for c in (0.15, 1.0):
+        law = regular_law(kappa=24.0, max_heading_correction=c)
+        f2 = law.trajectory[0].exprs[1]  # f̈ + 2ζω ḟ + ω² f of f2: its ω² f part carries the correction
+        s = law.system.coords
+        x, y, th = s.q
+        # evaluate f2 with all derivatives and reference values zero except the lateral offset y
+        subs = {d: 0 for d in f2.atoms(sp.Derivative)}
+        base = f2.xreplace(subs).subs({sp.Function("xi")(s.t): 0, sp.Function("eta")(s.t): 0,
+                                       sp.Function("phi")(s.t): 0, x: 0, th: 0, **{v: 0 for v in s.qd},
+                                       **{v: 0 for v in s.qdd}})
+        w2 = 40.0**2
+        slope = float(sp.diff(base, y).subs(y, 0)) / w2
+        big = float(base.subs(y, 10.0)) / w2
+        assert abs(slope - 24.0) < 1e-9 and abs(big) <= c + 1e-12
+    for bad in (0.0, -0.1, 2.0, float("nan")):
+        with pytest.raises(GainDesignError, match="max_heading_correction"):
+            regular_law(max_heading_correction=bad)

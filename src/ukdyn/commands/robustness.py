@@ -29,9 +29,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--torque-limit", type=float, default=None, help="wheel torque saturation (N m)")
     parser.add_argument("--t-final", type=float, default=5.0)
     parser.add_argument("--dt", type=float, default=5e-3)
-    parser.add_argument("--omega", type=float, default=40.0, help="constraint-error natural frequency (rad/s)")
-    parser.add_argument("--zeta", type=float, default=1.0)
+    parser.add_argument("--omega", type=_gains, default=40.0,
+                        help="constraint-error natural frequency in rad/s, or 'tangential,heading'")
+    parser.add_argument("--zeta", type=_gains, default=1.0, help="damping ratio, or 'tangential,heading'")
     parser.add_argument("--kappa", type=float, default=8.0, help="lateral gain (1/m)")
+    parser.add_argument("--max-heading-correction", type=float, default=None,
+                        help="bound of the lateral heading correction in rad (default: atan, bounded by π/2)")
     parser.add_argument("--workers", type=int, default=None,
                         help="worker processes for the Monte-Carlo runs (default: one per CPU; 1 = in this process)")
     parser.add_argument("--out", default="robustness_out", help="output directory (written atomically)")
@@ -41,6 +44,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     for action in parser._actions:  # show every default in --help
         if action.dest != "help" and action.default is not argparse.SUPPRESS and "default" not in (action.help or ""):
             action.help = ((action.help + " ") if action.help else "") + "(default: %(default)s)"
+
+
+def _gains(text: str) -> float | tuple[float, float]:
+    """'40' or '80,40' (tangential, heading)."""
+    parts = [p.strip() for p in text.split(",")]
+    try:
+        vals = [float(p) for p in parts]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number or two comma-separated numbers, got {text!r}") from None
+    if len(vals) == 1:
+        return vals[0]
+    if len(vals) == 2:
+        return (vals[0], vals[1])
+    raise argparse.ArgumentTypeError(f"expected one value or two (tangential,heading), got {len(vals)}: {text!r}")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -63,7 +80,8 @@ def run(args: argparse.Namespace) -> int:
     res = robustness_study(trajectories=trajs, runs=args.runs, seed=args.seed, disturbances=dist,
                            controllers=tuple(c.strip() for c in args.controllers.split(",") if c.strip()),
                            t_final=args.t_final, dt=args.dt, omega=args.omega, zeta=args.zeta, kappa=args.kappa,
-                           progress=not args.no_progress, workers=args.workers)
+                           progress=not args.no_progress, workers=args.workers,
+                           max_heading_correction=args.max_heading_correction)
     out = write_study(res, args.out, figures=not args.no_figures, overwrite=args.overwrite)
     summ = res.summary()
     print(f"{'trajectory/controller':28s} {'ideal x_rms':>11s} {'ideal y_rms':>11s} {'med rms':>9s} "

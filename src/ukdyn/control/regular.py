@@ -26,7 +26,7 @@ the planned longitudinal speed), so y is tracked as well as x.
 from __future__ import annotations
 
 import math
-from typing import Mapping
+from typing import Mapping, Sequence
 
 import sympy as sp
 
@@ -75,7 +75,8 @@ def paper_law(parameters: Mapping[str, float] | None = None, *, omega: float | N
 
 
 def regular_law(parameters: Mapping[str, float] | None = None, *, direction: int = 1,
-                omega: float = 40.0, zeta: float = 1.0, kappa: float = 8.0) -> TrackingLaw:
+                omega: float | Sequence[float] = 40.0, zeta: float | Sequence[float] = 1.0, kappa: float = 8.0,
+                max_heading_correction: float | None = None) -> TrackingLaw:
     """The regular tangential/heading formulation (module docstring), stabilized.
 
     Parameters
@@ -84,13 +85,18 @@ def regular_law(parameters: Mapping[str, float] | None = None, *, direction: int
         Model parameters (default Table 1).
     direction : {+1, −1}
         Sign of the planned longitudinal speed (:func:`travel_direction`).
-    omega : float
-        Natural frequency (rad/s) of both constraint errors.
-    zeta : float
+    omega : float or (float, float)
+        Natural frequency (rad/s) of the constraint errors (tangential, heading).
+    zeta : float or (float, float)
         Damping ratio.
     kappa : float
         Lateral gain κ (1/m): heading correction atan(κ e_n); the lateral
         error decays at the rate |v| κ.
+    max_heading_correction : float, optional
+        Bound c (rad, 0 < c < π/2) of the heading correction, which becomes
+        (2c/π) atan(π κ e_n / (2c)): the same slope κ at e_n = 0, at most c
+        for large lateral offsets (limits the torque of the initial transient
+        when κ is high).  Default: atan(κ e_n), bounded by π/2.
 
     Returns
     -------
@@ -106,13 +112,21 @@ def regular_law(parameters: Mapping[str, float] | None = None, *, direction: int
         raise GainDesignError(f"direction must be +1 or -1, got {direction!r}")
     if not (math.isfinite(kappa) and kappa > 0):
         raise GainDesignError(f"kappa must be > 0 (a negative lateral gain makes ė_n = +|v|κ e_n unstable), got {kappa}")
+    c = max_heading_correction
+    if c is not None and not (isinstance(c, (int, float)) and 0 < c < math.pi / 2):
+        raise GainDesignError(f"max_heading_correction must be in (0, π/2) rad, got {c!r}")
     s = unicycle(parameters)
     x, y, th = s.coords.q
     t = s.coords.t
     xi, eta, phi = (sp.Function(nm)(t) for nm in ("xi", "eta", "phi"))
     e_t = sp.cos(th) * (x - xi) + sp.sin(th) * (y - eta)
     e_n = -sp.sin(phi) * (x - xi) + sp.cos(phi) * (y - eta)
-    f = HolonomicConstraint([e_t, th - phi + sp.atan(sp.Float(kappa * direction) * e_n)], name="regular")
+    if c is None:
+        correction = sp.atan(sp.Float(kappa * direction) * e_n)
+    else:
+        a = 2.0 * c / math.pi
+        correction = sp.Float(a) * sp.atan(sp.Float(kappa * direction / a) * e_n)
+    f = HolonomicConstraint([e_t, th - phi + correction], name="regular")
     stab = baumgarte(f, s.coords, omega=omega, zeta=zeta)
     N = sp.Matrix([-sp.sin(th), sp.cos(th), 0])
     return TrackingLaw(system=s, trajectory=(stab,), null_space=N)

@@ -93,14 +93,15 @@ class StudyResult:
         return out
 
 
-def _controller(name: str, plan: Plan, *, omega: float, zeta: float, kappa: float):
+def _controller(name: str, plan: Plan, *, omega: float, zeta: float, kappa: float,
+                max_heading_correction: float | None = None):
     if name == "paper":
         return FastLaw(paper_law(), plan.reference)
     if name == "paper-stabilized":
         return FastLaw(paper_law(omega=omega, zeta=zeta), plan.reference)
     if name in ("regular", "regular-continuous"):
-        law = FastLaw(regular_law(direction=travel_direction(plan), omega=omega, zeta=zeta, kappa=kappa),
-                      plan.reference)
+        law = FastLaw(regular_law(direction=travel_direction(plan), omega=omega, zeta=zeta, kappa=kappa,
+                                  max_heading_correction=max_heading_correction), plan.reference)
         return SampledFeedback(law, plan.state) if name == "regular" else law
     raise ValueError(f"unknown controller {name!r}; choose from {ALL_CONTROLLERS}")
 
@@ -222,7 +223,8 @@ def robustness_study(*, trajectories: Sequence[str] = ("ellipse", "eight"), runs
                      t_final: float = 5.0, dt: float = 5e-3, window: tuple[float, float] = (2.0, 5.0),
                      omega: float = 40.0, zeta: float = 1.0, kappa: float = 8.0, accel_std: float = 20.0,
                      include_ideal: bool = True, progress: bool = False,
-                     rollout_fn: Callable = rollout, workers: int | None = None) -> StudyResult:
+                     rollout_fn: Callable = rollout, workers: int | None = None,
+                     max_heading_correction: float | None = None) -> StudyResult:
     """Run every controller on the ideal case and on ``runs`` perturbed cases per trajectory.
 
     Parameters
@@ -236,8 +238,10 @@ def robustness_study(*, trajectories: Sequence[str] = ("ellipse", "eight"), runs
     t_final, dt : float
     window : (float, float)
         Time window of ``pos_rms``.
-    omega, zeta, kappa : float
-        Gains of the stabilized laws.
+    omega, zeta : float or (float, float)
+        Gains of the stabilized laws (per constraint row: tangential, heading).
+    kappa, max_heading_correction : float
+        Lateral gain and bound of the heading correction of :func:`regular_law`.
     accel_std : float
         EKF process-noise level (m/s²).
     include_ideal : bool
@@ -274,7 +278,8 @@ def robustness_study(*, trajectories: Sequence[str] = ("ellipse", "eight"), runs
         ekf = make_ekf(plant, dt, disturbances, accel_std=accel_std) if disturbances.estimated else None
         N = round(t_final / dt)
         setups.append(_Setup(name=tr, plan=plan, q0=q0, qd0=qd0, ekf=ekf, N=N,
-                             ctrls={c: _controller(c, plan, omega=omega, zeta=zeta, kappa=kappa)
+                             ctrls={c: _controller(c, plan, omega=omega, zeta=zeta, kappa=kappa,
+                                                   max_heading_correction=max_heading_correction)
                                     for c in controllers},
                              ev=plan.evaluate(plan.t0 + dt * np.arange(N + 1))))
     global _CASE_CONTEXT
@@ -303,8 +308,10 @@ def robustness_study(*, trajectories: Sequence[str] = ("ellipse", "eight"), runs
             bar.close()
     refs = {su.name: np.column_stack([su.ev["xi"], su.ev["eta"]]) for su in setups}
     settings = {"trajectories": list(trajectories), "runs": runs, "seed": seed, "controllers": list(controllers),
-                "t_final": t_final, "dt": dt, "window": list(window), "omega": omega, "zeta": zeta,
-                "kappa": kappa, "accel_std": accel_std,
+                "t_final": t_final, "dt": dt, "window": list(window),
+                "omega": list(omega) if isinstance(omega, (tuple, list)) else omega,
+                "zeta": list(zeta) if isinstance(zeta, (tuple, list)) else zeta,
+                "kappa": kappa, "max_heading_correction": max_heading_correction, "accel_std": accel_std,
                 "disturbances": {k: (dict(v) if isinstance(v, Mapping) else (list(v) if isinstance(v, tuple) else v))
                                  for k, v in asdict(disturbances).items()}}
     return StudyResult(rows=rows, t=t_grid, errors={k: np.array(v) for k, v in errors.items()}, paths=paths,
