@@ -131,9 +131,9 @@ def test_missing_backend_falls_back_with_notice(monkeypatch):
     assert cs.rollout([0.0, -0.7], [0.1, 0.0], t_final=0.1, dt=1e-2).success
 
 
-def test_batch_lockstep_groups_failure_and_remainder(paper):
-    """Rollouts run in lockstep groups; a group with a failing member and the odd remainder
-    run one by one: the failure is reported for that rollout only, the others are unchanged."""
+def test_batch_chunk_failure_and_remainder(paper):
+    """Rollouts run in SIMD chunks; a failing rollout is rerun alone and its failure reported
+    for that rollout only, the others (and the partial last chunk) are unchanged."""
     _, _, plan, comp, pure = paper
     q0, qd0 = plan.initial_state()
     izz = np.array([0.0625, -1.0, 0.07, 0.0625, 0.05])  # I_zz < 0: mass matrix not positive definite

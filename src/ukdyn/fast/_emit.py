@@ -6,6 +6,14 @@ name or a literal) or ``None`` for an entry that is zero by construction
 statements and skips the products with a structural zero, so a diagonal mass
 matrix costs n square roots and a block-sparse constraint matrix costs only its
 nonzero products.  The emitted code runs unchanged under numba and CPython.
+
+Every routine writes two versions at once: the scalar text (``Emitter.lines``,
+with early ``return CODE`` on a failure and the pseudoinverse fallback) and a
+branch-free text for the SIMD batch kernel (``Emitter.vlines``, flat
+``name = expr`` assignments): each failure or fallback test only clears the
+lane flag ``OK`` (the batch then reruns that rollout with the scalar code), so
+both texts evaluate the same operations in the same order on the lanes that
+stay valid.
 """
 
 from __future__ import annotations
@@ -15,6 +23,8 @@ from typing import Optional, Sequence
 
 Val = Optional[str]
 
+
+OK = "_ok"  # the lane flag of the vector text: True while the scalar code would take its fast path
 
 _IDENT = re.compile(r"[A-Za-z_][A-Za-z_0-9]*")
 _BUILTIN = {"math", "sqrt", "sin", "cos", "tan", "exp", "log", "atan2", "floor", "abs", "if", "else", "and",
@@ -45,10 +55,26 @@ class Emitter:
         self.ret_tail = ""
         # sizes m of the pseudoinverse fallbacks called (``_pinv{m}`` helpers of the module)
         self.pinv_sizes: set[int] = set()
+        # the branch-free text of the SIMD kernel (no indentation); > 0 inside scalar-only code
+        self.vlines: list[str] = []
+        self.scalar_only = 0
+
+    def sline(self, text: str) -> None:
+        """A line of the scalar text only (control flow, fallback)."""
+        self.lines.append("    " * self.level + text)
+
+    def vline(self, text: str) -> None:
+        """A line of the vector text only."""
+        if not self.scalar_only:
+            self.vlines.append(text)
+
+    def flag_unless(self, cond: str) -> None:
+        """Vector text: clear the lane flag unless ``cond`` holds."""
+        self.vline(f"{OK} = {OK} & ({cond})")
 
     def fail(self, text: str) -> None:
         """Emit a failure statement such as ``return 4`` (with :attr:`ret_tail`)."""
-        self.line(text + self.ret_tail if text.startswith("return") else text)
+        self.sline(text + self.ret_tail if text.startswith("return") else text)
 
     def pivot(self, d: str) -> str:
         """``sqrt(d)`` bound to a name, with its reciprocal recorded in ``recips``."""
@@ -81,7 +107,9 @@ class Emitter:
         return f"{self.prefix}{self._n}"
 
     def line(self, text: str) -> None:
+        """A line of both texts."""
         self.lines.append("    " * self.level + text)
+        self.vline(text)
 
     def assign(self, expr: Val, name: str | None = None) -> Val:
         """Bind ``expr`` to a new variable (or return None for a structural zero)."""
@@ -127,22 +155,26 @@ def cholesky(em: Emitter, M: list[list[Val]], fail: str | None = None, *,
         s = minus(M[j][j], total([mul(L[j][k], L[j][k]) for k in range(j)]))
         if s is None:
             if flag is not None:
-                em.line(f"{flag} = False  # structurally zero pivot")
+                em.sline(f"{flag} = False  # structurally zero pivot")
                 s = "1.0"
             else:
-                em.line("# structurally zero pivot")
+                em.sline("# structurally zero pivot")
                 em.fail(str(fail))
                 s = "0.0"
+            em.vline(f"{OK} = False")
         d = em.assign(s)
         if flag is not None:
-            em.line(f"if not {d} > 0.0:")
-            em.line(f"    {flag} = False")
-            em.line(f"    {d} = 1.0")
+            em.sline(f"if not {d} > 0.0:")
+            em.sline(f"    {flag} = False")
+            em.sline(f"    {d} = 1.0")
+            em.flag_unless(f"{d} > 0.0")
+            em.vline(f"{d} = {d} if {d} > 0.0 else 1.0")
         elif d in em.static:
             em.pre.append(f"    if not {d} > 0.0:")
             em.pre.append(f"        {fail}")
         else:
             fail_if(em, f"not {d} > 0.0", str(fail))
+            em.vline(f"{d} = {d} if {d} > 0.0 else 1.0")  # a failed lane stays finite
         L[j][j] = em.pivot(d)
         for i in range(j + 1, n):
             s = minus(M[i][j], total([mul(L[i][k], L[j][k]) for k in range(j)]))
@@ -206,7 +238,9 @@ def sumsq(xs: Sequence[Val]) -> str:
 
 
 def fail_if(em: Emitter, cond: str, fail: str) -> None:
-    em.line(f"if {cond}:")
+    """Scalar: ``if cond: fail``; vector: the lane flag is cleared when ``cond`` holds."""
+    em.flag_unless(f"not ({cond})")
+    em.sline(f"if {cond}:")
     em.level += 1
     em.fail(fail)
     em.level -= 1
@@ -230,7 +264,7 @@ def psd_solve(em: Emitter, K: list[list[Val]], v: Sequence[Val], rtol: float) ->
     structural = any(K[i][i] is None for i in range(m))
     if not structural:
         ok = em.fresh()
-        em.line(f"{ok} = True")
+        em.sline(f"{ok} = True")
         R = cholesky(em, K, flag=ok)
         # X = R⁻¹ (lower triangular), for the bound on λ_min
         X: list[list[Val]] = [[None] * m for _ in range(m)]
@@ -241,22 +275,29 @@ def psd_solve(em: Emitter, K: list[list[Val]], v: Sequence[Val], rtol: float) ->
                 X[i][j] = em.assign(None if s is None else f"-({s}) * {em.recips[R[i][i]]}")
         fro = total([mul(X[i][j], X[i][j]) for i in range(m) for j in range(i + 1)])
         tr = total([K[i][i] for i in range(m)])
-        em.line(f"if {ok} and not (({fro}) * ({tr}) * {rtol!r} < 1.0):")
-        em.line(f"    {ok} = False")
-        em.line(f"if {ok}:")
+        em.sline(f"if {ok} and not (({fro}) * ({tr}) * {rtol!r} < 1.0):")
+        em.sline(f"    {ok} = False")
+        em.flag_unless(f"({fro}) * ({tr}) * {rtol!r} < 1.0")
+        em.sline(f"if {ok}:")
         em.level += 1
         em.line(f"{fb} = False")
         sol = cho_solve(em, R, v)
         for i in range(m):
             em.line(f"{w[i]} = {zero(sol[i])}")
         em.level -= 1
-        em.line("else:")
+        em.sline("else:")
         em.level += 1
+    else:
+        em.vline(f"{OK} = False")
+        for x in w:
+            em.vline(f"{x} = 0.0")
+    em.scalar_only += 1
     em.line(f"{fb} = True")
     em.pinv_sizes.add(m)
     Kt = ", ".join(zero(K[i][j]) for i in range(m) for j in range(m))
     vt = ", ".join(zero(v[i]) for i in range(m))
     em.line(f"{', '.join(w)}, = _pinv{m}(({Kt},), ({vt},), {rtol!r})")
+    em.scalar_only -= 1
     if not structural:
         em.level -= 1
     return w, fb
@@ -311,9 +352,12 @@ def udwadia_kalaba(em: Emitter, L: list[list[Val]], Q: Sequence[Val], A: list[li
 
     if need_qdd:
         return Qc, residual_check()
-    em.line(f"if {fb}:")
+    # only after the fallback, which the vector text never takes (the lane flag is cleared)
+    em.sline(f"if {fb}:")
     em.level += 1
+    em.scalar_only += 1
     residual_check()
+    em.scalar_only -= 1
     em.level -= 1
     return Qc, None
 

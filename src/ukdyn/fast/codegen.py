@@ -22,6 +22,7 @@ u : ndarray (n_u,)    inputs applied by the tracking law
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass, field
 from typing import Mapping, Sequence
 
@@ -35,7 +36,7 @@ from . import _emit as E
 
 __all__ = ["ClosedLoopSpec", "ERRORS", "generate_source", "CODEGEN_VERSION"]
 
-CODEGEN_VERSION = "7"
+CODEGEN_VERSION = "8"
 _EPS = 2.220446049250313e-16
 
 ERRORS = {
@@ -349,35 +350,47 @@ def _prologue(em: E.Emitter, spec: ClosedLoopSpec, free: set[sp.Symbol], *, para
     n = spec.n
     for i in range(n):
         if f"_q{i}" in names:
-            em.line(f"_q{i} = z[{i}]")
+            em.sline(f"_q{i} = z[{i}]")
         if f"_v{i}" in names:
-            em.line(f"_v{i} = z[{n + i}]")
+            em.sline(f"_v{i} = z[{n + i}]")
     for j in range(len(spec.param_names)):
         if params and f"_p{j}" in names:
-            em.line(f"_p{j} = p[{j}]")
+            em.sline(f"_p{j} = p[{j}]")
     for k in sorted((s.name for s in free if s.name.startswith("_T")), key=lambda x: int(x[2:])):
-        em.line(f"{k} = T[{k[2:]}]")
+        em.sline(f"{k} = T[{k[2:]}]")
     if "_t" in names or angles:
-        em.line("_t = t")
+        em.sline("_t = t")
     for name, raw in (spec.angles if angles else ()):
         if f"_ang_{name}" in names:
-            em.line(f"_ang_{name} = {_pr(raw)} + s[1]")
-            em.line(f"_ang_{name} = _ang_{name} + 6.283185307179586 * math.floor((s[0] - _ang_{name}) "
+            em.sline(f"_ang_{name} = {_pr(raw)} + s[1]")
+            em.sline(f"_ang_{name} = _ang_{name} + 6.283185307179586 * math.floor((s[0] - _ang_{name}) "
                     "/ 6.283185307179586 + 0.5)")
-            em.line(f"s[0] = _ang_{name}")
+            em.sline(f"s[0] = _ang_{name}")
 
 
 def _free(exprs: Sequence[sp.Basic]) -> set[sp.Symbol]:
     return set().union(*(as_expr(e).free_symbols for e in exprs)) if exprs else set()
 
 
-def _body(spec: ClosedLoopSpec) -> tuple[str, int]:
+@dataclass
+class VectorBody:
+    """The branch-free closed loop of ``_body`` for the SIMD batch kernel."""
+
+    lines: list[str]  # ``name = expr`` (``E.OK`` cleared where the scalar code fails or falls back)
+    qdd: list[str]  # names (or literals) of q''
+    hoisted: list[str]  # names held in ``pp`` (in order)
+    shared_time: bool  # ``timeblock`` uses no parameter: one evaluation serves every lane
+    nt: int  # number of time-only values
+
+
+def _body(spec: ClosedLoopSpec) -> tuple[str, VectorBody]:
     """Source of ``prepare``, ``timeblock``, ``_rhs``, ``rhs``, ``outputs`` (and the pseudoinverse
     helpers), and the number of time-only values.
 
     ``_rhs(t, T, z, p, pp)`` takes the state as a tuple and the time-only values ``T`` of
     ``timeblock(t, p, pp, s)``; it returns ``(code, q''_0, ..., q''_{n-1}, u_0, ...)``.
     ``rhs(t, z, p, pp, s, out, u)`` is the same with arrays (for :meth:`CompiledSystem.rhs`).
+    Also returns the vector text of the same closed loop (:class:`VectorBody`).
     """
     n = spec.n
     law = spec.law
@@ -428,7 +441,7 @@ def _body(spec: ClosedLoopSpec) -> tuple[str, int]:
     _, qdd = E.udwadia_kalaba(em, Lp, Qp, _matrix_vals(pA, table), _vec_vals(pb, table),
                               rtol=max(m, n, 1) * _EPS, equilibrate=False, consistency_rtol=1e-8,
                               fail_inconsistent="return 5", need_qdd=True)
-    em.line(f"return 0, {', '.join([E.zero(x) for x in qdd] + list(u))}")  # type: ignore[union-attr]
+    em.sline(f"return 0, {', '.join([E.zero(x) for x in qdd] + list(u))}")  # type: ignore[union-attr]
     # parameter-only values of both functions are computed once per rollout in ``prepare``
     pre = [f"    _p{j} = p[{j}]" for j in range(len(spec.param_names))] + et.pre + em.pre
     hoisted = et.hoisted + em.hoisted
@@ -464,171 +477,334 @@ def _body(spec: ClosedLoopSpec) -> tuple[str, int]:
     src.append("@_jit\ndef outputs(t, T, z, p):\n"
                "    \"\"\"The outputs at (t, z), given the time-only values T of ``timeblock`` at t.\"\"\"\n"
                + "\n".join(eo.lines) + "\n")
-    return "".join(src), len(tvals)
+    vec = VectorBody(lines=em.vlines, qdd=[E.zero(x) for x in qdd], hoisted=hoisted,  # type: ignore[union-attr]
+                     shared_time=not head(et), nt=len(tvals))
+    return "".join(src), vec
 
 
-LANES = 2  # rollouts advanced in lockstep per batch task (independent RHS calls overlap in the CPU)
+def _rk_constants(tab: ButcherTableau) -> tuple[list[str], list[float], dict[float, int]]:
+    """Lines binding dt·a_ij (``ha{i}{j}``), dt·b_i (``hb{i}``), c_i·dt (``hc{i}``); the c_i and the
+    first stage of each distinct c (the stage times evaluated by ``timeblock``)."""
+    st = tab.stages
+    L = [f"    ha{i}{j} = dt * {float(tab.a[i, j])!r}" for i in range(st) for j in range(i) if tab.a[i, j] != 0.0]
+    L += [f"    hb{i} = dt * {float(tab.b[i])!r}" for i in range(st) if tab.b[i] != 0.0]
+    cs = [float(c) for c in tab.c]
+    L += [f"    hc{i} = {cs[i]!r} * dt" for i in range(st)]
+    first: dict[float, int] = {}  # distinct c -> first stage with it
+    for i, c in enumerate(cs):
+        first.setdefault(c, i)
+    return L, cs, first
 
 
-def _state_in(x: str, z: str, nz: int, acc: str, ny: int) -> list[str]:
-    """Lines loading the state scalars x{r}{x} and the output sums acc{r}{x} (templates in r)."""
-    return ([f"    x{r}{x} = {z.format(r=r)}" for r in range(nz)]
-            + [f"    acc{r}{x} = {acc.format(r=r)}" for r in range(ny)])
+def _stage_sum(x: str, h: str, ks: Sequence[tuple[int, str]]) -> str:
+    """``((x + h{i}·k_i) + ...)`` in the order of ``ks`` = [(i, k_i text)] (the order of :func:`rk_step`)."""
+    for i, k in ks:
+        x = f"({x} + {h}{i} * {k})"
+    return x
 
 
-def _state_out(x: str, z: str, nz: int, acc: str, ny: int) -> list[str]:
-    """Lines storing the final state and the output sums (templates in r)."""
-    return ([f"    {z.format(r=r)} = x{r}{x}" for r in range(nz)]
-            + [f"    {acc.format(r=r)} = acc{r}{x}" for r in range(ny)])
-
-
-def _run_source(spec: ClosedLoopSpec, lanes: int = 0) -> str:
-    """Fixed-step explicit RK rollout mirroring :func:`ukdyn.integrators.rk_step`
+def _run_source(spec: ClosedLoopSpec) -> str:
+    """``_run``: fixed-step explicit RK rollout mirroring :func:`ukdyn.integrators.rk_step`
     operation by operation (same Butcher coefficients, same summation order, the same
-    stage times), unrolled over the state in scalars.
+    stage times), unrolled over the state in scalars, optionally recording Z and U.
 
     The time-only values are evaluated once per distinct stage time; the block at
     t_n + c dt with c = 1 is reused at the next step when t0 + (n+1) dt is the same
     number (else it is evaluated again), so the results do not change.
-
-    ``lanes = 0``: ``_run``, one rollout (optionally recording Z and U).
-    ``lanes = W``: ``_run{W}``, rollouts b0 .. b0+W-1 of a batch in lockstep, stage by
-    stage, with the same operations per rollout as ``_run``; it returns a nonzero code
-    when any of them fails (the caller then reruns those rollouts with ``_run``).
     """
     tab = spec.tableau
     st = tab.stages
     n = spec.n
     nz = 2 * n
-    nu = spec.n_inputs if not lanes else 0
+    nu = spec.n_inputs
     ny = len(spec.outputs)
-    sfx = [""] if not lanes else [f"_{j}" for j in range(lanes)]
-    L: list[str] = []
+    L = ["def _run(z0, p, s, t0, dt, nsteps, Z, U, acc, record, zout):",
+         "    pp = np.empty(NPP)", "    code = prepare(p, pp)", "    if code != 0:", "        return code, 0"]
     w = L.append
-    if lanes:
-        w(f"def _run{lanes}(Z0, P, S0, t0, dt, nsteps, Zf, acc, b0):")
-        for j, x in enumerate(sfx):
-            w(f"    p{x} = P[b0 + {j}]")
-            w(f"    s{x} = S0.copy()")
-            w(f"    pp{x} = np.empty(NPP)")
-            w(f"    if prepare(p{x}, pp{x}) != 0:")
-            w("        return 1")
-            L += _state_in(x, f"Z0[b0 + {j}, {{r}}]", nz, "0.0", ny)
-        fail = "1"
-    else:
-        w("def _run(z0, p, s, t0, dt, nsteps, Z, U, acc, record, zout):")
-        w("    pp = np.empty(NPP)")
-        w("    code = prepare(p, pp)")
-        w("    if code != 0:")
-        w("        return code, 0")
-        L += _state_in("", "z0[{r}]", nz, "acc[{r}]", ny)
-        w("    if record:")
-        for r in range(nz):
-            w(f"        Z[0, {r}] = x{r}")
-        fail = "code, n"
-    for i in range(st):
-        for j in range(i):
-            if tab.a[i, j] != 0.0:
-                w(f"    ha{i}{j} = dt * {float(tab.a[i, j])!r}")
-    for i in range(st):
-        if tab.b[i] != 0.0:
-            w(f"    hb{i} = dt * {float(tab.b[i])!r}")
-    cs = [float(c) for c in tab.c]
-    for i in range(st):
-        w(f"    hc{i} = {cs[i]!r} * dt")
-    first: dict[float, int] = {}  # distinct c -> first stage with it
-    for i, c in enumerate(cs):
-        first.setdefault(c, i)
+    L += [f"    x{r} = z0[{r}]" for r in range(nz)] + [f"    acc{r} = acc[{r}]" for r in range(ny)]
+    w("    if record:")
+    L += [f"        Z[0, {r}] = x{r}" for r in range(nz)]
+    consts, cs, first = _rk_constants(tab)
+    L += consts
     one = first.get(1.0)
-    for x in sfx:
-        w(f"    TA{x} = timeblock(t0, p{x}, pp{x}, s{x})")
+    w("    TA = timeblock(t0, p, pp, s)")
     w("    for n in range(nsteps):")
     w("        t = t0 + dt * n")
     for c, i in sorted(first.items()):
         if c != 0.0:
             w(f"        tc{i} = t + hc{i}")
-            for x in sfx:
-                w(f"        T{i}{x} = timeblock(tc{i}, p{x}, pp{x}, s{x})")
+            w(f"        T{i} = timeblock(tc{i}, p, pp, s)")
     for i in range(st):
-        terms = [j for j in range(i) if tab.a[i, j] != 0.0]
-        for x in sfx:
-            if terms:
-                for r in range(nz):
-                    e = f"x{r}{x}"
-                    for j in terms:
-                        e = f"({e} + ha{i}{j} * k{j}_{r}{x})"
-                    w(f"        y{r}{x} = {e}")
-                ys = [f"y{r}{x}" for r in range(nz)]
-            else:
-                ys = [f"x{r}{x}" for r in range(nz)]
-            c = cs[i]
-            tname, Tname = ("t", f"TA{x}") if c == 0.0 else (f"tc{first[c]}", f"T{first[c]}{x}")
-            res = [f"k{i}_{n + r}{x}" for r in range(n)] + [f"u{j}" for j in range(spec.n_inputs)]
-            w(f"        code, {', '.join(res)} = _rhs({tname}, {Tname}, ({', '.join(ys)},), p{x}, pp{x})")
-            w("        if code != 0:")
-            w(f"            return {fail}")
-            for r in range(n):
-                w(f"        k{i}_{r}{x} = {ys[n + r]}")
-            if i == 0 and nu:
-                w("        if record:")
-                for j in range(nu):
-                    w(f"            U[n, {j}] = u{j}")
-    for x in sfx:
-        zs = [f"x{r}{x}" for r in range(nz)]
-        for r in range(nz):
-            e = zs[r]
-            for i in range(st):
-                if tab.b[i] != 0.0:
-                    e = f"({e} + hb{i} * k{i}_{r}{x})"
-            w(f"        x{r}{x} = {e}")
-        # x * 0.0 is 0 for finite x and NaN for inf/NaN: one test for the whole state
-        w(f"        if not math.isfinite({' + '.join(f'{z} * 0.0' for z in zs)}):")
-        w(f"            return {'6, n' if not lanes else '1'}")
-    if not lanes:
-        w("        if record:")
-        for r in range(nz):
-            w(f"            Z[n + 1, {r}] = x{r}")
-    w("        tn = t0 + dt * (n + 1)")
-    for x in sfx:
-        zs = [f"x{r}{x}" for r in range(nz)]
-        if one is not None:
-            w(f"        if tn == tc{one}:")
-            w(f"            TA{x} = T{one}{x}")
-            w("        else:")
-            w(f"            TA{x} = timeblock(tn, p{x}, pp{x}, s{x})")
+        terms = [(j, "") for j in range(i) if tab.a[i, j] != 0.0]
+        if terms:
+            for r in range(nz):
+                w(f"        y{r} = {_stage_sum(f'x{r}', f'ha{i}', [(j, f'k{j}_{r}') for j, _ in terms])}")
+            ys = [f"y{r}" for r in range(nz)]
         else:
-            w(f"        TA{x} = timeblock(tn, p{x}, pp{x}, s{x})")
-        if ny:
-            w(f"        {', '.join(f'o{r}' for r in range(ny))}, = outputs(tn, TA{x}, ({', '.join(zs)},), p{x})")
-            for r in range(ny):
-                w(f"        acc{r}{x} += o{r} * o{r}")
-    if lanes:
-        for j, x in enumerate(sfx):
-            L += _state_out(x, f"Zf[b0 + {j}, {{r}}]", nz, f"acc[b0 + {j}, {{r}}]", ny)
-        w("    return 0")
-        return "@_jit\n" + "\n".join(L) + "\n"
+            ys = [f"x{r}" for r in range(nz)]
+        tname, Tname = ("t", "TA") if cs[i] == 0.0 else (f"tc{first[cs[i]]}", f"T{first[cs[i]]}")
+        res = [f"k{i}_{n + r}" for r in range(n)] + [f"u{j}" for j in range(nu)]
+        w(f"        code, {', '.join(res)} = _rhs({tname}, {Tname}, ({', '.join(ys)},), p, pp)")
+        w("        if code != 0:")
+        w("            return code, n")
+        L += [f"        k{i}_{r} = {ys[n + r]}" for r in range(n)]
+        if i == 0 and nu:
+            w("        if record:")
+            L += [f"            U[n, {j}] = u{j}" for j in range(nu)]
+    zs = [f"x{r}" for r in range(nz)]
+    bs = [i for i in range(st) if tab.b[i] != 0.0]
+    L += [f"        x{r} = {_stage_sum(f'x{r}', 'hb', [(i, f'k{i}_{r}') for i in bs])}" for r in range(nz)]
+    # x * 0.0 is 0 for finite x and NaN for inf/NaN: one test for the whole state
+    w(f"        if not math.isfinite({' + '.join(f'{z} * 0.0' for z in zs)}):")
+    w("            return 6, n")
+    w("        if record:")
+    L += [f"            Z[n + 1, {r}] = x{r}" for r in range(nz)]
+    w("        tn = t0 + dt * (n + 1)")
+    if one is not None:
+        w(f"        if tn == tc{one}:")
+        w(f"            TA = T{one}")
+        w("        else:")
+        w("            TA = timeblock(tn, p, pp, s)")
+    else:
+        w("        TA = timeblock(tn, p, pp, s)")
+    if ny:
+        w(f"        {', '.join(f'o{r}' for r in range(ny))}, = outputs(tn, TA, ({', '.join(zs)},), p)")
+        L += [f"        acc{r} += o{r} * o{r}" for r in range(ny)]
     if nu:
         res = [f"k0_{n + r}" for r in range(n)] + [f"u{j}" for j in range(nu)]
         w("    if record:")
-        w(f"        code, {', '.join(res)} = _rhs(t0 + dt * nsteps, TA, ({', '.join(f'x{r}' for r in range(nz))},), p, pp)")
+        w(f"        code, {', '.join(res)} = _rhs(t0 + dt * nsteps, TA, ({', '.join(zs)},), p, pp)")
         w("        if code != 0:")
         w("            return code, nsteps")
-        for j in range(nu):
-            w(f"        U[nsteps, {j}] = u{j}")
-    L += _state_out("", "zout[{r}]", nz, "acc[{r}]", ny)
+        L += [f"        U[nsteps, {j}] = u{j}" for j in range(nu)]
+    L += [f"    zout[{r}] = x{r}" for r in range(nz)] + [f"    acc[{r}] = acc{r}" for r in range(ny)]
     w("    return 0, nsteps")
     return "@_jit\n" + "\n".join(L) + "\n"
 
 
-def _rollout_source(spec: ClosedLoopSpec) -> str:
-    return _run_source(spec) + "\n\n" + _run_source(spec, LANES) + _DRIVERS.replace("{W}", str(LANES))
+# ---------------------------------------------------------------- SIMD batch kernel
+VW = 8  # rollouts per SIMD chunk (lanes); AVX2 holds 4 doubles, two registers per operation overlap
+
+# calls that LLVM vectorizes (vsqrtpd, vandpd); any other function (sin, cos, exp, pow, ...) of the
+# state is evaluated lane by lane in a loop of its own before the vector loop
+_SCALAR_CALL = re.compile(r"math\.(?!sqrt\b|fabs\b)\w+\(|\*\*\s*\(")
+_ASSIGN = re.compile(r"^([A-Za-z_][A-Za-z_0-9]*) = (.*)$")
+
+
+class _Rows:
+    """Row allocation in the chunk's flat buffer ``B`` (row r, lane l at ``B[r * VW + l]``)."""
+
+    def __init__(self) -> None:
+        self.n = 0
+
+    def take(self, k: int) -> list[int]:
+        r = list(range(self.n, self.n + k))
+        self.n += k
+        return r
+
+
+def _at(row: int, lane: str = "l") -> str:
+    return f"B[{row * VW} + {lane}]"
+
+
+def _lane_loop(lines: Sequence[str], indent: str = "    ") -> list[str]:
+    return [f"{indent}for l in range({VW}):"] + [f"{indent}    {x}" for x in lines]
+
+
+def _vector_source(spec: ClosedLoopSpec, vec: VectorBody) -> str:
+    """``_vrhs``, the closed loop on the VW lanes of the buffer, and ``_runv``, the rollout of
+    one chunk of VW rollouts: every RK stage runs as loops over the lanes of straight-line
+    code on rows of one local flat buffer (LLVM proves the rows disjoint and vectorizes
+    across the lanes), with the same operations in the same order as ``_run``.
+
+    A lane whose scalar code would fail or take the pseudoinverse fallback is flagged
+    (row FL) and that stage is redone by the scalar ``_rhs`` (``_vfix``); a failure there,
+    in ``prepare`` or a non-finite state marks the rollout (row BAD), which the batch
+    reruns alone with ``_run`` (error code and step).  The time-only values are evaluated
+    once per chunk when they use no parameter (else per lane).
+    """
+    n = spec.n
+    nz = 2 * n
+    ny = len(spec.outputs)
+    npar = len(spec.param_names)
+    tab = spec.tableau
+    st = tab.stages
+    rows = _Rows()
+    X, Y = rows.take(nz), rows.take(nz)
+    K = [rows.take(nz) for _ in range(st)]
+    QD = rows.take(n)
+    PR, PPR = rows.take(npar), rows.take(len(vec.hoisted))
+    ACC = rows.take(ny)
+    BAD, FL = rows.take(2)
+    # inputs of the closed loop by name
+    src: dict[str, str] = {}
+    for i in range(n):
+        src[f"_q{i}"], src[f"_v{i}"] = _at(Y[i]), _at(Y[n + i])
+    for j in range(npar):
+        src[f"_p{j}"] = _at(PR[j])
+    for k, nm in enumerate(vec.hoisted):
+        src[nm] = _at(PPR[k])
+    src["_t"] = "t"
+    parsed = []
+    for x in vec.lines:
+        m = _ASSIGN.match(x)
+        if m is None:
+            raise AssertionError(f"vector text is not a flat assignment: {x!r}")
+        parsed.append((m.group(1), m.group(2), set(E._IDENT.findall(m.group(2)))))
+    # lines of the lane-by-lane loop: the scalar calls and what they depend on
+    need: set[str] = set()
+    scal = [False] * len(parsed)
+    for idx in reversed(range(len(parsed))):
+        nm, ex, ids = parsed[idx]
+        if _SCALAR_CALL.search(ex) or nm in need:
+            scal[idx] = True
+            need |= ids
+    defined_s = {parsed[i][0] for i in range(len(parsed)) if scal[i]}
+    used_v = set().union(*(parsed[i][2] for i in range(len(parsed)) if not scal[i])) | set(vec.qdd)
+    cross = sorted(defined_s & used_v)
+    CR = dict(zip(cross, rows.take(len(cross))))
+    # time-only values: T[k] of the stage (shared) or rows per lane
+    TR = rows.take(vec.nt) if not vec.shared_time else []
+    for k in range(vec.nt):
+        src[f"_T{k}"] = f"T[{k}]" if vec.shared_time else _at(TR[k])
+
+    def loads(ids: set[str]) -> list[str]:
+        return [f"{nm} = {src[nm]}" for nm in sorted(ids) if nm in src]
+
+    s_lines = [f"{nm} = {ex}" for (nm, ex, _), sc in zip(parsed, scal) if sc]
+    v_lines = [f"{nm} = {ex}" for (nm, ex, _), sc in zip(parsed, scal) if not sc]
+    s_ids = set().union(*(ids for (_, _, ids), sc in zip(parsed, scal) if sc)) if s_lines else set()
+    body = ["@_jit", "def _vrhs(B, t, T):",
+            (f"    \"\"\"q'' of the closed loop on the {VW} lanes: state rows Y, q'' into rows QD; row FL flags the\n"
+             "    lanes that the scalar ``_rhs`` must redo (failure or fallback); returns their number.\"\"\""),
+            "    nfl = 0"]
+    if s_lines:
+        body += _lane_loop(loads(s_ids) + s_lines + [f"{_at(CR[nm])} = {nm}" for nm in cross])
+    for nm in cross:
+        src[nm] = _at(CR[nm])
+    v_ids = used_v - {E.OK}
+    vl = loads(v_ids) + [f"{E.OK} = True"] + v_lines
+    vl += [f"{_at(QD[r])} = {vec.qdd[r]}" for r in range(n)]
+    vl.append(f"{_at(FL)} = 0.0 if {E.OK} else 1.0")
+    vl.append(f"nfl += 0 if {E.OK} else 1")
+    body += _lane_loop(vl) + ["    return nfl"]
+    return "\n".join(body) + "\n\n\n" + _chunk_source(spec, vec, rows, X, Y, K, QD, PR, PPR, TR, ACC, BAD, FL)
+
+
+def _chunk_source(spec: ClosedLoopSpec, vec: VectorBody, rows: _Rows, X: list[int], Y: list[int],
+                  K: list[list[int]], QD: list[int], PR: list[int], PPR: list[int], TR: list[int],
+                  ACC: list[int], BAD: int, FL: int) -> str:
+    """``_runv``: the stages of ``_run`` as loops over the lanes (see :func:`_vector_source`)."""
+    n = spec.n
+    nz = 2 * n
+    ny = len(spec.outputs)
+    tab = spec.tableau
+    st = tab.stages
+    shared = vec.shared_time
+    consts, cs, first = _rk_constants(tab)
+    one = first.get(1.0)
+    # per-lane time-only values: rows of the block at t_n (A) and at each distinct stage time
+    TB = {key: rows.take(vec.nt) for key in (["A"] + [i for c, i in sorted(first.items()) if c != 0.0])} \
+        if not shared else {}
+    L = ["@_jit", "def _runv(Z0, P, S0, t0, dt, nsteps, Zf, acc, status, b0, nl):",
+         (f"    \"\"\"Rollouts b0 .. b0 + nl - 1 (nl <= {VW}; the other lanes repeat b0) on the lanes;\n"
+          "    status 0, or 1 where the rollout must be rerun by ``_run``.\"\"\""),
+         f"    B = np.zeros({rows.n * VW})",
+         f"    PL = np.empty(({VW}, P.shape[1]))", f"    PP = np.zeros(({VW}, NPP))", f"    SS = np.empty(({VW}, 2))",
+         f"    for l in range({VW}):", "        b = b0 + l if l < nl else b0", "        for j in range(P.shape[1]):",
+         "            PL[l, j] = P[b, j]", "        SS[l, 0] = S0[0]", "        SS[l, 1] = S0[1]",
+         "        if prepare(PL[l], PP[l]) != 0:", f"            {_at(BAD)} = 1.0"]
+    L += [f"        {_at(r)} = PL[l, {j}]" for j, r in enumerate(PR)]
+    L += [f"        {_at(r)} = PP[l, {k}]" for k, r in enumerate(PPR)]
+    L += [f"        {_at(r)} = Z0[b, {k}]" for k, r in enumerate(X)]
+    L += consts
+    w = L.append
+
+    def tvar(key: object) -> str:
+        return "TA" if key == "A" else f"T{key}"
+
+    def timeblock(name: object, tname: str, ind: str) -> None:
+        if shared:
+            w(f"{ind}{tvar(name)} = timeblock({tname}, PL[0], PP[0], SS[0])")
+        else:
+            L.extend(_lane_loop([f"_tb = timeblock({tname}, PL[l], PP[l], SS[l])"]
+                                + [f"{_at(r)} = _tb[{k}]" for k, r in enumerate(TB[name])], ind))
+
+    def tvalue(name: object) -> str:
+        return tvar(name) if shared else f"({''.join(_at(r) + ', ' for r in TB[name])})"
+
+    timeblock("A", "t0", "    ")
+    w("    for n in range(nsteps):")
+    w("        t = t0 + dt * n")
+    for c, i in sorted(first.items()):
+        if c != 0.0:
+            w(f"        tc{i} = t + hc{i}")
+            timeblock(i, f"tc{i}", "        ")
+    for i in range(st):
+        terms = [j for j in range(i) if tab.a[i, j] != 0.0]
+        ys = [_stage_sum(_at(X[r]), f"ha{i}", [(j, _at(K[j][r])) for j in terms]) for r in range(nz)]
+        tname, tkey = ("t", "A") if cs[i] == 0.0 else (f"tc{first[cs[i]]}", first[cs[i]])
+        copy = [] if shared else [f"{_at(TR[k])} = {_at(r)}" for k, r in enumerate(TB[tkey])]
+        L += _lane_loop([f"{_at(Y[r])} = {ys[r]}" for r in range(nz)] + copy, "        ")
+        targs = f"B, {tname}, {tvar(tkey) if shared else '(0.0,)'}"
+        w(f"        if _vrhs({targs}) != 0:")
+        w(f"            _vfix({targs}, PL, PP)")
+        L += _lane_loop([f"{_at(K[i][r])} = {_at(Y[n + r])}" for r in range(n)]
+                        + [f"{_at(K[i][n + r])} = {_at(QD[r])}" for r in range(n)], "        ")
+    bs = [i for i in range(st) if tab.b[i] != 0.0]
+    comb = [f"x{r} = {_stage_sum(_at(X[r]), 'hb', [(i, _at(K[i][r])) for i in bs])}" for r in range(nz)]
+    comb += [f"{_at(X[r])} = x{r}" for r in range(nz)]
+    comb.append(f"{_at(BAD)} = {_at(BAD)} + (0.0 if math.isfinite({' + '.join(f'x{r} * 0.0' for r in range(nz))}) "
+                "else 1.0)")
+    L += _lane_loop(comb, "        ")
+    w("        tn = t0 + dt * (n + 1)")
+    if one is not None:
+        w(f"        if tn == tc{one}:")
+        if shared:
+            w(f"            TA = T{one}")
+        else:
+            L.extend(_lane_loop([f"{_at(a)} = {_at(b)}" for a, b in zip(TB["A"], TB[one])], "            "))
+        w("        else:")
+        timeblock("A", "tn", "            ")
+    else:
+        timeblock("A", "tn", "        ")
+    if ny:
+        xs = ", ".join(_at(r) for r in X)
+        L += _lane_loop([f"{', '.join(f'o{r}' for r in range(ny))}, = outputs(tn, {tvalue('A')}, ({xs},), PL[l])"]
+                        + [f"{_at(ACC[r])} += o{r} * o{r}" for r in range(ny)], "        ")
+    w("        nbad = 0")
+    L += _lane_loop([f"if {_at(BAD)} != 0.0:", "    nbad += 1"], "        ")
+    w(f"        if nbad == {VW}:")
+    w("            break")
+    w("    for l in range(nl):")
+    w("        b = b0 + l")
+    w(f"        status[b] = 0 if {_at(BAD)} == 0.0 else 1")
+    L += [f"        Zf[b, {k}] = {_at(r)}" for k, r in enumerate(X)]
+    L += [f"        acc[b, {k}] = {_at(r)}" for k, r in enumerate(ACC)]
+    w("    return 0")
+    # flagged lanes: the scalar closed loop (pseudoinverse fallback; or the failure, rerun by _run)
+    res = ", ".join(["_code"] + [f"_a{r}" for r in range(n)] + [f"_u{j}" for j in range(spec.n_inputs)])
+    tv = "T" if shared else f"({''.join(_at(r) + ', ' for r in TR)})"
+    F = ["", "", "@_jit", "def _vfix(B, t, T, PL, PP):",
+         "    \"\"\"The lanes flagged by ``_vrhs`` (row FL) by the scalar ``_rhs``; row BAD where it fails.\"\"\""]
+    F += _lane_loop([f"if {_at(FL)} != 0.0:",
+                     f"    {res} = _rhs(t, {tv}, ({''.join(_at(r) + ', ' for r in Y)}), PL[l], PP[l])",
+                     "    if _code != 0:", f"        {_at(BAD)} = 1.0"]
+                    + [f"    {_at(QD[r])} = _a{r}" for r in range(n)])
+    F.append("    return 0")
+    return "\n".join(L + F) + "\n"
+
+
+def _rollout_source(spec: ClosedLoopSpec, vec: VectorBody) -> str:
+    return _run_source(spec) + "\n\n" + _vector_source(spec, vec) + _DRIVERS.replace("{W}", str(VW))
 
 
 _DRIVERS = """
 
 @_jit
 def rollout(z0, p, s, t0, dt, nsteps, Z, U, acc):
-    return _run(z0, p, s, t0, dt, nsteps, Z, U, acc, True, np.empty(z0.shape[0]))
+    # ``record`` as a run-time bool (not the literal True): one compile of _run serves _run_one too
+    return _run(z0, p, s, t0, dt, nsteps, Z, U, acc, nsteps >= 0, np.empty(z0.shape[0]))
 
 
 @_jit
@@ -636,7 +812,7 @@ def _run_one(Z0, P, S0, t0, dt, nsteps, Zf, acc, status, fail_step, b):
     dummy = np.empty((1, 1))
     s = S0.copy()
     a = np.zeros(NY if NY > 0 else 1)
-    code, step = _run(Z0[b], P[b], s, t0, dt, nsteps, dummy, dummy, a, False, Zf[b])
+    code, step = _run(Z0[b], P[b], s, t0, dt, nsteps, dummy, dummy, a, nsteps < 0, Zf[b])
     status[b] = code
     fail_step[b] = step
     for r in range(NY):
@@ -645,22 +821,18 @@ def _run_one(Z0, P, S0, t0, dt, nsteps, Zf, acc, status, fail_step, b):
 
 @_pjit
 def rollout_batch(Z0, P, S0, t0, dt, nsteps, Zf, acc, status, fail_step):
-    # groups of {W} rollouts in lockstep (_run{W}); a group with a failure, and the
-    # remainder, one by one (_run, which reports the error code and step)
+    # chunks of {W} rollouts on the SIMD lanes (_runv); a flagged rollout (failure or
+    # pseudoinverse fallback) is rerun alone by _run, which reports the error code and step
     nb = Z0.shape[0]
-    ng = nb // {W}
-    for g in prange(ng + nb % {W}):
-        if g < ng:
-            b0 = {W} * g
-            if _run{W}(Z0, P, S0, t0, dt, nsteps, Zf, acc, b0) != 0:
-                for b in range(b0, b0 + {W}):
-                    _run_one(Z0, P, S0, t0, dt, nsteps, Zf, acc, status, fail_step, b)
+    for g in prange((nb + {W} - 1) // {W}):
+        b0 = {W} * g
+        nl = min({W}, nb - b0)
+        _runv(Z0, P, S0, t0, dt, nsteps, Zf, acc, status, b0, nl)
+        for b in range(b0, b0 + nl):
+            if status[b] != 0:
+                _run_one(Z0, P, S0, t0, dt, nsteps, Zf, acc, status, fail_step, b)
             else:
-                for b in range(b0, b0 + {W}):
-                    status[b] = 0
-                    fail_step[b] = nsteps
-        else:
-            _run_one(Z0, P, S0, t0, dt, nsteps, Zf, acc, status, fail_step, {W} * ng + g - ng)
+                fail_step[b] = nsteps
     return 0
 
 
@@ -684,7 +856,7 @@ def rollout_batch_all(Z0, P, S0, t0, dt, nsteps, Zf, acc, status, fail_step):
 
 def generate_source(spec: ClosedLoopSpec, backend: str) -> str:
     """The full module text for ``backend`` in {"numba", "python"}."""
-    body, _ = _body(spec)
+    body, vec = _body(spec)
     head = [
         f'"""Generated by ukdyn.fast (codegen {CODEGEN_VERSION}); key {spec.key}. Do not edit."""',
         "import math",
@@ -699,4 +871,4 @@ def generate_source(spec: ClosedLoopSpec, backend: str) -> str:
         f"OUTPUT_NAMES = {tuple(o for o, _ in spec.outputs)!r}",
         "",
     ]
-    return "\n".join(head) + _PINV + "\n\n" + body + "\n\n" + _rollout_source(spec)
+    return "\n".join(head) + _PINV + "\n\n" + body + "\n\n" + _rollout_source(spec, vec)

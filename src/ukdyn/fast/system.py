@@ -296,7 +296,9 @@ class CompiledSystem:
             B = max(Q0.shape[0], QD0.shape[0], P.shape[0])
         try:
             Z0 = np.hstack([np.broadcast_to(Q0, (B, n)), np.broadcast_to(QD0, (B, n))])
-            P = np.ascontiguousarray(np.broadcast_to(P, (B, P.shape[1])), dtype=float)
+            # always a writable C copy: a read-only view (a broadcast B = 1 batch) would make numba
+            # compile the whole rollout kernel a second time for read-only parameters
+            P = np.array(np.broadcast_to(P, (B, P.shape[1])), dtype=float, order="C")
         except ValueError as exc:
             raise _errors.ShapeError(f"cannot broadcast q0 {Q0.shape}, qd0 {QD0.shape}, params {P.shape} "
                                      f"to one batch: {exc}") from exc
