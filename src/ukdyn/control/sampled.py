@@ -59,6 +59,14 @@ class SampledFeedback:
     controller sees (the EKF estimate when an estimator is in the loop).
     The feedforward of the last few times is memoized, since RK4 stages share
     them.
+
+    The held correction is a zero-order hold: the law's gains must suit the
+    period Δt (closed-loop rates |s| Δt of a few tenths at most; the regular
+    law's ω = 40 rad/s at Δt = 5 ms is 0.2).  A law designed in continuous
+    time with faster poles (e.g. :class:`~ukdyn.control.LQRTracking` with
+    Q = diag(1e4, 1e4, 1e3, 10, 10, 10), R = I) is stable evaluated at every
+    stage but diverges when held; design such gains for the sampled system or
+    lower their bandwidth.
     """
 
     def __init__(self, law: Controller, reference_state: Callable[[float], tuple[np.ndarray, np.ndarray]]) -> None:
