@@ -95,9 +95,8 @@ def test_sampled_law_converges_to_the_continuous_law_as_the_period_shrinks(plant
         zs = rollout(plant, sf, q0, qd0, t_final=0.3, dt=dt).z
         zc = rollout(plant, law, q0, qd0, t_final=0.3, dt=dt).z
         gaps.append(np.max(np.linalg.norm(zs[:, :2] - zc[:, :2], axis=1)))
-    assert gaps[0] > 0
-    for a, b in zip(gaps, gaps[1:]):
-        assert 1.8 < a / b < 2.2, gaps
+    ratios = [gaps[0] / gaps[1], gaps[1] / gaps[2]]
+    assert gaps[2] > 0 and all(1.8 < r < 2.2 for r in ratios), (gaps, ratios)
 
 
 def test_sampled_law_corrects_offsets(plant):
