@@ -2,6 +2,7 @@
 
 import json
 import math
+import warnings
 
 import numpy as np
 import pytest
@@ -204,3 +205,28 @@ def test_cli_output_path_is_a_file(tmp_path, capsys):
     assert main(["paper", "--out", str(f), "--quiet"]) == 2
     assert "not a directory" in capsys.readouterr().err
     assert f.read_text() == "x"
+
+
+def test_run_trackings_in_workers_equals_one_by_one(tracking):
+    """Forked workers give bit-identical histories to sequential run_tracking (0.5 s of each plan,
+    the eight also from its rounded ICs); bad job lists are refused."""
+    from ukdyn.robots.paper_study import TrackingJob, run_trackings
+
+    plans = paper_plans()
+    q0, qd0 = rounded_initial_state("eight")
+    jobs = [TrackingJob("ellipse", plans["ellipse"]), TrackingJob("eight", plans["eight"]),
+            TrackingJob("eight-r", plans["eight"], q0=q0, qd0=qd0, check_initial=False, warn_off_plan=False)]
+    par = run_trackings(jobs, tracking=tracking, t_final=0.5, workers=2)
+    assert list(par) == ["ellipse", "eight", "eight-r"]
+    for j in jobs:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)  # the rounded ICs are off the plan on purpose
+            seq = run_tracking(j.plan, tracking=tracking, t_final=0.5, q0=j.q0, qd0=j.qd0,
+                               check_initial=j.check_initial)
+        np.testing.assert_array_equal(par[j.name].result.q, seq.result.q)
+        np.testing.assert_array_equal(par[j.name].result.u, seq.result.u)
+        assert par[j.name].y_rms == seq.y_rms
+    with pytest.raises(ValueError, match="distinct"):
+        run_trackings([jobs[0], jobs[0]], tracking=tracking, t_final=0.5)
+    with pytest.raises(ValueError, match="workers"):
+        run_trackings(jobs, tracking=tracking, t_final=0.5, workers=0)

@@ -5,7 +5,6 @@ from __future__ import annotations
 import argparse
 import sys
 import time
-import warnings
 from pathlib import Path
 
 from ..io import atomic_output_dir, check_output_dir, write_json, write_rows_csv
@@ -30,7 +29,7 @@ def run(args: argparse.Namespace) -> int:
 
     matplotlib.use("Agg")
     from ..robots import unicycle_tracking
-    from ..robots.paper_study import PAPER_RMS, paper_plans, rounded_initial_state, run_tracking
+    from ..robots.paper_study import PAPER_RMS, TrackingJob, paper_plans, rounded_initial_state, run_trackings
     from ..report import run_summary, write_history, write_run_figures
 
     time_grid(args.t_final, args.dt)  # validate before anything is written
@@ -39,17 +38,17 @@ def run(args: argparse.Namespace) -> int:
     t_start = time.perf_counter()
     print("ukdyn paper: deriving the tracking law (Eqs. 50-88) symbolically ...", file=sys.stderr)
     tracking = unicycle_tracking()
-    runs, rounded = {}, {}
+    jobs = []
     for name, plan in paper_plans().items():
-        runs[name] = run_tracking(plan, name=name, dt=args.dt, t_final=args.t_final, tracking=tracking,
-                                  progress=progress_printer(name, enabled=not args.quiet))
+        jobs.append(TrackingJob(name=name, plan=plan, progress=progress_printer(name, enabled=not args.quiet)))
         if not args.no_rounded:
-            q0, qd0 = rounded_initial_state(name)
-            with warnings.catch_warnings():  # the rounded ICs are off the plan on purpose
-                warnings.simplefilter("ignore", RuntimeWarning)
-                rounded[name] = run_tracking(plan, name=f"{name}-rounded-ics", dt=args.dt, t_final=args.t_final,
-                                             tracking=tracking, q0=q0, qd0=qd0, check_initial=False,
-                                             progress=progress_printer(f"{name} (rounded)", enabled=not args.quiet))
+            q0, qd0 = rounded_initial_state(name)  # off the plan on purpose (Tables 2-3 are rounded)
+            jobs.append(TrackingJob(name=f"{name}-rounded-ics", plan=plan, q0=q0, qd0=qd0, check_initial=False,
+                                    warn_off_plan=False,
+                                    progress=progress_printer(f"{name} (rounded)", enabled=not args.quiet)))
+    done = run_trackings(jobs, tracking=tracking, dt=args.dt, t_final=args.t_final)
+    runs = {n: r for n, r in done.items() if not n.endswith("-rounded-ics")}
+    rounded = {n.removesuffix("-rounded-ics"): r for n, r in done.items() if n.endswith("-rounded-ics")}
     with atomic_output_dir(out, overwrite=args.overwrite) as tmp:
         for name, r in runs.items():
             label, figs = _FIGS[name]

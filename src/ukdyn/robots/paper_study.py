@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 import warnings
 from dataclasses import dataclass
-from typing import Callable, Mapping
+from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
@@ -26,6 +26,8 @@ __all__ = [
     "rms_deviation",
     "rms_all_samples",
     "run_tracking",
+    "run_trackings",
+    "TrackingJob",
     "paper_plans",
     "rounded_initial_state",
 ]
@@ -148,22 +150,124 @@ def run_tracking(
     TrackingRun
     """
     tr = tracking if tracking is not None else unicycle_tracking(parameters)
+    res = _simulate_tracking(plan, tr, dt=dt, t_final=t_final, q0=q0, qd0=qd0, method=method,
+                             progress=progress, check_initial=check_initial)
+    return _tracking_run(plan, res, name)
+
+
+def _simulate_tracking(plan: Plan, tr: UnicycleTracking, *, dt: float, t_final: float, q0: np.ndarray | None,
+                       qd0: np.ndarray | None, method: str, progress: Callable[[int, int], None] | None,
+                       check_initial: bool, warn: bool = True) -> SimulationResult:
     plant = tr.plant
     p0, v0 = plan.initial_state()
     q0 = p0 if q0 is None else np.asarray(q0, dtype=float)
     qd0 = v0 if qd0 is None else np.asarray(qd0, dtype=float)
     off = float(np.max(np.abs(np.r_[q0 - p0, qd0 - v0])))
-    if off > 1e-9:
+    if off > 1e-9 and warn:
         warnings.warn(
             f"the initial state differs from the plan's by up to {off:.3g} (q0 = {q0.tolist()}, plan "
             f"{p0.tolist()}; qd0 = {qd0.tolist()}, plan {v0.tolist()}): the paper's law (Eq. 88) has no "
             "feedback and never corrects it; near cos θ = 0 it may need an unbounded force",
             RuntimeWarning, stacklevel=2)
-    res = simulate(plant, q0, qd0, t_final=t_final, dt=dt, method=method,
-                   controller=tr.controller(plan), progress=progress, check_initial=check_initial)
+    return simulate(plant, q0, qd0, t_final=t_final, dt=dt, method=method,
+                    controller=tr.controller(plan), progress=progress, check_initial=check_initial)
+
+
+def _tracking_run(plan: Plan, res: SimulationResult, name: str | None) -> TrackingRun:
     ref = plan.evaluate(res.t)
     u = res.u if res.u is not None else np.zeros((res.t.size, 2))
     v = np.column_stack([u[:, 0] + u[:, 1], u[:, 0] - u[:, 1]])  # Eq. (61)
     return TrackingRun(name=name or plan.name, plan=plan, result=res, reference=ref, v=v,
                        x_rms=rms_deviation(res.q[:, 0], ref["xi"]),
                        y_rms=rms_deviation(res.q[:, 1], ref["eta"]))
+
+
+@dataclass(frozen=True)
+class TrackingJob:
+    """One run of :func:`run_trackings`: a plan and the options of :func:`run_tracking`.
+
+    Attributes
+    ----------
+    name : str
+    plan : Plan
+    q0, qd0 : ndarray, shape (3,), optional
+    check_initial : bool
+    warn_off_plan : bool
+        Warn when (q0, qd0) is not the plan's initial state (False for the
+        deliberately rounded initial conditions of Tables 2–3).
+    progress : callable ``(done, total)``, optional
+    """
+
+    name: str
+    plan: Plan
+    q0: np.ndarray | None = None
+    qd0: np.ndarray | None = None
+    check_initial: bool = True
+    warn_off_plan: bool = True
+    progress: Callable[[int, int], None] | None = None
+
+
+_BATCH: tuple | None = None  # (jobs, tracking, dt, t_final, method), read by forked workers
+
+
+def _batch_job(i: int) -> SimulationResult:
+    if _BATCH is None:
+        raise RuntimeError("_batch_job called outside run_trackings")
+    jobs, tr, dt, t_final, method = _BATCH
+    j = jobs[i]
+    return _simulate_tracking(j.plan, tr, dt=dt, t_final=t_final, q0=j.q0, qd0=j.qd0, method=method,
+                              progress=j.progress, check_initial=j.check_initial, warn=j.warn_off_plan)
+
+
+def run_trackings(jobs: Sequence[TrackingJob], *, tracking: UnicycleTracking | None = None, dt: float = 5e-3,
+                  t_final: float = 5.0, method: str = "rk4", workers: int | None = None) -> dict[str, TrackingRun]:
+    """Several :func:`run_tracking` runs, in forked worker processes where available.
+
+    The tracking law is derived once (here) and inherited by the workers, so
+    the runs cost no symbolic work; results are identical to running them one
+    after the other (each run is deterministic).
+
+    Parameters
+    ----------
+    jobs : sequence of TrackingJob
+        Distinct names.
+    tracking : UnicycleTracking, optional
+        Default: Table 1's.
+    dt, t_final, method
+        As in :func:`run_tracking`.
+    workers : int, optional
+        Processes (default ``min(os.cpu_count(), len(jobs))``; 1 runs here).
+
+    Returns
+    -------
+    dict of str to TrackingRun
+        Keyed by job name, in the order of ``jobs``.
+    """
+    import multiprocessing as mp
+    import os
+
+    global _BATCH
+    jobs = list(jobs)
+    names = [j.name for j in jobs]
+    if len(set(names)) != len(names):
+        raise ValueError(f"job names must be distinct, got {names}")
+    if workers is not None and (not isinstance(workers, int) or isinstance(workers, bool) or workers < 1):
+        raise ValueError(f"workers must be a positive integer, got {workers!r}")
+    tr = tracking if tracking is not None else unicycle_tracking()
+    # derive and compile everything before forking, so that no worker repeats it
+    tr.plant.numeric  # noqa: B018
+    for j in jobs:
+        j.plan.heading(j.plan.t0 + t_final)  # the unwrapped heading table
+        q_r, qd_r = j.plan.initial_state()
+        tr.law.control(j.plan.t0 + 0.5 * dt, q_r, qd_r, j.plan.reference, on_singular="least_squares")
+    n_workers = min(workers or os.cpu_count() or 1, len(jobs))
+    _BATCH = (jobs, tr, dt, t_final, method)
+    try:
+        if n_workers > 1 and "fork" in mp.get_all_start_methods():
+            with mp.get_context("fork").Pool(n_workers) as pool:
+                results = pool.map(_batch_job, range(len(jobs)), chunksize=1)
+        else:
+            results = [_batch_job(i) for i in range(len(jobs))]
+    finally:
+        _BATCH = None
+    return {j.name: _tracking_run(j.plan, res, j.name) for j, res in zip(jobs, results)}
