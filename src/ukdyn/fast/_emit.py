@@ -141,6 +141,16 @@ def minus(a: Val, b: Val) -> Val:
     return f"{a} - ({b})"
 
 
+def _flag_pivot(em: Emitter, d: str, flag: str) -> None:
+    """Pivot ``d`` not positive: ``flag = False`` and ``d = 1`` (the straight-line code stays finite);
+    vector text: the lane flag is cleared."""
+    em.sline(f"if not {d} > 0.0:")
+    em.sline(f"    {flag} = False")
+    em.sline(f"    {d} = 1.0")
+    em.flag_unless(f"{d} > 0.0")
+    em.vline(f"{d} = {d} if {d} > 0.0 else 1.0")
+
+
 def cholesky(em: Emitter, M: list[list[Val]], fail: str | None = None, *,
              flag: str | None = None) -> list[list[Val]]:
     """Lower Cholesky factor L of symmetric M (M = L Lᵀ).
@@ -164,11 +174,7 @@ def cholesky(em: Emitter, M: list[list[Val]], fail: str | None = None, *,
             em.vline(f"{OK} = False")
         d = em.assign(s)
         if flag is not None:
-            em.sline(f"if not {d} > 0.0:")
-            em.sline(f"    {flag} = False")
-            em.sline(f"    {d} = 1.0")
-            em.flag_unless(f"{d} > 0.0")
-            em.vline(f"{d} = {d} if {d} > 0.0 else 1.0")
+            _flag_pivot(em, str(d), flag)
         elif d in em.static:
             em.pre.append(f"    if not {d} > 0.0:")
             em.pre.append(f"        {fail}")
@@ -246,15 +252,64 @@ def fail_if(em: Emitter, cond: str, fail: str) -> None:
     em.level -= 1
 
 
-def psd_solve(em: Emitter, K: list[list[Val]], v: Sequence[Val], rtol: float) -> tuple[list[str], str]:
+def ldl(em: Emitter, K: list[list[Val]], flag: str) -> tuple[list[list[Val]], list[str]]:
+    """K = L D Lᵀ (L unit lower triangular, its diagonal not stored) without square roots.
+
+    Returns L and the names of the reciprocal pivots 1/d_j.  A pivot that is not positive
+    emits ``flag = False`` and is replaced by 1 so that the straight-line code stays finite
+    (vector text: the lane flag is cleared).  With W_ij = L_ij d_j:
+    W_ij = K_ij - Σ_{k<j} W_ik L_jk, L_ij = W_ij / d_j, d_i = K_ii - Σ_{k<i} W_ik L_ik.
+    """
+    m = len(K)
+    L: list[list[Val]] = [[None] * m for _ in range(m)]
+    W: list[list[Val]] = [[None] * m for _ in range(m)]
+    r: list[str] = []
+    for j in range(m):
+        s = minus(K[j][j], total([mul(W[j][k], L[j][k]) for k in range(j)]))
+        if s is None:
+            em.sline(f"{flag} = False  # structurally zero pivot")
+            em.vline(f"{OK} = False")
+            s = "1.0"
+        d = str(em.assign(s))
+        _flag_pivot(em, d, flag)
+        r.append(str(em.assign(f"1.0 / {d}")))
+        for i in range(j + 1, m):
+            W[i][j] = _bind(em, minus(K[i][j], total([mul(W[i][k], L[j][k]) for k in range(j)])))
+            L[i][j] = em.assign(mul(W[i][j], r[j]))
+    return L, r
+
+
+def _bind(em: Emitter, expr: Val) -> Val:
+    """``expr`` itself when it is a name or a literal, else a new variable bound to it."""
+    return expr if expr is None or re.fullmatch(r"[A-Za-z_][A-Za-z_0-9]*|[0-9.e+-]+", expr) else em.assign(expr)
+
+
+def ldl_solve(em: Emitter, L: list[list[Val]], r: Sequence[str], v: Sequence[Val]) -> list[Val]:
+    """x = (L D Lᵀ)⁻¹ v: unit forward substitution, scaling by 1/d, unit backward substitution."""
+    m = len(L)
+    y: list[Val] = []
+    for i in range(m):
+        y.append(_bind(em, minus(v[i], total([mul(L[i][k], y[k]) for k in range(i)]))))
+    z = [em.assign(mul(y[i], r[i])) for i in range(m)]
+    x: list[Val] = [None] * m
+    for i in reversed(range(m)):
+        x[i] = _bind(em, minus(z[i], total([mul(L[k][i], x[k]) for k in range(i + 1, m)])))
+    return x
+
+
+def psd_solve(em: Emitter, K: list[list[Val]], v: Sequence[Val], rtol: float, *,
+              sqrt_free: bool = True) -> tuple[list[str], str]:
     """w = K⁺ v for symmetric positive semi-definite K.
 
-    Fast path: Cholesky K = R Rᵀ, accepted only when it *proves* that no
-    eigenvalue of K falls under the pseudoinverse threshold ``rtol · λ_max``:
+    Fast path: a Cholesky factorization K = R Rᵀ, accepted only when it *proves* that
+    no eigenvalue of K falls under the pseudoinverse threshold ``rtol · λ_max``:
     λ_min ≥ 1 / ||R⁻¹||_F² and λ_max ≤ trace K, so ``||R⁻¹||_F² · trace K · rtol < 1``
-    is sufficient.  Otherwise (rank lost or in doubt) the generated code calls
-    ``_sym_pinv_apply``: a Jacobi eigen-decomposition and the Moore–Penrose
-    pseudoinverse with the same rule as :func:`ukdyn.udwadia_kalaba`.
+    is sufficient.  With ``sqrt_free`` the factorization is K = L D Lᵀ (:func:`ldl`,
+    R = L D^½, no square root on the dependency chain of the pivots) and
+    ||R⁻¹||_F² = Σ_i (1/d_i) Σ_j (L⁻¹)_ij²; else the square-root Cholesky.  Otherwise
+    (rank lost or in doubt) the generated code calls ``_sym_pinv_apply``: a Jacobi
+    eigen-decomposition and the Moore–Penrose pseudoinverse with the same rule as
+    :func:`ukdyn.udwadia_kalaba`.
 
     Returns the names of w and of the boolean flag set when the fallback ran.
     """
@@ -265,15 +320,26 @@ def psd_solve(em: Emitter, K: list[list[Val]], v: Sequence[Val], rtol: float) ->
     if not structural:
         ok = em.fresh()
         em.sline(f"{ok} = True")
-        R = cholesky(em, K, flag=ok)
-        # X = R⁻¹ (lower triangular), for the bound on λ_min
-        X: list[list[Val]] = [[None] * m for _ in range(m)]
-        for i in range(m):
-            X[i][i] = em.recips[R[i][i]]
-            for j in range(i):
-                s = total([mul(R[i][k], X[k][j]) for k in range(j, i)])
-                X[i][j] = em.assign(None if s is None else f"-({s}) * {em.recips[R[i][i]]}")
-        fro = total([mul(X[i][j], X[i][j]) for i in range(m) for j in range(i + 1)])
+        if sqrt_free:
+            L, r = ldl(em, K, ok)
+            # X = L⁻¹ (unit lower triangular): X_ij = -(L_ij + Σ_{j<k<i} L_ik X_kj)
+            X: list[list[Val]] = [[None] * m for _ in range(m)]
+            for i in range(m):
+                for j in range(i):
+                    s = total([L[i][j]] + [mul(L[i][k], X[k][j]) for k in range(j + 1, i)])
+                    X[i][j] = em.assign(None if s is None else f"-({s})")
+            fro = " + ".join(r[i] if (sq := total([mul(X[i][j], X[i][j]) for j in range(i)])) is None
+                             else f"{r[i]} * (1.0 + {sq})" for i in range(m))
+        else:
+            R = cholesky(em, K, flag=ok)
+            # X = R⁻¹ (lower triangular)
+            X = [[None] * m for _ in range(m)]
+            for i in range(m):
+                X[i][i] = em.recips[R[i][i]]
+                for j in range(i):
+                    s = total([mul(R[i][k], X[k][j]) for k in range(j, i)])
+                    X[i][j] = em.assign(None if s is None else f"-({s}) * {em.recips[R[i][i]]}")
+            fro = str(total([mul(X[i][j], X[i][j]) for i in range(m) for j in range(i + 1)]))
         tr = total([K[i][i] for i in range(m)])
         em.sline(f"if {ok} and not (({fro}) * ({tr}) * {rtol!r} < 1.0):")
         em.sline(f"    {ok} = False")
@@ -281,7 +347,7 @@ def psd_solve(em: Emitter, K: list[list[Val]], v: Sequence[Val], rtol: float) ->
         em.sline(f"if {ok}:")
         em.level += 1
         em.line(f"{fb} = False")
-        sol = cho_solve(em, R, v)
+        sol = ldl_solve(em, L, r, v) if sqrt_free else cho_solve(em, R, v)
         for i in range(m):
             em.line(f"{w[i]} = {zero(sol[i])}")
         em.level -= 1
@@ -372,7 +438,9 @@ def recover_inputs(em: Emitter, B: list[list[Val]], Qt: Sequence[Val], *, rtol: 
     BtB = gram(em, Bt)
     rhs = matvec(em, Bt, Qt)
     eps = 2.220446049250313e-16
-    u, _ = psd_solve(em, BtB, rhs, max(n, nu) * eps)
+    # square-root Cholesky here: an LDLᵀ changes u by ulps, and the paper ellipse's y_RMS moves by
+    # ~3e-8 relative per ulp of u near cos θ = 0 (benchmarks/paper_rollout.py keeps 1e-8 to NumPy)
+    u, _ = psd_solve(em, BtB, rhs, max(n, nu) * eps, sqrt_free=False)
     r = [em.assign(minus(total([mul(B[i][j], u[j]) for j in range(nu)]), Qt[i])) for i in range(n)]
     # ||r|| > atol + rtol ||Q_t|| in squares: flags every case the unsquared test flags (at most √2 tighter)
     fail_if(em, f"{sumsq(r)} > {atol ** 2!r} + {rtol ** 2!r} * ({sumsq(Qt)})", fail)

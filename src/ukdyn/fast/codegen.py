@@ -36,7 +36,7 @@ from . import _emit as E
 
 __all__ = ["ClosedLoopSpec", "ERRORS", "generate_source", "CODEGEN_VERSION"]
 
-CODEGEN_VERSION = "8"
+CODEGEN_VERSION = "9"
 _EPS = 2.220446049250313e-16
 
 ERRORS = {
@@ -182,13 +182,13 @@ _HEADERS = {
     "numba": (
         "import numba as _nb\n"
         "_jit = _nb.njit(cache=True, nogil=True, error_model=\"numpy\")\n"
-        "_pjit = _nb.njit(cache=True, nogil=True, parallel=True, error_model=\"numpy\")\n"
-        "prange = _nb.prange\n"
+        "_ijit = _nb.njit(cache=True, nogil=True, error_model=\"numpy\", forceinline=True)\n"
+        "_nthreads = _nb.get_num_threads\n"
     ),
     "python": (
         "def _jit(f):\n    return f\n\n"
-        "_pjit = _jit\n"
-        "prange = range\n"
+        "_ijit = _jit\n\n\n"
+        "def _nthreads():\n    return 1\n"
     ),
 }
 
@@ -460,7 +460,10 @@ def _body(spec: ClosedLoopSpec) -> tuple[str, VectorBody]:
     src.append("@_jit\ndef timeblock(t, p, pp, s):\n"
                "    \"\"\"The subexpressions of t (and parameters) alone, as a tuple; unwraps the angle signals.\"\"\"\n"
                + "\n".join(head(et) + et.lines) + "\n\n\n")
-    src.append("@_jit\ndef _rhs(t, T, z, p, pp):\n" + "\n".join(head(em) + em.lines) + "\n\n\n")
+    rhs_body = "(t, T, z, p, pp):\n" + "\n".join(head(em) + em.lines) + "\n\n\n"
+    # the same text twice: ``_rhs`` (called by ``rhs``, ``_vfix`` and after the loop) and ``_rhs_in``,
+    # inlined by LLVM into the stages of ``_run`` (no call, no spills of the RK state around it)
+    src.append("@_jit\ndef _rhs" + rhs_body + "@_ijit\ndef _rhs_in" + rhs_body)
     zt = ", ".join(f"z[{i}]" for i in range(2 * n))
     w = ["@_jit", "def rhs(t, z, p, pp, s, out, u):",
          "    \"\"\"z' = N(z, t) into ``out`` and the inputs into ``u``; returns the error code.\"\"\"",
@@ -544,7 +547,7 @@ def _run_source(spec: ClosedLoopSpec) -> str:
             ys = [f"x{r}" for r in range(nz)]
         tname, Tname = ("t", "TA") if cs[i] == 0.0 else (f"tc{first[cs[i]]}", f"T{first[cs[i]]}")
         res = [f"k{i}_{n + r}" for r in range(n)] + [f"u{j}" for j in range(nu)]
-        w(f"        code, {', '.join(res)} = _rhs({tname}, {Tname}, ({', '.join(ys)},), p, pp)")
+        w(f"        code, {', '.join(res)} = _rhs_in({tname}, {Tname}, ({', '.join(ys)},), p, pp)")
         w("        if code != 0:")
         w("            return code, n")
         L += [f"        k{i}_{r} = {ys[n + r]}" for r in range(n)]
@@ -609,6 +612,12 @@ def _at(row: int, lane: str = "l") -> str:
 
 def _lane_loop(lines: Sequence[str], indent: str = "    ") -> list[str]:
     return [f"{indent}for l in range({VW}):"] + [f"{indent}    {x}" for x in lines]
+
+
+def _flat_loop(nrows: int, *lines: str) -> list[str]:
+    """``lines`` (in ``B[<row offset> + k]``) for k over ``nrows`` consecutive rows x the lanes, in
+    ``_runv``'s step loop."""
+    return [f"        for k in range({nrows * VW}):"] + [f"            {x}" for x in lines]
 
 
 def _vector_source(spec: ClosedLoopSpec, vec: VectorBody) -> str:
@@ -714,9 +723,10 @@ def _chunk_source(spec: ClosedLoopSpec, vec: VectorBody, rows: _Rows, X: list[in
          f"    for l in range({VW}):", "        b = b0 + l if l < nl else b0", "        for j in range(P.shape[1]):",
          "            PL[l, j] = P[b, j]", "        SS[l, 0] = S0[0]", "        SS[l, 1] = S0[1]",
          "        if prepare(PL[l], PP[l]) != 0:", f"            {_at(BAD)} = 1.0"]
-    L += [f"        {_at(r)} = PL[l, {j}]" for j, r in enumerate(PR)]
-    L += [f"        {_at(r)} = PP[l, {k}]" for k, r in enumerate(PPR)]
-    L += [f"        {_at(r)} = Z0[b, {k}]" for k, r in enumerate(X)]
+    # rows of one kind are consecutive (``_Rows``): copies are loops over the rows, not unrolled lines
+    for rs, arr in ((PR, "PL[l, j]"), (PPR, "PP[l, j]"), (X, "Z0[b, j]")):
+        if rs:
+            L += [f"        for j in range({len(rs)}):", f"            B[{rs[0] * VW} + {VW} * j + l] = {arr}"]
     L += consts
     w = L.append
 
@@ -745,18 +755,20 @@ def _chunk_source(spec: ClosedLoopSpec, vec: VectorBody, rows: _Rows, X: list[in
         ys = [_stage_sum(_at(X[r]), f"ha{i}", [(j, _at(K[j][r])) for j in terms]) for r in range(nz)]
         tname, tkey = ("t", "A") if cs[i] == 0.0 else (f"tc{first[cs[i]]}", first[cs[i]])
         copy = [] if shared else [f"{_at(TR[k])} = {_at(r)}" for k, r in enumerate(TB[tkey])]
-        L += _lane_loop([f"{_at(Y[r])} = {ys[r]}" for r in range(nz)] + copy, "        ")
+        # the stage sum of every row in one loop over rows x lanes (the same operations as row by row)
+        L += _flat_loop(nz, f"B[{Y[0] * VW} + k] = "
+                        + _stage_sum(f"B[{X[0] * VW} + k]", f"ha{i}", [(j, f"B[{K[j][0] * VW} + k]") for j in terms]))
+        if copy:
+            L += _lane_loop(copy, "        ")
         targs = f"B, {tname}, {tvar(tkey) if shared else '(0.0,)'}"
         w(f"        if _vrhs({targs}) != 0:")
         w(f"            _vfix({targs}, PL, PP)")
-        L += _lane_loop([f"{_at(K[i][r])} = {_at(Y[n + r])}" for r in range(n)]
-                        + [f"{_at(K[i][n + r])} = {_at(QD[r])}" for r in range(n)], "        ")
+        L += _flat_loop(n, f"B[{K[i][0] * VW} + k] = B[{Y[n] * VW} + k]", f"B[{K[i][n] * VW} + k] = B[{QD[0] * VW} + k]")
     bs = [i for i in range(st) if tab.b[i] != 0.0]
-    comb = [f"x{r} = {_stage_sum(_at(X[r]), 'hb', [(i, _at(K[i][r])) for i in bs])}" for r in range(nz)]
-    comb += [f"{_at(X[r])} = x{r}" for r in range(nz)]
-    comb.append(f"{_at(BAD)} = {_at(BAD)} + (0.0 if math.isfinite({' + '.join(f'x{r} * 0.0' for r in range(nz))}) "
-                "else 1.0)")
-    L += _lane_loop(comb, "        ")
+    L += _flat_loop(nz, f"B[{X[0] * VW} + k] = "
+                    + _stage_sum(f"B[{X[0] * VW} + k]", "hb", [(i, f"B[{K[i][0] * VW} + k]") for i in bs]))
+    L += _lane_loop([f"{_at(BAD)} = {_at(BAD)} + (0.0 if math.isfinite("
+                     f"{' + '.join(f'{_at(X[r])} * 0.0' for r in range(nz))}) else 1.0)"], "        ")
     w("        tn = t0 + dt * (n + 1)")
     if one is not None:
         w(f"        if tn == tc{one}:")
@@ -779,8 +791,9 @@ def _chunk_source(spec: ClosedLoopSpec, vec: VectorBody, rows: _Rows, X: list[in
     w("    for l in range(nl):")
     w("        b = b0 + l")
     w(f"        status[b] = 0 if {_at(BAD)} == 0.0 else 1")
-    L += [f"        Zf[b, {k}] = {_at(r)}" for k, r in enumerate(X)]
-    L += [f"        acc[b, {k}] = {_at(r)}" for k, r in enumerate(ACC)]
+    for rs, arr in ((X, "Zf[b, j]"), (ACC, "acc[b, j]")):
+        if rs:
+            L += [f"        for j in range({len(rs)}):", f"            {arr} = B[{rs[0] * VW} + {VW} * j + l]"]
     w("    return 0")
     # flagged lanes: the scalar closed loop (pseudoinverse fallback; or the failure, rerun by _run)
     res = ", ".join(["_code"] + [f"_a{r}" for r in range(n)] + [f"_u{j}" for j in range(spec.n_inputs)])
@@ -801,56 +814,68 @@ def _rollout_source(spec: ClosedLoopSpec, vec: VectorBody) -> str:
 
 _DRIVERS = """
 
-@_jit
 def rollout(z0, p, s, t0, dt, nsteps, Z, U, acc):
-    # ``record`` as a run-time bool (not the literal True): one compile of _run serves _run_one too
-    return _run(z0, p, s, t0, dt, nsteps, Z, U, acc, nsteps >= 0, np.empty(z0.shape[0]))
+    # ``record`` a run-time bool (not a literal): the compile of _run for this call serves _batch too
+    return _run(z0, p, s, t0, dt, nsteps, Z, U, acc, True, np.empty(z0.shape[0]))
 
 
 @_jit
-def _run_one(Z0, P, S0, t0, dt, nsteps, Zf, acc, status, fail_step, b):
-    dummy = np.empty((1, 1))
-    s = S0.copy()
-    a = np.zeros(NY if NY > 0 else 1)
-    code, step = _run(Z0[b], P[b], s, t0, dt, nsteps, dummy, dummy, a, nsteps < 0, Zf[b])
-    status[b] = code
-    fail_step[b] = step
-    for r in range(NY):
-        acc[b, r] = a[r]
-
-
-@_pjit
-def rollout_batch(Z0, P, S0, t0, dt, nsteps, Zf, acc, status, fail_step):
-    # chunks of {W} rollouts on the SIMD lanes (_runv); a flagged rollout (failure or
+def _batch(Z0, P, S0, t0, dt, nsteps, Zf, acc, status, fail_step, g0, g1):
+    # chunks g0 .. g1 - 1 of {W} rollouts on the SIMD lanes (_runv); a flagged rollout (failure or
     # pseudoinverse fallback) is rerun alone by _run, which reports the error code and step
     nb = Z0.shape[0]
-    for g in prange((nb + {W} - 1) // {W}):
+    dummy = np.empty((1, 1))
+    for g in range(g0, g1):
         b0 = {W} * g
         nl = min({W}, nb - b0)
         _runv(Z0, P, S0, t0, dt, nsteps, Zf, acc, status, b0, nl)
         for b in range(b0, b0 + nl):
             if status[b] != 0:
-                _run_one(Z0, P, S0, t0, dt, nsteps, Zf, acc, status, fail_step, b)
+                a = np.zeros(NY if NY > 0 else 1)
+                code, step = _run(Z0[b], P[b], S0.copy(), t0, dt, nsteps, dummy, dummy, a, nsteps < 0, Zf[b])
+                status[b] = code
+                fail_step[b] = step
+                for r in range(NY):
+                    acc[b, r] = a[r]
             else:
                 fail_step[b] = nsteps
     return 0
 
 
-@_pjit
-def rollout_batch_all(Z0, P, S0, t0, dt, nsteps, Zf, acc, status, fail_step):
-    nb = Z0.shape[0]
-    for b in prange(nb):
-        s = S0.copy()
+@_jit
+def _batch_all(Z0, P, S0, t0, dt, nsteps, Zf, acc, status, fail_step, b0, b1):
+    # rollouts b0 .. b1 - 1, whole trajectories into Zf (B, nsteps + 1, 2n)
+    U = np.empty((nsteps + 1, NU if NU > 0 else 1))
+    for b in range(b0, b1):
         a = np.zeros(NY if NY > 0 else 1)
-        Z = np.empty((nsteps + 1, Z0.shape[1]))
-        U = np.empty((nsteps + 1, NU if NU > 0 else 1))
-        code, step = _run(Z0[b], P[b], s, t0, dt, nsteps, Z, U, a, True, Z[nsteps])
+        code, step = _run(Z0[b], P[b], S0.copy(), t0, dt, nsteps, Zf[b], U, a, nsteps >= 0, Zf[b, nsteps])
         status[b] = code
         fail_step[b] = step
-        Zf[b, :, :] = Z
         for r in range(NY):
             acc[b, r] = a[r]
     return 0
+
+
+def _parallel(kernel, n, args):
+    # kernel(*args, i0, i1) on pieces of range(n), on numba's threads (the kernels release the GIL);
+    # no parallel loop for numba to compile around the kernels
+    nt = min(_nthreads(), n)
+    if nt <= 1:
+        return kernel(*args, 0, n)
+    from concurrent.futures import ThreadPoolExecutor
+    k = max(1, n // (4 * nt))
+    with ThreadPoolExecutor(nt) as ex:
+        for f in [ex.submit(kernel, *args, i, min(i + k, n)) for i in range(0, n, k)]:
+            f.result()
+    return 0
+
+
+def rollout_batch(Z0, P, S0, t0, dt, nsteps, Zf, acc, status, fail_step):
+    return _parallel(_batch, (Z0.shape[0] + {W} - 1) // {W}, (Z0, P, S0, t0, dt, nsteps, Zf, acc, status, fail_step))
+
+
+def rollout_batch_all(Z0, P, S0, t0, dt, nsteps, Zf, acc, status, fail_step):
+    return _parallel(_batch_all, Z0.shape[0], (Z0, P, S0, t0, dt, nsteps, Zf, acc, status, fail_step))
 """
 
 

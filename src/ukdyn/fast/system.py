@@ -199,7 +199,8 @@ class CompiledSystem:
                 if nm in params:
                     p[i] = float(params[nm])
             return p
-        p = np.asarray(params, dtype=float).reshape(-1)
+        # a writable C copy: the compiled rollout is then typed once (as for the batch's reruns)
+        p = np.array(params, dtype=float).reshape(-1)
         if p.shape != self.default_parameters.shape:
             raise _errors.ShapeError(f"params must have shape {self.default_parameters.shape} "
                                      f"(order {self.parameter_names}), got {p.shape}")
@@ -256,7 +257,7 @@ class CompiledSystem:
 
     def rollout_batch(self, q0: object, qd0: object, *, t_final: float, dt: float, t0: float = 0.0,
                       params: object = None, store: str = "final") -> BatchResult:
-        """Many rollouts at once, in parallel over the batch (numba ``prange``, all cores).
+        """Many rollouts at once, in parallel over the batch (numba's threads, all cores).
 
         Parameters
         ----------
