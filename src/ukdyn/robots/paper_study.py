@@ -168,7 +168,7 @@ def _simulate_tracking(plan: Plan, tr: UnicycleTracking, *, dt: float, t_final: 
             f"the initial state differs from the plan's by up to {off:.3g} (q0 = {q0.tolist()}, plan "
             f"{p0.tolist()}; qd0 = {qd0.tolist()}, plan {v0.tolist()}): the paper's law (Eq. 88) has no "
             "feedback and never corrects it; near cos θ = 0 it may need an unbounded force",
-            RuntimeWarning, stacklevel=2)
+            RuntimeWarning, stacklevel=3)
     return simulate(plant, q0, qd0, t_final=t_final, dt=dt, method=method,
                     controller=tr.controller(plan), progress=progress, check_initial=check_initial)
 
