@@ -119,3 +119,13 @@ def test_cli_gain_pairs_and_bad_gains(tmp_path):
     with pytest.raises(SystemExit) as info:
         main(["robustness", "--omega", "1,2,3", "--out", str(tmp_path / "bad")])
     assert info.value.code == 2 and not (tmp_path / "bad").exists()
+
+
+def test_window_defaults_to_the_last_60_percent_and_is_checked():
+    """T = 1 s: the default window is (0.4, 1.0) and pos_rms is finite; a window outside the run is refused."""
+    res = robustness_study(trajectories=("ellipse",), runs=1, seed=0, t_final=1.0, dt=5e-3,
+                           controllers=("regular",), include_ideal=False, workers=1)
+    assert res.settings["window"] == [0.4, 1.0]
+    assert all(np.isfinite(r["pos_rms"]) for r in res.rows)
+    with pytest.raises(ValueError, match="overlap"):
+        robustness_study(trajectories=("ellipse",), runs=1, t_final=1.0, window=(2.0, 5.0), workers=1)

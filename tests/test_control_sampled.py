@@ -146,3 +146,35 @@ def test_bounded_heading_correction():
     for bad in (0.0, -0.1, 2.0, float("nan")):
         with pytest.raises(GainDesignError, match="max_heading_correction"):
             regular_law(max_heading_correction=bad)
+
+
+def test_review_edges(plant):
+    """From the session-2 review: programming errors in a controller are raised by rollout (not
+    reported as a failed run); a bare TrackingLaw is refused with the FastLaw hint; tracking_metrics
+    takes a SimulationResult; gains given as text are refused."""
+    from ukdyn.control import GainDesignError
+
+    plan = ukdyn.paper_ellipse()
+    q0, qd0 = plan.initial_state()
+
+    def buggy(t, q, qd):
+        raise ValueError("shapes (3,) and (2,) not aligned")
+
+    with pytest.raises(ValueError, match="not aligned"):
+        rollout(plant, buggy, q0, qd0, t_final=0.02, dt=5e-3)
+    law = regular_law(direction=travel_direction(plan))
+    for call in (lambda: rollout(plant, law, q0, qd0, t_final=0.02, dt=5e-3),
+                 lambda: SampledFeedback(law, plan.state)):
+        with pytest.raises(TypeError, match="FastLaw"):
+            call()
+    sf, _ = _sampled(plan)
+    model = unicycle().eliminate_constraints(on_manifold=True)
+    res = ukdyn.simulate(model, q0, qd0, t_final=0.5, dt=5e-3, controller=sf)
+    m_sim = tracking_metrics(plan, res)
+    m_ro = tracking_metrics(plan, rollout(plant, sf, q0, qd0, t_final=0.5, dt=5e-3))
+    assert m_sim["failed"] == 0.0 and abs(m_sim["y_rms"] - m_ro["y_rms"]) <= 1e-12
+    assert m_sim["peak_torque"] == pytest.approx(m_ro["peak_torque"], rel=1e-9)
+    with pytest.raises(GainDesignError, match="number"):
+        regular_law(omega="40")
+    with pytest.raises(GainDesignError, match="finite"):
+        regular_law(kappa=float("inf"))

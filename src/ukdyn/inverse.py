@@ -242,6 +242,11 @@ class TrackingLaw:
             "B": compile_kernel(self.extended_input_matrix, c, p, velocities=False),
         }
 
+    def __repr__(self) -> str:
+        names = [c.name for c in self.trajectory]
+        return (f"TrackingLaw(system={self.system.name!r}, trajectory={names}, formulation={self.formulation!r}, "
+                f"signals={[f'd^{k} {nm}' if k else nm for nm, k in self.signals]})")
+
     def reference_vector(self, reference: Reference, t: float) -> np.ndarray:
         """Values of :attr:`signals` at t from a reference provider."""
         vals = reference(t)

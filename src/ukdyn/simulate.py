@@ -157,6 +157,10 @@ def simulate(
     if check_initial:
         _check_initial_state(sysn, t0, q0, qd0, initial_atol)
     sampled = is_sampled(controller)
+    if controller is not None and not callable(controller) and not sampled:
+        hint = " (for a TrackingLaw pass law.controller(plan))" if type(controller).__name__ == "TrackingLaw" else ""
+        raise TypeError(f"controller must be callable (t, q, qd) -> u or a sampled controller, "
+                        f"got {type(controller).__name__}{hint}")
     held: list = [None]  # a sampled controller's correction, held over each step
     if sampled:
         ctl = controller

@@ -29,6 +29,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--torque-limit", type=float, default=None, help="wheel torque saturation (N m)")
     parser.add_argument("--t-final", type=float, default=5.0)
     parser.add_argument("--dt", type=float, default=5e-3)
+    parser.add_argument("--window", type=_gains, default=None,
+                        help="'start,end' of the position-RMS window in s (default: the last 60%% of the run, "
+                             "2,5 for T = 5)")
     parser.add_argument("--omega", type=_gains, default=40.0,
                         help="constraint-error natural frequency in rad/s, or 'tangential,heading'")
     parser.add_argument("--zeta", type=_gains, default=1.0, help="damping ratio, or 'tangential,heading'")
@@ -60,6 +63,12 @@ def _gains(text: str) -> float | tuple[float, float]:
     raise argparse.ArgumentTypeError(f"expected one value or two (tangential,heading), got {len(vals)}: {text!r}")
 
 
+def _window(value: float | tuple[float, float] | None) -> tuple[float, float] | None:
+    if value is None or isinstance(value, tuple):
+        return value
+    raise ValueError(f"--window needs 'start,end' in s, got {value!r}")
+
+
 def run(args: argparse.Namespace) -> int:
     """Run the study and write the table and figures."""
     from ..control.closed_loop import Disturbances
@@ -81,7 +90,8 @@ def run(args: argparse.Namespace) -> int:
                            controllers=tuple(c.strip() for c in args.controllers.split(",") if c.strip()),
                            t_final=args.t_final, dt=args.dt, omega=args.omega, zeta=args.zeta, kappa=args.kappa,
                            progress=not args.no_progress, workers=args.workers,
-                           max_heading_correction=args.max_heading_correction)
+                           max_heading_correction=args.max_heading_correction,
+                           window=_window(args.window))
     out = write_study(res, args.out, figures=not args.no_figures, overwrite=args.overwrite)
     summ = res.summary()
     print(f"{'trajectory/controller':28s} {'ideal x_rms':>11s} {'ideal y_rms':>11s} {'med rms':>9s} "

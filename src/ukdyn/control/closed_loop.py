@@ -201,11 +201,30 @@ def rollout(plant: ParametricPlant, controller: Controller, q0: np.ndarray, qd0:
     process_force : ndarray, shape (N, n), optional
         Pre-drawn generalized force per step.
     torque_limit : float, optional
+    divergence_torque : float
+        A demanded input above this (N m) stops the run as diverged (status -1).
 
     Returns
     -------
     Rollout
+        ``status`` -1 with a ``message`` when the run diverged or met a
+        numerical failure (a ukdyn error such as a singular configuration,
+        a failed factorization, NaN/inf, overflow).
+
+    Raises
+    ------
+    TypeError
+        For a controller that is not callable (a :class:`~ukdyn.TrackingLaw`
+        must be wrapped: ``FastLaw(law, plan.reference)``).
+    Exception
+        Any other exception from the controller (a programming error) is
+        raised, not reported as a failed run.
     """
+    if not callable(controller) and not is_sampled(controller):
+        hint = (" (wrap a TrackingLaw: FastLaw(law, plan.reference))"
+                if type(controller).__name__ == "TrackingLaw" else "")
+        raise TypeError(f"controller must be callable (t, q, qd) -> u or a sampled controller, "
+                        f"got {type(controller).__name__}{hint}")
     n = plant.n
     N = time_grid(t_final, dt, t0=t0)
     p_true = plant.nominal if true_parameters is None else np.asarray(true_parameters, float)
@@ -287,7 +306,7 @@ def rollout(plant: ParametricPlant, controller: Controller, q0: np.ndarray, qd0:
                     noise = 0.0 if sensor_noise is None else sensor_noise[k + 1, offs[i]:offs[i + 1]] * sn.sigma
                     ys.append(y_true + noise)
                 zh, P = estimator.update(t[k + 1], zh_pred, P, np.concatenate(ys) if ys else np.zeros(0), active)
-    except (UkdynError, np.linalg.LinAlgError, FloatingPointError, ValueError, OverflowError) as exc:
+    except (UkdynError, np.linalg.LinAlgError, FloatingPointError, OverflowError) as exc:
         status, message = -1, f"closed loop failed at t = {t[k]:.6g}: {exc}"
     finally:
         np.seterr(**err_state)
@@ -295,7 +314,7 @@ def rollout(plant: ParametricPlant, controller: Controller, q0: np.ndarray, qd0:
 
 
 def tracking_metrics(plan: Plan, ro: Rollout, *, window: tuple[float, float] | None = None) -> dict[str, float]:
-    """Tracking errors of a rollout against the plan.
+    """Tracking errors of a rollout (or a :class:`ukdyn.SimulationResult`) against the plan.
 
     Returns
     -------
@@ -306,10 +325,15 @@ def tracking_metrics(plan: Plan, ro: Rollout, *, window: tuple[float, float] | N
         ``saturated_fraction``, ``failed`` (1.0 if the run failed).  Failed runs
         give inf errors.
     """
+    z = ro.z if hasattr(ro, "z") else np.column_stack([ro.q, ro.qd])  # a Rollout or a SimulationResult
+    u_dem = getattr(ro, "u_demand", None)
+    if u_dem is None:
+        u_dem = ro.u if ro.u is not None else np.zeros((ro.t.size, 0))
+    sat = getattr(ro, "saturated", np.zeros(ro.t.size, dtype=bool))
     ev = plan.evaluate(ro.t)
-    ex = ro.z[:, 0] - ev["xi"]
-    ey = ro.z[:, 1] - ev["eta"]
-    eth = np.angle(np.exp(1j * (ro.z[:, 2] - ev["phi"])))
+    ex = z[:, 0] - ev["xi"]
+    ey = z[:, 1] - ev["eta"]
+    eth = np.angle(np.exp(1j * (z[:, 2] - ev["phi"])))
     e = np.hypot(ex, ey)
     failed = ro.status != 0 or not np.all(np.isfinite(e))
     if window is None:
@@ -323,7 +347,7 @@ def tracking_metrics(plan: Plan, ro: Rollout, *, window: tuple[float, float] | N
         "pos_rms": inf if failed else float(np.sqrt(np.mean(e[mask] ** 2))),
         "final_error": inf if failed else float(e[-1]),
         "max_heading_error": inf if failed else float(np.max(np.abs(eth))),
-        "peak_torque": float(np.nanmax(np.abs(ro.u_demand))) if np.any(np.isfinite(ro.u_demand)) else inf,
-        "saturated_fraction": float(np.mean(ro.saturated)),
+        "peak_torque": float(np.nanmax(np.abs(u_dem))) if np.any(np.isfinite(u_dem)) else inf,
+        "saturated_fraction": float(np.mean(sat)),
         "failed": 1.0 if failed else 0.0,
     }

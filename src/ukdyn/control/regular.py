@@ -110,8 +110,9 @@ def regular_law(parameters: Mapping[str, float] | None = None, *, direction: int
     """
     if direction not in (1, -1):
         raise GainDesignError(f"direction must be +1 or -1, got {direction!r}")
-    if not (math.isfinite(kappa) and kappa > 0):
-        raise GainDesignError(f"kappa must be > 0 (a negative lateral gain makes ė_n = +|v|κ e_n unstable), got {kappa}")
+    if isinstance(kappa, bool) or not isinstance(kappa, (int, float)) or not (math.isfinite(kappa) and kappa > 0):
+        raise GainDesignError(f"kappa must be finite and > 0 (a negative lateral gain makes ė_n = +|v|κ e_n "
+                              f"unstable), got {kappa}")
     c = max_heading_correction
     if c is not None and not (isinstance(c, (int, float)) and 0 < c < math.pi / 2):
         raise GainDesignError(f"max_heading_correction must be in (0, π/2) rad, got {c!r}")

@@ -220,7 +220,7 @@ def _progress_bar(total: int):
 
 def robustness_study(*, trajectories: Sequence[str] = ("ellipse", "eight"), runs: int = 10, seed: int = 0,
                      disturbances: Disturbances = COMBINED, controllers: Sequence[str] = CONTROLLERS,
-                     t_final: float = 5.0, dt: float = 5e-3, window: tuple[float, float] = (2.0, 5.0),
+                     t_final: float = 5.0, dt: float = 5e-3, window: tuple[float, float] | None = None,
                      omega: float = 40.0, zeta: float = 1.0, kappa: float = 8.0, accel_std: float = 20.0,
                      include_ideal: bool = True, progress: bool = False,
                      rollout_fn: Callable = rollout, workers: int | None = None,
@@ -236,8 +236,9 @@ def robustness_study(*, trajectories: Sequence[str] = ("ellipse", "eight"), runs
     disturbances : Disturbances
     controllers : sequence of {"paper", "paper-stabilized", "regular", "regular-continuous"}
     t_final, dt : float
-    window : (float, float)
-        Time window of ``pos_rms``.
+    window : (float, float), optional
+        Time window of ``pos_rms``; default the last 60 % of the run,
+        (0.4 T, T) = (2 s, 5 s) for the paper's T = 5 s.  It must overlap (0, T].
     omega, zeta : float or (float, float)
         Gains of the stabilized laws (per constraint row: tangential, heading).
     kappa, max_heading_correction : float
@@ -266,6 +267,12 @@ def robustness_study(*, trajectories: Sequence[str] = ("ellipse", "eight"), runs
     for tr in trajectories:
         if tr not in TRAJECTORIES:
             raise ValueError(f"unknown trajectory {tr!r}; choose from {sorted(TRAJECTORIES)}")
+    if window is None:
+        window = (0.4 * t_final, t_final)
+    window = (float(window[0]), float(window[1]))
+    if not (window[0] <= window[1] and window[0] <= t_final and window[1] > 0):
+        raise ValueError(f"window {window} must satisfy start <= end and overlap the run (0, {t_final}] s; "
+                         "pass window=(start, end) or leave the default (the last 60 % of the run)")
     n_workers = _resolve_workers(workers)
     plant = ParametricPlant(unicycle().eliminate_constraints(on_manifold=True))
     p_true = plant.parameters(scale=disturbances.parameter_scale)

@@ -71,7 +71,10 @@ class SampledFeedback:
 
     def __init__(self, law: Controller, reference_state: Callable[[float], tuple[np.ndarray, np.ndarray]]) -> None:
         if not callable(law) or not callable(reference_state):
-            raise TypeError("SampledFeedback needs a callable law (t, q, qd) -> u and reference_state t -> (q, qd)")
+            hint = (": wrap a TrackingLaw as FastLaw(law, plan.reference)"
+                    if type(law).__name__ == "TrackingLaw" else "")
+            raise TypeError("SampledFeedback needs a callable law (t, q, qd) -> u and reference_state "
+                            f"t -> (q, qd), got {type(law).__name__} and {type(reference_state).__name__}{hint}")
         self.law = law
         self.reference_state = reference_state
         self._memo: dict[float, np.ndarray] = {}

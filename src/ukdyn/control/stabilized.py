@@ -37,6 +37,9 @@ def check_second_order_gains(omega: float | Sequence[float], zeta: float | Seque
         For ω ≤ 0 or ζ ≤ 0 (poles -ζω ± ω√(ζ²-1) on or right of the imaginary
         axis), non-finite values or a wrong length.
     """
+    for nm, v in (("omega", omega), ("zeta", zeta)):
+        if isinstance(v, (str, bytes)) or (not np.isscalar(v) and any(isinstance(x, (str, bytes)) for x in v)):
+            raise GainDesignError(f"{nm} must be a number or a sequence of numbers, got {v!r}")
     w = np.broadcast_to(np.asarray(omega, dtype=float), (size,)) if np.ndim(omega) == 0 else np.asarray(omega, float)
     z = np.broadcast_to(np.asarray(zeta, dtype=float), (size,)) if np.ndim(zeta) == 0 else np.asarray(zeta, float)
     problems = []
@@ -46,8 +49,9 @@ def check_second_order_gains(omega: float | Sequence[float], zeta: float | Seque
         elif not np.all(np.isfinite(v)):
             problems.append(f"{nm} must be finite, got {v.tolist()}")
         elif np.any(v <= 0):
+            given = omega if nm == "omega" else zeta
             problems.append(f"{nm} must be > 0 for stable error dynamics (poles -ζω ± ω√(ζ²-1) in the "
-                            f"open left half-plane), got {v.tolist()}")
+                            f"open left half-plane), got {given!r}")
     if problems:
         raise GainDesignError("invalid stabilization gains: " + "; ".join(problems))
     return w.copy(), z.copy()

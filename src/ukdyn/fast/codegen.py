@@ -752,7 +752,6 @@ def _chunk_source(spec: ClosedLoopSpec, vec: VectorBody, rows: _Rows, X: list[in
             timeblock(i, f"tc{i}", "        ")
     for i in range(st):
         terms = [j for j in range(i) if tab.a[i, j] != 0.0]
-        ys = [_stage_sum(_at(X[r]), f"ha{i}", [(j, _at(K[j][r])) for j in terms]) for r in range(nz)]
         tname, tkey = ("t", "A") if cs[i] == 0.0 else (f"tc{first[cs[i]]}", first[cs[i]])
         copy = [] if shared else [f"{_at(TR[k])} = {_at(r)}" for k, r in enumerate(TB[tkey])]
         # the stage sum of every row in one loop over rows x lanes (the same operations as row by row)
