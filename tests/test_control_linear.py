@@ -85,3 +85,46 @@ def test_lqr_tracking_corrects_offset(plant):
     q0, qd0 = perturbed_initial_state(plan, Disturbances(lateral=0.02))
     m = tracking_metrics(plan, rollout(plant, ctl, q0, qd0, t_final=1.0, dt=5e-3))
     assert m["final_error"] < 2e-3
+
+
+def test_zoh_discretize_double_integrator_and_dlqr():
+    """ZOH of x'' = u: A_d = [[1, h], [0, 1]], B_d = [h²/2, h] (exact, 1e-15); the discrete LQR
+    closed loop has |eig| < 1; bad weights and periods are refused."""
+    from ukdyn.control import dlqr_gain, zoh_discretize
+
+    h = 0.01
+    A = np.array([[0.0, 1.0], [0.0, 0.0]])
+    B = np.array([[0.0], [1.0]])
+    Ad, Bd = zoh_discretize(A, B, h)
+    np.testing.assert_allclose(Ad, [[1.0, h], [0.0, 1.0]], rtol=0, atol=1e-15)
+    np.testing.assert_allclose(Bd, [[h * h / 2], [h]], rtol=1e-14, atol=1e-18)
+    K = dlqr_gain(Ad, Bd, np.diag([100.0, 1.0]), np.eye(1))
+    assert np.max(np.abs(np.linalg.eigvals(Ad - Bd @ K))) < 1.0
+    with pytest.raises(GainDesignError, match="semi-definite"):
+        dlqr_gain(Ad, Bd, np.diag([-1.0, 1.0]), np.eye(1))
+    with pytest.raises(GainDesignError, match="period"):
+        zoh_discretize(A, B, 0.0)
+
+
+def test_sampled_discrete_lqr_ideal_case_eight(plant):
+    """Feedforward + discrete LQR (ZOH, period = step) held by SampledFeedback, eight, exact model
+    and ICs, RK4 dt = 5e-3, T = 5 s: x_RMS and y_RMS below 1e-8 (measured 6.9e-9 / 9.2e-9). With
+    Q = diag(1e4, 1e4, 1e3, 10, 10, 10) the continuous-time design held over the step diverges,
+    the discrete design of the same weights does not (measured 2.1e-8 / 1.8e-8)."""
+    from ukdyn.control import SampledFeedback
+    from ukdyn.control.robustness import LQR_Q
+
+    plan = ukdyn.paper_eight()
+    q0, qd0 = plan.initial_state()
+    ff = FastLaw(regular_law(direction=travel_direction(plan)), plan.reference)
+    design = dict(plant=plant, feedforward=ff, plan=plan, Q=LQR_Q, R=np.eye(2), t_final=5.0)
+    sampled = SampledFeedback(LQRTracking(**design, sample_time=5e-3), plan.state)
+    m = tracking_metrics(plan, rollout(plant, sampled, q0, qd0, t_final=5.0, dt=5e-3))
+    assert m["x_rms"] < 1e-8 and m["y_rms"] < 1e-8, m
+    design["Q"] = np.diag([1e4, 1e4, 1e3, 10.0, 10.0, 10.0])
+    held_continuous = SampledFeedback(LQRTracking(**design), plan.state)
+    m_c = tracking_metrics(plan, rollout(plant, held_continuous, q0, qd0, t_final=5.0, dt=5e-3))
+    assert m_c["failed"] == 1.0 or m_c["y_rms"] > 1e-3
+    held_discrete = SampledFeedback(LQRTracking(**design, sample_time=5e-3), plan.state)
+    m_d = tracking_metrics(plan, rollout(plant, held_discrete, q0, qd0, t_final=5.0, dt=5e-3))
+    assert m_d["failed"] == 0.0 and m_d["y_rms"] < 1e-7

@@ -129,3 +129,13 @@ def test_window_defaults_to_the_last_60_percent_and_is_checked():
     assert all(np.isfinite(r["pos_rms"]) for r in res.rows)
     with pytest.raises(ValueError, match="overlap"):
         robustness_study(trajectories=("ellipse",), runs=1, t_final=1.0, window=(2.0, 5.0), workers=1)
+
+
+def test_lqr_controller_in_the_study():
+    """'lqr' (feedforward + sampled discrete LQR) runs in the study; an unknown name lists the choices."""
+    res = robustness_study(trajectories=("eight",), runs=1, seed=0, t_final=0.5, dt=5e-3,
+                           controllers=("lqr",), workers=1)
+    assert {r["case"] for r in res.rows} == {"ideal", 0}
+    assert all(r["failed"] == 0.0 and np.isfinite(r["pos_rms"]) for r in res.rows)
+    with pytest.raises(ValueError, match="lqr"):
+        robustness_study(trajectories=("eight",), runs=1, t_final=0.5, controllers=("pid",), workers=1)

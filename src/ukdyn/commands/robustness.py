@@ -13,7 +13,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--runs", type=int, default=10, help="Monte-Carlo runs per trajectory (default 10)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--controllers", default="paper,regular",
-                        help="comma list of paper, paper-stabilized, regular (sampled feedforward + feedback), regular-continuous")
+                        help="comma list of paper, paper-stabilized, regular (sampled feedforward + feedback), "
+                             "regular-continuous, lqr (feedforward + sampled discrete LQR)")
     parser.add_argument("--mass-error", type=float, default=0.10, help="relative plant error of m")
     parser.add_argument("--inertia-error", type=float, default=0.10, help="relative plant error of I_zz")
     parser.add_argument("--sigma-error", type=float, default=0.0, help="relative plant error of sigma")

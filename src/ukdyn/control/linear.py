@@ -23,7 +23,7 @@ from ..planning import Plan
 from .errors import GainDesignError
 from .plant import Controller, ParametricPlant
 
-__all__ = ["linearize", "manifold_basis", "lqr_gain", "place_gain", "LQRTracking"]
+__all__ = ["linearize", "manifold_basis", "lqr_gain", "dlqr_gain", "zoh_discretize", "place_gain", "LQRTracking"]
 
 
 def _control():
@@ -117,6 +117,52 @@ def lqr_gain(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray) -> np.n
     return np.asarray(K, float)
 
 
+def zoh_discretize(A: np.ndarray, B: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Zero-order-hold discretization: A_d = e^{A Δt}, B_d = ∫_0^Δt e^{A s} ds B (one matrix exponential).
+
+    Raises
+    ------
+    GainDesignError
+        For Δt ≤ 0 or not finite, or mismatched shapes.
+    """
+    A = np.asarray(A, float)
+    B = np.asarray(B, float)
+    if not (isinstance(dt, (int, float)) and np.isfinite(dt) and dt > 0):
+        raise GainDesignError(f"the sampling period must be > 0 and finite, got {dt!r}")
+    if A.ndim != 2 or A.shape[0] != A.shape[1] or B.ndim != 2 or B.shape[0] != A.shape[0]:
+        raise GainDesignError(f"A must be (N, N) and B (N, n_u), got {A.shape} and {B.shape}")
+    N, m = B.shape
+    M = np.zeros((N + m, N + m))
+    M[:N, :N], M[:N, N:] = A, B
+    E = sla.expm(M * float(dt))
+    return E[:N, :N], E[:N, N:]
+
+
+def dlqr_gain(Ad: np.ndarray, Bd: np.ndarray, Q: np.ndarray, R: np.ndarray) -> np.ndarray:
+    """Discrete LQR gain K, shape (n_u, N), for u_k = −K x_k (python-control ``dlqr``).
+
+    Raises
+    ------
+    GainDesignError
+        As :func:`lqr_gain`, or a closed loop with an eigenvalue on or outside
+        the unit circle.
+    """
+    Ad = np.asarray(Ad, float)
+    Bd = np.asarray(Bd, float)
+    if Ad.ndim != 2 or Ad.shape[0] != Ad.shape[1] or Bd.ndim != 2 or Bd.shape[0] != Ad.shape[0]:
+        raise GainDesignError(f"A_d must be (N, N) and B_d (N, n_u), got {Ad.shape} and {Bd.shape}")
+    Q = _check_square_sym("Q", Q, Ad.shape[0], definite=False)
+    R = _check_square_sym("R", R, Bd.shape[1], definite=True)
+    ct = _control()
+    try:
+        K, _, E = ct.dlqr(Ad, Bd, Q, R)
+    except Exception as exc:
+        raise GainDesignError(f"discrete LQR design failed: {exc}; check that (A_d, B_d) is stabilizable") from exc
+    if np.any(np.abs(E) >= 1.0):
+        raise GainDesignError(f"discrete LQR closed loop is not stable, eigenvalues {np.asarray(E).tolist()}")
+    return np.asarray(K, float)
+
+
 def place_gain(A: np.ndarray, B: np.ndarray, poles: Sequence[complex]) -> np.ndarray:
     """Pole-placement gain K, shape (n_u, N), for u = −K x (python-control ``place``).
 
@@ -163,6 +209,13 @@ class LQRTracking:
     t_final : float
     schedule_dt : float
         Spacing of the gain schedule (linear interpolation between gains).
+    sample_time : float, optional
+        Design for a sampled controller with this period: the projected
+        linearization is discretized with a zero-order hold
+        (:func:`zoh_discretize`) and the gain is the discrete LQR's
+        (:func:`dlqr_gain`).  Use with :class:`~ukdyn.control.SampledFeedback`
+        and the integration step as period; a continuous-time design held over
+        the period can be unstable.
     """
 
     plant: ParametricPlant
@@ -172,6 +225,7 @@ class LQRTracking:
     R: np.ndarray
     t_final: float
     schedule_dt: float = 0.05
+    sample_time: float | None = None
 
     def reference_state(self, t: float) -> np.ndarray:
         """z_ref(t) = [ξ, η, φ, ξ̇, η̇, φ̇], shape (6,)."""
@@ -189,7 +243,12 @@ class LQRTracking:
             u = np.asarray(self.feedforward(t, z[:n], z[n:]), float)
             A, B = linearize(self.plant, t, z, u)
             T = manifold_basis(self.plant, t, z)
-            Kr = lqr_gain(T.T @ A @ T, T.T @ B, T.T @ np.asarray(self.Q, float) @ T, self.R)
+            Qr = T.T @ np.asarray(self.Q, float) @ T
+            Qr = 0.5 * (Qr + Qr.T)  # symmetric up to rounding
+            if self.sample_time is None:
+                Kr = lqr_gain(T.T @ A @ T, T.T @ B, Qr, self.R)
+            else:
+                Kr = dlqr_gain(*zoh_discretize(T.T @ A @ T, T.T @ B, self.sample_time), Qr, self.R)
             Ks.append(Kr @ T.T)
         return ts, np.array(Ks)
 

@@ -28,6 +28,7 @@ from .closed_loop import (
     rollout,
     tracking_metrics,
 )
+from .linear import LQRTracking
 from .plant import FastLaw, ParametricPlant
 from .regular import paper_law, regular_law, travel_direction
 from .sampled import SampledFeedback
@@ -36,10 +37,12 @@ __all__ = ["StudyResult", "robustness_study", "write_study", "TRAJECTORIES", "CO
 
 TRAJECTORIES: dict[str, Callable[[], Plan]] = {"ellipse": paper_ellipse, "eight": paper_eight}
 CONTROLLERS = ("paper", "regular")
-ALL_CONTROLLERS = ("paper", "paper-stabilized", "regular", "regular-continuous")
+ALL_CONTROLLERS = ("paper", "paper-stabilized", "regular", "regular-continuous", "lqr")
 """``regular``: feedforward along the plan plus the regular law's correction sampled
 once per step (:class:`~ukdyn.control.SampledFeedback`); ``regular-continuous``:
-the same law evaluated at every RK stage."""
+the same law evaluated at every RK stage; ``lqr``: the same feedforward plus a
+discrete LQR on the linearization about the plan (ZOH, period Δt, weights
+:data:`LQR_Q`, R = I), sampled once per step."""
 COMBINED = Disturbances(parameter_scale={"m": 1.1, "I_zz": 1.1}, lateral=0.05, heading=0.05,
                         position_noise=1e-3, heading_noise=1e-3)
 """The issue's combined perturbation: m and I_zz +10 %, 5 cm lateral and 0.05 rad
@@ -93,8 +96,13 @@ class StudyResult:
         return out
 
 
+LQR_Q = np.diag([2e5, 2e5, 1e3, 10.0, 10.0, 1.0])
+"""State weight of the ``lqr`` controller (x, y, θ, ẋ, ẏ, θ̇; projected on the rolling manifold); R = I."""
+
+
 def _controller(name: str, plan: Plan, *, omega: float, zeta: float, kappa: float,
-                max_heading_correction: float | None = None):
+                max_heading_correction: float | None = None, plant: ParametricPlant | None = None,
+                dt: float = 5e-3, t_final: float = 5.0):
     if name == "paper":
         return FastLaw(paper_law(), plan.reference)
     if name == "paper-stabilized":
@@ -103,6 +111,12 @@ def _controller(name: str, plan: Plan, *, omega: float, zeta: float, kappa: floa
         law = FastLaw(regular_law(direction=travel_direction(plan), omega=omega, zeta=zeta, kappa=kappa,
                                   max_heading_correction=max_heading_correction), plan.reference)
         return SampledFeedback(law, plan.state) if name == "regular" else law
+    if name == "lqr":
+        ff = FastLaw(regular_law(direction=travel_direction(plan)), plan.reference)
+        lqr = LQRTracking(plant=plant, feedforward=ff, plan=plan, Q=LQR_Q, R=np.eye(2), t_final=t_final,
+                          sample_time=dt)
+        lqr.gains  # noqa: B018 -- designed here, before any worker is forked
+        return SampledFeedback(lqr, plan.state)
     raise ValueError(f"unknown controller {name!r}; choose from {ALL_CONTROLLERS}")
 
 
@@ -234,7 +248,7 @@ def robustness_study(*, trajectories: Sequence[str] = ("ellipse", "eight"), runs
         Monte-Carlo runs per trajectory (≥ 1).
     seed : int
     disturbances : Disturbances
-    controllers : sequence of {"paper", "paper-stabilized", "regular", "regular-continuous"}
+    controllers : sequence of {"paper", "paper-stabilized", "regular", "regular-continuous", "lqr"}
     t_final, dt : float
     window : (float, float), optional
         Time window of ``pos_rms``; default the last 60 % of the run,
@@ -286,7 +300,8 @@ def robustness_study(*, trajectories: Sequence[str] = ("ellipse", "eight"), runs
         N = round(t_final / dt)
         setups.append(_Setup(name=tr, plan=plan, q0=q0, qd0=qd0, ekf=ekf, N=N,
                              ctrls={c: _controller(c, plan, omega=omega, zeta=zeta, kappa=kappa,
-                                                   max_heading_correction=max_heading_correction)
+                                                   max_heading_correction=max_heading_correction,
+                                                   plant=plant, dt=dt, t_final=t_final)
                                     for c in controllers},
                              ev=plan.evaluate(plan.t0 + dt * np.arange(N + 1))))
     global _CASE_CONTEXT

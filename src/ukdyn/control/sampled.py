@@ -65,8 +65,9 @@ class SampledFeedback:
     law's ω = 40 rad/s at Δt = 5 ms is 0.2).  A law designed in continuous
     time with faster poles (e.g. :class:`~ukdyn.control.LQRTracking` with
     Q = diag(1e4, 1e4, 1e3, 10, 10, 10), R = I) is stable evaluated at every
-    stage but diverges when held; design such gains for the sampled system or
-    lower their bandwidth.
+    stage but diverges when held; design such gains for the sampled system
+    (``LQRTracking(..., sample_time=Δt)``: discrete LQR on the zero-order-hold
+    discretization) or lower their bandwidth.
     """
 
     def __init__(self, law: Controller, reference_state: Callable[[float], tuple[np.ndarray, np.ndarray]]) -> None:
