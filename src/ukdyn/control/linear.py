@@ -91,6 +91,17 @@ def _check_square_sym(name: str, W: np.ndarray, size: int, *, definite: bool) ->
     return 0.5 * (W + W.T)
 
 
+def _check_lq(an: str, bn: str, A: np.ndarray, B: np.ndarray, Q: np.ndarray,
+              R: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Shapes of A (N, N), B (N, n_u); Q symmetric PSD, R symmetric PD."""
+    A = np.asarray(A, float)
+    B = np.asarray(B, float)
+    if A.ndim != 2 or A.shape[0] != A.shape[1] or B.ndim != 2 or B.shape[0] != A.shape[0]:
+        raise GainDesignError(f"{an} must be (N, N) and {bn} (N, n_u), got {A.shape} and {B.shape}")
+    return (A, B, _check_square_sym("Q", Q, A.shape[0], definite=False),
+            _check_square_sym("R", R, B.shape[1], definite=True))
+
+
 def lqr_gain(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray) -> np.ndarray:
     """Continuous LQR gain K, shape (n_u, N), for u = −K x (python-control ``lqr``).
 
@@ -100,12 +111,7 @@ def lqr_gain(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray) -> np.n
         Q not symmetric PSD, R not symmetric PD, wrong shapes, or (A, B) not
         stabilizable / the Riccati equation without a stabilizing solution.
     """
-    A = np.asarray(A, float)
-    B = np.asarray(B, float)
-    if A.ndim != 2 or A.shape[0] != A.shape[1] or B.ndim != 2 or B.shape[0] != A.shape[0]:
-        raise GainDesignError(f"A must be (N, N) and B (N, n_u), got {A.shape} and {B.shape}")
-    Q = _check_square_sym("Q", Q, A.shape[0], definite=False)
-    R = _check_square_sym("R", R, B.shape[1], definite=True)
+    A, B, Q, R = _check_lq("A", "B", A, B, Q, R)
     ct = _control()
     try:
         K, _, E = ct.lqr(A, B, Q, R)
@@ -147,12 +153,7 @@ def dlqr_gain(Ad: np.ndarray, Bd: np.ndarray, Q: np.ndarray, R: np.ndarray) -> n
         As :func:`lqr_gain`, or a closed loop with an eigenvalue on or outside
         the unit circle.
     """
-    Ad = np.asarray(Ad, float)
-    Bd = np.asarray(Bd, float)
-    if Ad.ndim != 2 or Ad.shape[0] != Ad.shape[1] or Bd.ndim != 2 or Bd.shape[0] != Ad.shape[0]:
-        raise GainDesignError(f"A_d must be (N, N) and B_d (N, n_u), got {Ad.shape} and {Bd.shape}")
-    Q = _check_square_sym("Q", Q, Ad.shape[0], definite=False)
-    R = _check_square_sym("R", R, Bd.shape[1], definite=True)
+    Ad, Bd, Q, R = _check_lq("A_d", "B_d", Ad, Bd, Q, R)
     ct = _control()
     try:
         K, _, E = ct.dlqr(Ad, Bd, Q, R)
