@@ -50,7 +50,7 @@ def test_study_reproducible_from_seed():
     key = lambda r: (r["controller"], r["case"], r["pos_rms"])
     assert [key(r) for r in a.rows] == [key(r) for r in b.rows]
     assert [key(r) for r in a.rows] != [key(r) for r in c.rows]
-    assert {r["controller"] for r in a.rows} == {"paper", "regular"}
+    assert {r["controller"] for r in a.rows} == {"paper", "regular", "lqr"}
 
 
 def test_study_does_not_depend_on_the_number_of_workers():
@@ -81,7 +81,7 @@ def test_cli_robustness(tmp_path, capsys):
     rc = main(["robustness", "--trajectory", "eight", "--runs", "1", "--t-final", "0.3", "--no-figures",
                "--no-progress", "--out", str(tmp_path / "cli")])
     assert rc == 0
-    assert (tmp_path / "cli" / "results.csv").read_text().count("\n") == 5  # header + 2 ideal + 2 runs
+    assert (tmp_path / "cli" / "results.csv").read_text().count("\n") == 7  # header + 3 ideal + 3 runs (paper, regular, lqr)
     assert "eight/regular" in capsys.readouterr().out
     rc = main(["robustness", "--runs", "0", "--out", str(tmp_path / "bad")])
     assert rc == 2 and not (tmp_path / "bad").exists()

@@ -12,7 +12,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--trajectory", choices=["ellipse", "eight", "both"], default="both")
     parser.add_argument("--runs", type=int, default=10, help="Monte-Carlo runs per trajectory (default 10)")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--controllers", default="paper,regular",
+    parser.add_argument("--controllers", default="paper,regular,lqr",
                         help="comma list of paper, paper-stabilized, regular (sampled feedforward + feedback), "
                              "regular-continuous, lqr (feedforward + sampled discrete LQR)")
     parser.add_argument("--mass-error", type=float, default=0.10, help="relative plant error of m")

@@ -36,7 +36,7 @@ from .sampled import SampledFeedback
 __all__ = ["StudyResult", "robustness_study", "write_study", "TRAJECTORIES", "CONTROLLERS", "COMBINED"]
 
 TRAJECTORIES: dict[str, Callable[[], Plan]] = {"ellipse": paper_ellipse, "eight": paper_eight}
-CONTROLLERS = ("paper", "regular")
+CONTROLLERS = ("paper", "regular", "lqr")
 ALL_CONTROLLERS = ("paper", "paper-stabilized", "regular", "regular-continuous", "lqr")
 """``regular``: feedforward along the plan plus the regular law's correction sampled
 once per step (:class:`~ukdyn.control.SampledFeedback`); ``regular-continuous``:
