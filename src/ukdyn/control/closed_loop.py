@@ -325,7 +325,7 @@ def tracking_metrics(plan: Plan, ro: Rollout, *, window: tuple[float, float] | N
         ``saturated_fraction``, ``failed`` (1.0 if the run failed).  Failed runs
         give inf errors.
     """
-    z = ro.z if hasattr(ro, "z") else np.column_stack([ro.q, ro.qd])  # a Rollout or a SimulationResult
+    z = ro.z  # a Rollout or a SimulationResult: both have z = [q, q']
     u_dem = getattr(ro, "u_demand", None)
     if u_dem is None:
         u_dem = ro.u if ro.u is not None else np.zeros((ro.t.size, 0))

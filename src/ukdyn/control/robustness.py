@@ -19,6 +19,7 @@ from typing import Callable, Mapping, Sequence
 import numpy as np
 
 from ..io import atomic_output_dir, write_json, write_rows_csv
+from ..parallel import fork_map, resolve_workers
 from ..planning import Plan, paper_eight, paper_ellipse
 from ..robots.unicycle import unicycle
 from .closed_loop import (
@@ -200,26 +201,6 @@ def _run_case(case: tuple[int, int]) -> list[tuple]:
     return out
 
 
-def _resolve_workers(workers: int | None) -> int:
-    if workers is None:
-        return max(1, os.cpu_count() or 1)
-    if not isinstance(workers, int) or isinstance(workers, bool) or workers < 1:
-        raise ValueError(f"workers must be a positive integer, got {workers!r}")
-    return workers
-
-
-def _map_cases(cases: list[tuple[int, int]], workers: int):
-    """Results of :func:`_run_case` in the order of ``cases``, from forked workers if possible."""
-    import multiprocessing as mp
-
-    if workers > 1 and len(cases) > 1 and "fork" in mp.get_all_start_methods():
-        with mp.get_context("fork").Pool(workers) as pool:
-            yield from pool.imap(_run_case, cases)
-        return
-    for case in cases:
-        yield _run_case(case)
-
-
 def _progress_bar(total: int):
     try:
         from tqdm import tqdm
@@ -287,7 +268,7 @@ def robustness_study(*, trajectories: Sequence[str] = ("ellipse", "eight"), runs
     if not (window[0] <= window[1] and window[0] <= t_final and window[1] > 0):
         raise ValueError(f"window {window} must satisfy start <= end and overlap the run (0, {t_final}] s; "
                          "pass window=(start, end) or leave the default (the last 60 % of the run)")
-    n_workers = _resolve_workers(workers)
+    resolve_workers(workers, 1)  # refuse a bad value before any work
     plant = ParametricPlant(unicycle().eliminate_constraints(on_manifold=True))
     p_true = plant.parameters(scale=disturbances.parameter_scale)
     total = len(trajectories) * len(controllers) * (runs + int(include_ideal))
@@ -313,7 +294,7 @@ def robustness_study(*, trajectories: Sequence[str] = ("ellipse", "eight"), runs
     paths: dict = {}
     t_grid = None
     try:
-        for (j, i), out in zip(cases, _map_cases(cases, n_workers)):
+        for (j, i), out in zip(cases, fork_map(_run_case, cases, workers)):
             tr = setups[j].name
             for c, met, e, path, tt in out:
                 rows.append({"trajectory": tr, "controller": c, "case": "ideal" if i < 0 else i, **met})

@@ -14,6 +14,7 @@ from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
+from ..parallel import fork_map, resolve_workers
 from ..planning import Plan, paper_eight, paper_ellipse
 from ..simulate import SimulationResult, simulate
 from .unicycle import UnicycleTracking, unicycle_tracking
@@ -243,16 +244,12 @@ def run_trackings(jobs: Sequence[TrackingJob], *, tracking: UnicycleTracking | N
     dict of str to TrackingRun
         Keyed by job name, in the order of ``jobs``.
     """
-    import multiprocessing as mp
-    import os
-
     global _BATCH
     jobs = list(jobs)
     names = [j.name for j in jobs]
     if len(set(names)) != len(names):
         raise ValueError(f"job names must be distinct, got {names}")
-    if workers is not None and (not isinstance(workers, int) or isinstance(workers, bool) or workers < 1):
-        raise ValueError(f"workers must be a positive integer, got {workers!r}")
+    resolve_workers(workers, 1)  # refuse a bad value before any work
     tr = tracking if tracking is not None else unicycle_tracking()
     # derive and compile everything before forking, so that no worker repeats it
     tr.plant.numeric  # noqa: B018
@@ -260,14 +257,9 @@ def run_trackings(jobs: Sequence[TrackingJob], *, tracking: UnicycleTracking | N
         j.plan.heading(j.plan.t0 + t_final)  # the unwrapped heading table
         q_r, qd_r = j.plan.initial_state()
         tr.law.control(j.plan.t0 + 0.5 * dt, q_r, qd_r, j.plan.reference, on_singular="least_squares")
-    n_workers = min(workers or os.cpu_count() or 1, len(jobs))
     _BATCH = (jobs, tr, dt, t_final, method)
     try:
-        if n_workers > 1 and "fork" in mp.get_all_start_methods():
-            with mp.get_context("fork").Pool(n_workers) as pool:
-                results = pool.map(_batch_job, range(len(jobs)), chunksize=1)
-        else:
-            results = [_batch_job(i) for i in range(len(jobs))]
+        results = list(fork_map(_batch_job, range(len(jobs)), workers))
     finally:
         _BATCH = None
     return {j.name: _tracking_run(j.plan, res, j.name) for j, res in zip(jobs, results)}
