@@ -14,3 +14,41 @@ settings.register_profile(
     suppress_health_check=[HealthCheck.too_slow],
 )
 settings.load_profile("ukdyn")
+
+
+# --- shared models (fixtures here, never imported from another test module) ---------------------
+
+import pytest  # noqa: E402
+import sympy as sp  # noqa: E402
+
+import ukdyn  # noqa: E402
+
+
+@pytest.fixture
+def rod_pendulum() -> ukdyn.MechanicalSystem:
+    """A point mass on a massless rod in Cartesian coordinates (x, y), one holonomic constraint
+    x² + y² = ℓ², m = 1.3 kg, g = 9.81 m/s², ℓ = 0.7 m."""
+    c = ukdyn.coordinates("x y")
+    x, y = c.q
+    m, g, ell = sp.symbols("m g ell", positive=True)
+    f = ukdyn.HolonomicConstraint(x**2 + y**2 - ell**2, name="rod")
+    return ukdyn.MechanicalSystem(coords=c, mass_matrix=sp.diag(m, m), forces=sp.Matrix([0, -m * g]),
+                                  parameters={"m": 1.3, "g": 9.81, "ell": 0.7}, constraints=(f,))
+
+
+@pytest.fixture(scope="session")
+def paper():
+    """The paper's unicycle with the tracking law of Eq. (88) on the ellipse, compiled by ukdyn.fast
+    with numba and as pure Python: ``(tracking, plant, plan, compiled, pure)``."""
+    pytest.importorskip("numba")
+    from ukdyn import fast
+    from ukdyn.robots import unicycle_tracking
+
+    tr = unicycle_tracking()
+    plant = tr.system.eliminate_constraints(on_manifold=True)
+    plan = ukdyn.paper_ellipse()
+    y, t = plant.coords.q[1], plant.coords.t
+    outs = {"y": y - sp.Function("eta")(t)}
+    comp = fast.compile_system(plant, law=tr.law, reference=plan, outputs=outs, backend="numba")
+    pure = fast.compile_system(plant, law=tr.law, reference=plan, outputs=outs, backend="python")
+    return tr, plant, plan, comp, pure

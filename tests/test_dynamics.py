@@ -49,17 +49,24 @@ def test_forward_dynamics_with_inputs_and_extra_force_matches_kkt():
 
 
 def test_state_function_is_qd_then_qdd():
+    """N(t, z) = (q', q'') with q'' from a dense KKT solve of M q'' + A^T λ = Q + B u, A q'' = b
+    (the saddle-point form, not forward_dynamics' Udwadia–Kalaba path), u from the controller at
+    the same state."""
     s = _system()
 
     def ctrl(t, q, qd):
         return np.array([q[0], -qd[1]])
 
     N = state_function(s, controller=ctrl)
-    z = np.array([0.1, 0.2, -0.3, 1.0, -0.5, 0.25])
-    dz = N(0.4, z)
-    ref = forward_dynamics(s, 0.4, z[:3], z[3:], u=ctrl(0.4, z[:3], z[3:])).qdd
-    np.testing.assert_array_equal(dz[:3], z[3:])
-    np.testing.assert_allclose(dz[3:], ref, rtol=1e-15)
+    rng = np.random.default_rng(7)
+    for _ in range(5):
+        t, z = rng.uniform(0, 3), np.concatenate([rng.uniform(-1, 1, 3), rng.standard_normal(3)])
+        q, qd = z[:3], z[3:]
+        dz = N(t, z)
+        A, b = s.constraints(t, q, qd)
+        qdd, _ = _kkt(s.mass_matrix(t, q), s.forces(t, q, qd) + s.input_matrix(t, q) @ ctrl(t, q, qd), A, b)
+        np.testing.assert_array_equal(dz[:3], qd)
+        np.testing.assert_allclose(dz[3:], qdd, rtol=1e-12, atol=1e-13)
 
 
 def test_bad_states_and_inputs_raise():

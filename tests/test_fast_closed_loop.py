@@ -18,28 +18,7 @@ from ukdyn.robots.unicycle import TABLE1
 
 numba = pytest.importorskip("numba")
 
-YRMS = 3.441735231883636e-05  # ukdyn.simulate, RK4, dt = 5e-3, T = 5 (Eq. 100)
-
-
-@pytest.fixture(scope="module")
-def paper():
-    tr = ukdyn.robots.unicycle_tracking()
-    plant = tr.system.eliminate_constraints(on_manifold=True)
-    plan = ukdyn.paper_ellipse()
-    y, t = plant.coords.q[1], plant.coords.t
-    outs = {"y": y - sp.Function("eta")(t)}
-    comp = fast.compile_system(plant, law=tr.law, reference=plan, outputs=outs, backend="numba")
-    pure = fast.compile_system(plant, law=tr.law, reference=plan, outputs=outs, backend="python")
-    return tr, plant, plan, comp, pure
-
-
-def _pendulum(length_sym=True):
-    c = ukdyn.coordinates("x y")
-    x, y = c.q
-    m, g, ell = sp.symbols("m g ell", positive=True)
-    f = ukdyn.HolonomicConstraint(x**2 + y**2 - ell**2, name="rod")
-    return ukdyn.MechanicalSystem(coords=c, mass_matrix=sp.diag(m, m), forces=sp.Matrix([0, -m * g]),
-                                  parameters={"m": 1.3, "g": 9.81, "ell": 0.7}, constraints=(f,))
+from golden import ELLIPSE_Y_RMS_SIMULATE as YRMS
 
 
 def test_paper_compiled_equals_pure(paper):
@@ -88,8 +67,8 @@ def test_parameter_change_matches_model(paper):
         comp.rollout(q0, qd0, t_final=0.5, dt=5e-3, params={"mass": 2.0})
 
 
-def test_constrained_pendulum_compiled_pure_simulate():
-    s = _pendulum()
+def test_constrained_pendulum_compiled_pure_simulate(rod_pendulum):
+    s = rod_pendulum
     comp = fast.compile_system(s, backend="numba")
     pure = fast.compile_system(s, backend="python")
     q0, qd0 = [0.7 * np.sin(0.4), -0.7 * np.cos(0.4)], [0.3 * np.cos(0.4), 0.3 * np.sin(0.4)]
@@ -118,12 +97,12 @@ def test_dense_mass_matrix_double_pendulum_pure_vs_simulate():
     np.testing.assert_allclose(r.z, ref.z, rtol=0, atol=1e-11)
 
 
-def test_missing_backend_falls_back_with_notice(monkeypatch):
+def test_missing_backend_falls_back_with_notice(monkeypatch, rod_pendulum):
     from ukdyn.fast import system as fs
 
     monkeypatch.setattr(fs, "available_backends", lambda: ("python",))
     monkeypatch.setattr(fs, "_NOTICED", set())
-    s = _pendulum()
+    s = rod_pendulum
     with pytest.warns(fast.BackendNotice) as rec:
         cs = fast.compile_system(s, backend="auto")
     assert len(rec) == 1 and "\n" not in str(rec[0].message)
@@ -146,9 +125,9 @@ def test_batch_chunk_failure_and_remainder(paper):
         assert batch.rms["y"][i] == pytest.approx(single.rms["y"], rel=1e-12)
 
 
-def test_rollout_refuses_an_initial_state_off_the_constraints():
+def test_rollout_refuses_an_initial_state_off_the_constraints(rod_pendulum):
     """As ukdyn.simulate does: a rod of the wrong length is refused, not integrated silently."""
-    s = _pendulum()
+    s = rod_pendulum
     pure = fast.compile_system(s, backend="python")
     q_bad, qd0 = [0.5, -0.5], [0.0, 0.0]  # |q| = 0.71, the rod is 0.7 m long
     with pytest.raises(ukdyn.ConstraintError, match="violates the plant's position constraints"):

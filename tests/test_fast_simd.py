@@ -19,7 +19,6 @@ from ukdyn.fast.codegen import VW
 
 numba = pytest.importorskip("numba")
 
-from test_fast_closed_loop import _pendulum, paper  # noqa: F401 (shared models; paper is a fixture)
 
 
 def _assert_batch_is_singles(cs, batch, q0, qd0, P, **grid):
@@ -51,7 +50,7 @@ def _lane_status(cs, z0, P, t_final, dt):
     return st
 
 
-def test_paper_batch_bitwise_with_failures_and_remainder(paper):  # noqa: F811
+def test_paper_batch_bitwise_with_failures_and_remainder(paper):
     _, _, plan, comp, _ = paper
     q0, qd0 = plan.initial_state()
     nb = 3 * VW + 5
@@ -74,7 +73,7 @@ def test_paper_batch_bitwise_with_failures_and_remainder(paper):  # noqa: F811
     assert lanes.tolist() == (batch.status != 0).astype(int).tolist()
 
 
-def test_paper_batch_every_size_below_two_chunks(paper):  # noqa: F811
+def test_paper_batch_every_size_below_two_chunks(paper):
     """Partial chunks (the unused lanes repeat the first rollout and are not written back)."""
     _, _, plan, comp, _ = paper
     q0, qd0 = plan.initial_state()
@@ -87,7 +86,7 @@ def test_paper_batch_every_size_below_two_chunks(paper):  # noqa: F811
         assert (batch.rms["y"] == ref.rms["y"]).all()
 
 
-def test_pure_python_runs_the_simd_kernel(paper):  # noqa: F811
+def test_pure_python_runs_the_simd_kernel(paper):
     """The same generated source without numba: the lane loops give the same numbers."""
     _, _, plan, comp, pure = paper
     q0, qd0 = plan.initial_state()
@@ -108,9 +107,9 @@ def test_pure_python_runs_the_simd_kernel(paper):  # noqa: F811
     np.testing.assert_allclose(out[1][1][ok], out[0][1][ok], rtol=1e-12, atol=0)
 
 
-def test_constrained_pendulum_batch_bitwise():
+def test_constrained_pendulum_batch_bitwise(rod_pendulum):
     """Plant constraint solve in the lanes, no tracking law, no outputs; one lane diverges."""
-    s = _pendulum()
+    s = rod_pendulum
     comp = fast.compile_system(s, backend="numba")
     nb = VW + 3
     th = np.linspace(0.1, 1.2, nb)

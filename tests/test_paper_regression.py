@@ -11,10 +11,7 @@ import ukdyn
 from ukdyn.robots import unicycle_tracking
 from ukdyn.robots.paper_study import PAPER_RMS, paper_plans, rounded_initial_state, run_tracking
 
-# RK4, dt = 5e-3 s, T = 5 s, exact initial conditions (theta0 = -pi/2, v0 = -0.04 pi, w0 = -0.02 pi).
-# Values measured with this code (numpy 2.x); the paper's to 3 significant digits.
-OURS = {"ellipse": {"x_rms": 1.99692e-11, "y_rms": 3.441735e-05},
-        "eight": {"x_rms": 1.53296e-10, "y_rms": 1.551989e-05}}
+from golden import PAPER_RMS_OURS as OURS  # our own values (origin stated there)
 
 
 @pytest.fixture(scope="module")
