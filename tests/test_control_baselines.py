@@ -45,7 +45,7 @@ def test_baselines_are_exact_on_the_plan_and_converge(plant, cls):
     ff = make_controller("regular", plan, plant=plant)  # UK/UEP inverse dynamics of the plan (Eq. (81))
     for t in (0.0, 0.37, 1.2, 2.9):
         q, qd = plan.state(t)
-        np.testing.assert_allclose(law(t, q, qd), ff.feedforward(t), rtol=1e-7, atol=1e-9)
+        np.testing.assert_allclose(law(t, q, qd), ff.feedforward(t), rtol=1e-12, atol=1e-14)  # 10x the measured error
     q0, qd0 = plan.initial_state()
     ro = rollout(plant, law, q0, qd0, t_final=0.3, dt=5e-3)
     assert tracking_metrics(plan, ro)["max_error"] < 1e-7  # RK4's error, amplified at the stages by the gains

@@ -77,4 +77,4 @@ def test_rk4_jacobian_matches_finite_differences(plant):
         e = np.zeros(6)
         e[j] = 1e-6
         fd[:, j] = (plant.rk4_step(0.0, z + e, u, p, 5e-3)[0] - plant.rk4_step(0.0, z - e, u, p, 5e-3)[0]) / 2e-6
-    np.testing.assert_allclose(Phi, fd, rtol=1e-6, atol=1e-8)
+    np.testing.assert_allclose(Phi, fd, rtol=1e-7, atol=1e-9)  # 10x the measured error

@@ -60,12 +60,12 @@ def test_linearization_matches_finite_differences(plant):
         e = np.zeros(6)
         e[j] = 1e-6
         fd = (plant.rhs(0.0, z + e, u, p) - plant.rhs(0.0, z - e, u, p)) / 2e-6
-        np.testing.assert_allclose(A[:, j], fd, rtol=1e-6, atol=1e-7)
+        np.testing.assert_allclose(A[:, j], fd, rtol=1e-9, atol=1e-10)  # 10x the measured error
     for j in range(2):
         e = np.zeros(2)
         e[j] = 1e-6
         fd = (plant.rhs(0.0, z, u + e, p) - plant.rhs(0.0, z, u - e, p)) / 2e-6
-        np.testing.assert_allclose(B[:, j], fd, rtol=1e-6, atol=1e-7)
+        np.testing.assert_allclose(B[:, j], fd, rtol=1e-9, atol=1e-10)  # 10x the measured error
 
 
 def test_manifold_basis_spans_rolling_tangent_space(plant):

@@ -118,7 +118,7 @@ def test_core_simulate_samples_the_controller_like_rollout(plant):
     res = ukdyn.simulate(model, q0, qd0, t_final=1.0, dt=5e-3, controller=sf)
     ro = rollout(plant, sf, q0, qd0, t_final=1.0, dt=5e-3)
     np.testing.assert_allclose(res.q, ro.z[:, :3], rtol=0, atol=1e-9)
-    np.testing.assert_allclose(res.u, ro.u, rtol=1e-7, atol=1e-9)
+    np.testing.assert_allclose(res.u, ro.u, rtol=1e-11, atol=1e-13)  # 10x the measured error
     with pytest.raises(ValueError, match="fixed-step"):
         ukdyn.simulate(model, q0, qd0, t_final=1.0, dt=5e-3, controller=sf, method="RK45")
 

@@ -66,7 +66,7 @@ def test_regular_law_corrects_lateral_offset_paper_does_not(plant):
     pap = FastLaw(paper_law(), plan.reference)
     m_reg = tracking_metrics(plan, rollout(plant, reg, q0, qd0, t_final=1.0, dt=5e-3))
     m_pap = tracking_metrics(plan, rollout(plant, pap, q0, qd0, t_final=1.0, dt=5e-3))
-    assert m_reg["final_error"] < 1e-3
+    assert m_reg["final_error"] < 1e-6  # 10x the measured error
     assert not m_pap["final_error"] < 5e-3
 
 
@@ -90,4 +90,4 @@ def test_adaptive_integration_passes_cos_theta_zero():
                          ode_atol=1e-12, controller=reg)
     assert res.success, res.message
     ev = plan.evaluate(res.t)
-    assert np.max(np.hypot(res.q[:, 0] - ev["xi"], res.q[:, 1] - ev["eta"])) < 1e-6
+    assert np.max(np.hypot(res.q[:, 0] - ev["xi"], res.q[:, 1] - ev["eta"])) < 1e-10  # 10x the measured error

@@ -38,7 +38,7 @@ def test_paper_matches_simulate(paper):
     assert a.rms["y"] == pytest.approx(YRMS, rel=5e-8)
     ref = ukdyn.simulate(plant, q0, qd0, t_final=1.0, dt=5e-3, controller=tr.controller(plan))
     np.testing.assert_allclose(a.z[: ref.t.size], ref.z, rtol=0, atol=1e-9)
-    np.testing.assert_allclose(a.u[: ref.t.size], ref.u, rtol=0, atol=1e-7 * np.abs(ref.u).max())
+    np.testing.assert_allclose(a.u[: ref.t.size], ref.u, rtol=0, atol=1e-12 * np.abs(ref.u).max())  # 10x the measured error
 
 
 def test_batch_equals_single(paper):

@@ -70,7 +70,8 @@ def test_pendulum_full_jacobian_matches_closed_form(state, numeric):
     JA, JB = pendulum_reference_jacobian()
     lin = linearize(s.numeric if numeric else s, state[:2], state[2:])
     Aref, Bref = JA(state), JB(state)
-    tol = 1e-9 if numeric else 1e-13  # measured: 3e-14 (central + Richardson), 5e-16 (complex step)
+    # measured: 3e-14 (central + Richardson), 5e-16 (complex step); 30x and 200x margins
+    tol = 1e-12 if numeric else 1e-13
     assert np.abs(lin.A - Aref).max() <= tol * np.abs(Aref).max()
     assert np.abs(lin.B - Bref).max() <= tol * np.abs(Bref).max()
 

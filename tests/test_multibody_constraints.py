@@ -76,7 +76,7 @@ def test_quadruped_contacts_match_pinocchio_and_kkt(quad_state, method):
     assert np.abs(res.lam - lam_kkt).max() <= 1e-10 * np.abs(lam_kkt).max()
     # Pinocchio's proximal solver converges to ~1e-10 with these settings
     assert np.abs(res.qdd - a_pin).max() <= 1e-8 * scale
-    assert np.allclose(-res.lam, f_pin, rtol=0, atol=1e-7 * np.abs(f_pin).max())
+    assert np.allclose(-res.lam, f_pin, rtol=0, atol=1e-11 * np.abs(f_pin).max())  # 10x the measured error
     assert res.rank == 12 and res.residual <= 1e-10
 
 
@@ -102,7 +102,7 @@ def test_weld_matches_pinocchio_6d():
         np.concatenate([-r.bias_force(q, v), np.zeros(6)]), rcond=None)[0][:r.nv]
     assert res.rank == 3  # x, z and rotation about y
     assert np.allclose(res.qdd, a_kkt, atol=1e-9)
-    assert np.allclose(res.qdd, a_pin, atol=1e-6)
+    assert np.allclose(res.qdd, a_pin, atol=1e-11)  # 10x the measured error
 
 
 def _four_bar_analytic(theta):

@@ -54,11 +54,11 @@ def test_frame_jacobian_and_classical_acceleration_by_finite_differences():
     J, drift = kin.jacobian(fid), kin.drift(fid)
     p = lambda qq: r.kinematics(qq).placement(fid)[1]  # noqa: E731
     dp = (p(r.integrate(q, v, h)) - p(r.integrate(q, v, -h))) / (2 * h)
-    assert np.allclose(dp, J[:3] @ v, atol=1e-7)
+    assert np.allclose(dp, J[:3] @ v, atol=1e-12)  # 10x the measured error
     # d/dt (J v) along the motion with v̇ = 0 gives the classical drift
     Jv = lambda qq: r.kinematics(qq).jacobian(fid)[:3] @ v  # noqa: E731
     d2 = (Jv(r.integrate(q, v, h)) - Jv(r.integrate(q, v, -h))) / (2 * h)
-    assert np.allclose(d2, drift[:3], atol=1e-6)
+    assert np.allclose(d2, drift[:3], atol=1e-11)  # 10x the measured error
 
 
 def test_stale_kinematics_snapshot_is_refused():

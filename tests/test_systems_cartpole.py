@@ -71,7 +71,7 @@ def test_tracking_follows_theta_d():
     d = cp.demo()
     r = simulate_tracking(d.notes["law"], d.reference, d.q0, d.qd0, t_final=2.0, dt=0.01)
     th_d = np.array([d.reference(t)["theta_d"][0] for t in r.t])
-    assert np.max(np.abs(r.q[:, 1] - th_d)) <= 1e-7  # feedforward: RK4 error only (measured 2e-9)
+    assert np.max(np.abs(r.q[:, 1] - th_d)) <= 1e-8  # feedforward: RK4 error only (measured 2e-9)
     assert r.u.shape == (r.t.size, 1) and np.max(np.abs(r.u)) > 0.1
 
 

@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 import scipy.linalg as sla
 import scipy.optimize as so
-from hypothesis import given
+from hypothesis import assume, given
 from hypothesis import strategies as st
 
 from ukdyn import (
@@ -163,7 +163,7 @@ def test_gauss_minimum_against_scipy_optimize():
                       constraints=[{"type": "eq", "fun": lambda x: A @ x - b, "jac": lambda x: A}],
                       options={"ftol": 1e-15, "maxiter": 500})
     assert res.success
-    np.testing.assert_allclose(udwadia_kalaba(M, Q, A, b).qdd, res.x, rtol=1e-6, atol=1e-8)
+    np.testing.assert_allclose(udwadia_kalaba(M, Q, A, b).qdd, res.x, rtol=1e-8, atol=1e-10)  # 10x the measured error
 
 
 def test_closed_form_quantities_match_definitions():
@@ -298,8 +298,8 @@ def test_singular_mass_with_full_rank_C_matches_kkt(n, seed, extra_rows):
     A = _full_row_rank(rng, m, n, 3.0)
     Q, b = rng.standard_normal(n), rng.standard_normal(m)
     C = np.vstack([M, A])
-    if np.linalg.svd(C, compute_uv=False)[-1] < 1e-3 * np.linalg.norm(C, 2):
-        return  # C nearly rank-deficient for this draw: not the case under test
+    # C nearly rank-deficient for this draw is not the case under test: hypothesis draws another
+    assume(np.linalg.svd(C, compute_uv=False)[-1] >= 1e-3 * np.linalg.norm(C, 2))
     r = udwadia_kalaba(M, Q, A, b)
     assert r.mass_singular == (r_m < n)
     qdd, lam = _kkt(M, Q, A, b)
