@@ -1,4 +1,4 @@
-"""No silent wrong answer (issue 10): a diverged run ends with a failure status, in simulate and compiled.
+"""No silent wrong answer: a diverged run ends with a failure status, in simulate and compiled.
 
 The 1 m pendulum with dt = 100 s used to report status 0 with its bob 10¹³ m away.
 """

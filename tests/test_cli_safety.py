@@ -158,7 +158,7 @@ def test_overwrite_replaces_own_output_only(work):
 
 
 # ----------------------------------------------------------- bad arguments
-# (the tracebacks and wrong messages of issue 10; the other argument checks run in-process in test_cli_vocabulary.py)
+# (tracebacks and wrong messages; the other argument checks run in-process in test_cli_vocabulary.py)
 @pytest.mark.parametrize("argv, says", [
     (["simulate", "--a", "0"], "argument --a: must be nonzero"),
     (["simulate", "--beta", "0"], "argument --beta: must be nonzero"),

@@ -1,4 +1,4 @@
-"""Classic baselines (Kanayama 1990, DFL 2000), physical perturbations and honest metrics (issue 14)."""
+"""Classic baselines (Kanayama 1990, DFL 2000), physical perturbations and honest metrics."""
 
 import math
 

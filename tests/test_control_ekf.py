@@ -1,4 +1,4 @@
-"""EKF against a linear Kalman filter; observability; model Jacobians (issue 5, item 3)."""
+"""EKF against a linear Kalman filter; observability; model Jacobians."""
 
 import numpy as np
 import pytest
@@ -67,7 +67,7 @@ def test_bad_sensor_and_covariance_refused():
 
 
 def test_rk4_jacobian_matches_finite_differences(plant):
-    """Exact RK4 Jacobian vs central differences (h = 1e-6): agreement 1e-6 relative."""
+    """Exact RK4 Jacobian vs central differences (h = 1e-6): agreement 1e-7 relative."""
     z = np.array([0.3, 0.2, 0.4, 0.7, 0.2, 0.5])
     u = np.array([0.1, -0.05])
     p = plant.nominal

@@ -1,4 +1,4 @@
-"""Linearization and gain design (issue 5, item 1b)."""
+"""Linearization and gain design."""
 
 import numpy as np
 import pytest

@@ -1,4 +1,4 @@
-"""Disturbances, saturation, the study and the CLI (issue 5, items 4, 5)."""
+"""Disturbances, saturation, the study and the CLI."""
 
 import json
 

@@ -1,4 +1,4 @@
-"""Feedforward on the plan plus feedback sampled once per step (SampledFeedback, issue 5 item 1)."""
+"""Feedforward on the plan plus feedback sampled once per step (SampledFeedback)."""
 
 import math
 

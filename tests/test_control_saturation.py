@@ -1,4 +1,4 @@
-"""Saturation- and delay-aware sampled feedback, the factory and the CLI on a custom plan (issue 14)."""
+"""Saturation- and delay-aware sampled feedback, the factory and the CLI on a custom plan."""
 
 import json
 

@@ -1,4 +1,4 @@
-"""Stabilized virtual constraints and the regular unicycle formulation (issue 5, items 1a, 2)."""
+"""Stabilized virtual constraints and the regular unicycle formulation."""
 
 import math
 

@@ -1,4 +1,4 @@
-"""The kernel cache as an attack surface (issue 10): nothing planted or modified in it ever runs.
+"""The kernel cache as an attack surface: nothing planted or modified in it ever runs.
 
 Pure-Python backend except the numba-cache tests (one tiny function each).
 """

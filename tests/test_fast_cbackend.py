@@ -1,4 +1,4 @@
-"""The optional ahead-of-time C rollout (issue 16): same numbers as the generated Python text,
+"""The optional ahead-of-time C rollout: same numbers as the generated Python text,
 same error codes, an authenticated library in the private cache, a fallback without a compiler."""
 
 import os

@@ -4,7 +4,7 @@ Tolerances: compiled vs pure path 1e-12 relative (same generated source, same
 operation order); fast paths vs ukdyn.simulate 1e-9 absolute on states (the
 algorithms differ: Cholesky vs SVD, so rounding differs); the paper's y_RMS
 to 5e-8 relative, the conditioning floor of that number (a 1-ulp change of θ0
-alone moves it by up to 3.5e-8, see the report of issue 4).
+alone moves it by up to 3.5e-8).
 """
 
 import numpy as np

@@ -1,4 +1,4 @@
-"""ukdyn.linearize: Jacobians of the UK ODE, tangent space, minimal model, errors, LQR (issue 11)."""
+"""ukdyn.linearize: Jacobians of the UK ODE, tangent space, minimal model, errors, LQR."""
 
 import numpy as np
 import pytest
