@@ -1,4 +1,11 @@
-"""From symbolic expressions to numeric kernels (NumPy via ``sympy.lambdify``).
+"""From symbolic models to numeric kernels (NumPy, printed by :mod:`ukdyn.lambdify`).
+
+:func:`compile_kernel` turns one symbolic vector or matrix into a
+:class:`Kernel` ``(t, q, qd[, r]) -> ndarray``; :func:`system_kernels` and
+:func:`numeric_system` compile every term of a :class:`~ukdyn.MechanicalSystem`
+(M, Q_b, A, b, B_u and the constraint residuals) and assemble its
+:class:`~ukdyn.NumericSystem` view (what ``MechanicalSystem.numeric`` returns).
+The model itself knows nothing of compilation.
 
 Reference signals
 -----------------
@@ -18,11 +25,14 @@ from typing import Callable, Iterable, Mapping, Sequence
 import numpy as np
 import sympy as sp
 
+from .constraints import jacobian
 from .coordinates import Coordinates
-from .errors import ParameterError
+from .errors import ModelError, ParameterError
 from .expressions import as_expr, as_matrix
+from .lambdify import numeric_function, substitute_values
+from .model import MechanicalSystem, NumericSystem
 
-__all__ = ["Kernel", "compile_kernel", "reference_signals", "resolve_parameters"]
+__all__ = ["Kernel", "compile_kernel", "reference_signals", "system_kernels", "numeric_system"]
 
 
 def reference_signals(exprs: Iterable[sp.Basic], t: sp.Symbol) -> tuple[tuple[str, int], ...]:
@@ -64,60 +74,6 @@ def _replace_signals(e: sp.Basic, t: sp.Symbol, signals: Sequence[tuple[str, int
     for key in sorted(reps, key=lambda d: -(d.derivative_count if isinstance(d, sp.Derivative) else 0)):
         e = e.xreplace({key: reps[key]}) if isinstance(e, sp.Basic) else e
     return e
-
-
-def resolve_parameters(
-    exprs: Iterable[sp.Basic],
-    parameters: Mapping[sp.Symbol | str, float],
-    allowed: set[sp.Symbol],
-) -> dict[sp.Symbol, float]:
-    """Map parameter names/symbols to values, checking every free symbol has one.
-
-    Raises
-    ------
-    ParameterError
-        For a parameter name that appears in no expression (likely misspelled)
-        or for a free symbol without a value.  All problems are listed.
-    """
-    free: set[sp.Symbol] = set()
-    for e in exprs:
-        free |= {s for s in as_expr(e).free_symbols if isinstance(s, sp.Symbol)}
-    free -= allowed
-    free = {s for s in free if not s.name.startswith("__ref_")}
-    by_name = {s.name: s for s in free}
-    out: dict[sp.Symbol, float] = {}
-    problems = []
-    seen: set[str] = set()
-    for key, val in parameters.items():
-        name = key.name if isinstance(key, sp.Symbol) else str(key)
-        if name in seen:
-            problems.append(f"parameter {name!r} is given twice (as a symbol and as a name)")
-            continue
-        seen.add(name)
-        if name not in by_name:
-            import difflib
-
-            close = difflib.get_close_matches(name, list(by_name), n=1)
-            hint = f" (did you mean {close[0]!r}?)" if close else ""
-            problems.append(f"parameter {name!r} appears in no expression of the model{hint}")
-            continue
-        sym_number = isinstance(val, sp.Basic) and bool(val.is_number) and val.is_real is not False
-        if not sym_number and (isinstance(val, (str, bytes, bool, np.bool_))
-                               or not isinstance(val, (int, float, np.integer, np.floating))):
-            shown = str(val)[:60] if isinstance(val, (str, bytes)) else type(val).__name__
-            problems.append(f"parameter {name!r} has non-numeric value {shown!r} (a real number is needed; "
-                            "text is never evaluated)")
-            continue
-        v = float(val)
-        if not np.isfinite(v):
-            problems.append(f"parameter {name!r} has non-finite value {v}")
-        out[by_name[name]] = v
-    missing = sorted(s.name for s in free if s not in out)
-    if missing:
-        problems.append(f"symbols without a value: {missing}; pass them in parameters=")
-    if problems:
-        raise ParameterError("invalid parameters: " + "; ".join(problems))
-    return out
 
 
 @dataclass(frozen=True, eq=False)
@@ -178,7 +134,7 @@ def compile_kernel(
     shape = tuple(int(s) for s in (expr.shape if isinstance(expr, sp.MatrixBase) else ()))
     if signals is None:
         signals = reference_signals(list(mat), coords.t)
-    mat = mat.xreplace({k: sp.Float(v) for k, v in parameters.items()})
+    mat = substitute_values(mat, parameters)
     mat = mat.applyfunc(lambda e: _replace_signals(e, coords.t, signals))
     args = [coords.t, *coords.q]
     if velocities:
@@ -187,5 +143,102 @@ def compile_kernel(
     if mat.shape[0] * mat.shape[1] == 0:
         zeros = np.zeros(shape)
         return Kernel(func=lambda *a: zeros, shape=shape, signals=tuple(signals))
-    fn = sp.lambdify(args, mat, modules="numpy", cse=True)
+    fn = numeric_function(args, mat, cse=True)
     return Kernel(func=fn, shape=shape or (1,), signals=tuple(signals))
+
+
+def system_kernels(system: MechanicalSystem) -> dict[str, Kernel]:
+    """Kernels of every term of a symbolic system, Eqs. (1)–(4) and (13)–(18).
+
+    Parameters
+    ----------
+    system : MechanicalSystem
+
+    Returns
+    -------
+    dict of str to Kernel
+        ``M``, ``Q``, ``A``, ``b``; ``B`` with inputs; ``f`` and ``fdot`` (f and
+        f' = f_q q' + f_t of the holonomic constraints, enforced and monitored)
+        and ``g`` (velocity constraints) when there are any.
+
+    Raises
+    ------
+    ModelError
+        If a term contains prescribed functions of time (those belong in the
+        virtual constraints of inverse dynamics).
+    """
+    c, p = system.coords, system._parameter_symbols
+    form = system.index_one
+    k = {
+        "M": compile_kernel(system.mass_matrix, c, p, velocities=False),
+        "Q": compile_kernel(system.forces, c, p),
+        "A": compile_kernel(form.A, c, p),
+        "b": compile_kernel(form.b, c, p),
+    }
+    if system.input_matrix is not None:
+        k["B"] = compile_kernel(system.input_matrix, c, p, velocities=False)
+    allc = (*system.constraints, *system.monitored)
+    hol = [e for con in allc if con.kind == "holonomic" for e in con.exprs]
+    vel = [e for con in allc if con.kind == "velocity" for e in con.exprs]
+    if hol:
+        k["f"] = compile_kernel(sp.Matrix(hol), c, p, velocities=False)
+        fm = sp.Matrix(hol)
+        k["fdot"] = compile_kernel(jacobian(fm, c.q_vec) * c.qd_vec + fm.diff(c.t), c, p)
+    if vel:
+        k["g"] = compile_kernel(sp.Matrix(vel), c, p)
+    for name, kern in k.items():
+        if kern.signals:
+            raise ModelError(
+                f"model {system.name!r}: {name} contains prescribed functions of time {kern.signals}; "
+                "those belong in virtual constraints of inverse dynamics, not in the physical model"
+            )
+    return k
+
+
+def numeric_system(system: MechanicalSystem) -> NumericSystem:
+    """The :class:`~ukdyn.NumericSystem` of a symbolic system, from its kernels.
+
+    Parameters
+    ----------
+    system : MechanicalSystem
+
+    Returns
+    -------
+    NumericSystem
+        M, Q_b, (A, b), B_u and the position/velocity residuals as compiled
+        NumPy functions of (t, q[, q']).
+    """
+    k = system._kernels
+    n = system.n
+    A_k, b_k = k["A"], k["b"]
+    f_k, fd_k, g_k = k.get("f"), k.get("fdot"), k.get("g")
+
+    def constraints(t: float, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return A_k(t, q, qd), b_k(t, q, qd).reshape(-1)
+
+    def pos_res(t: float, q: np.ndarray) -> np.ndarray:
+        return f_k(t, q).reshape(-1)  # type: ignore[misc]  # only used when f_k is not None
+
+    def vel_res(t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        parts = []
+        if fd_k is not None:
+            parts.append(fd_k(t, q, qd).reshape(-1))
+        if g_k is not None:
+            parts.append(g_k(t, q, qd).reshape(-1))
+        return np.concatenate(parts)
+
+    M_k, Q_k = k["M"], k["Q"]
+    B_k = k.get("B")
+    return NumericSystem(
+        n=n,
+        mass_matrix=lambda t, q: M_k(t, q),
+        forces=lambda t, q, qd: Q_k(t, q, qd).reshape(-1),
+        constraints=constraints if system.index_one.n_constraints else None,
+        groups=system.index_one.groups,
+        input_matrix=(lambda t, q: B_k(t, q)) if B_k is not None else None,
+        position_residual=pos_res if f_k is not None else None,
+        velocity_residual=vel_res if (fd_k is not None or g_k is not None) else None,
+        coordinate_names=system.coords.names,
+        input_names=system.input_names,
+        name=system.name,
+    )

@@ -11,17 +11,21 @@ from __future__ import annotations
 from contextvars import ContextVar
 from dataclasses import dataclass, field, fields, replace
 from functools import cached_property
-from typing import Callable, Mapping, cast
+from typing import TYPE_CHECKING, Callable, Mapping, cast
 
 import numpy as np
 import sympy as sp
 
-from .compile import Kernel, compile_kernel, resolve_parameters
 from .constraints import Constraint, IndexOneForm, index_one_form, jacobian
 from .coordinates import Coordinates
 from .errors import ArgumentError, ModelError, ParameterError, ShapeError
 from .expressions import as_matrix
+from .lambdify import numeric_function
+from .parameters import resolve_parameters
 from .validation import as_groups, refuses_text
+
+if TYPE_CHECKING:
+    from .compile import Kernel
 
 __all__ = ["MechanicalSystem", "NumericSystem", "SystemTerms", "as_numeric", "asymmetric_entries"]
 
@@ -67,7 +71,7 @@ def asymmetric_entries(M: sp.MatrixBase, *, points: int = 3, seed: int = 0,
     diffs = [M[i, j] - M[j, i] for i, j in pairs]
     scales = [abs(M[i, j]) + abs(M[j, i]) for i, j in pairs]
     try:
-        fn = sp.lambdify(syms, [diffs, scales], modules="mpmath", cse=True)
+        fn = numeric_function(syms, [diffs, scales], cse=True, backend="mpmath")
     except Exception:  # noqa: BLE001 - an expression mpmath cannot print: decide symbolically
         return sorted(p for p, d in zip(pairs, diffs) if sp.simplify(d) != 0)
     doubtful: list[int] = []
@@ -464,71 +468,17 @@ class MechanicalSystem:
 
     # ------------------------------------------------------------------ numeric
     @cached_property
-    def _kernels(self) -> dict[str, Kernel]:
-        c, p = self.coords, self.parameters
-        form = self.index_one
-        k = {
-            "M": compile_kernel(self.mass_matrix, c, p, velocities=False),
-            "Q": compile_kernel(self.forces, c, p),
-            "A": compile_kernel(form.A, c, p),
-            "b": compile_kernel(form.b, c, p),
-        }
-        if self.input_matrix is not None:
-            k["B"] = compile_kernel(self.input_matrix, c, p, velocities=False)
-        allc = (*self.constraints, *self.monitored)
-        hol = [e for con in allc if con.kind == "holonomic" for e in con.exprs]
-        vel = [e for con in allc if con.kind == "velocity" for e in con.exprs]
-        if hol:
-            k["f"] = compile_kernel(sp.Matrix(hol), c, p, velocities=False)
-            fm = sp.Matrix(hol)
-            k["fdot"] = compile_kernel(jacobian(fm, c.q_vec) * c.qd_vec + fm.diff(c.t), c, p)
-        if vel:
-            k["g"] = compile_kernel(sp.Matrix(vel), c, p)
-        for name, kern in k.items():
-            if kern.signals:
-                raise ModelError(
-                    f"model {self.name!r}: {name} contains prescribed functions of time {kern.signals}; "
-                    "those belong in virtual constraints of inverse dynamics, not in the physical model"
-                )
-        return k
+    def _kernels(self) -> dict[str, "Kernel"]:
+        from .compile import system_kernels  # the compile layer builds on the model, not the reverse
+
+        return system_kernels(self)
 
     @cached_property
     def numeric(self) -> NumericSystem:
-        """The same system as a :class:`NumericSystem` of compiled NumPy kernels."""
-        k = self._kernels
-        n = self.n
-        A_k, b_k = k["A"], k["b"]
-        f_k, fd_k, g_k = k.get("f"), k.get("fdot"), k.get("g")
+        """The same system as a :class:`NumericSystem` of compiled NumPy kernels (:func:`ukdyn.compile.numeric_system`)."""
+        from .compile import numeric_system
 
-        def constraints(t: float, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-            return A_k(t, q, qd), b_k(t, q, qd).reshape(-1)
-
-        def pos_res(t: float, q: np.ndarray) -> np.ndarray:
-            return f_k(t, q).reshape(-1)  # type: ignore[misc]  # only used when f_k is not None
-
-        def vel_res(t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
-            parts = []
-            if fd_k is not None:
-                parts.append(fd_k(t, q, qd).reshape(-1))
-            if g_k is not None:
-                parts.append(g_k(t, q, qd).reshape(-1))
-            return np.concatenate(parts)
-
-        M_k, Q_k = k["M"], k["Q"]
-        B_k = k.get("B")
-        return NumericSystem(
-            n=n,
-            mass_matrix=lambda t, q: M_k(t, q),
-            forces=lambda t, q, qd: Q_k(t, q, qd).reshape(-1),
-            constraints=constraints if self.index_one.n_constraints else None,
-            groups=self.index_one.groups,
-            input_matrix=(lambda t, q: B_k(t, q)) if B_k is not None else None,
-            position_residual=pos_res if f_k is not None else None,
-            velocity_residual=vel_res if (fd_k is not None or g_k is not None) else None,
-            coordinate_names=self.coords.names,
-            input_names=self.input_names,
-            name=self.name,
-        )
+        return numeric_system(self)
 
     def evaluate(self, t: float, q: np.ndarray, qd: np.ndarray) -> SystemTerms:
         """Numeric M, Q_b, A, b at (t, q, q')."""
