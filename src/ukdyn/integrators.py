@@ -1,4 +1,19 @@
-"""Explicit Runge–Kutta integration from checked Butcher tableaux, Eqs. (93)–(95)."""
+"""Explicit Runge–Kutta integration from checked Butcher tableaux, Eqs. (93)–(95).
+
+Two step functions, one method each:
+
+* :func:`rk_step` — any explicit tableau (:data:`RK4` by default), the sums
+  formed stage by stage as the tableau reads; :func:`ukdyn.simulate` and
+  :func:`integrate_fixed_step` use it.
+* :func:`rk4_step` — the classical RK4 of Eqs. (94)–(95) in the textbook
+  arithmetic ``z + h/6 (k1 + 2 k2 + 2 k3 + k4)``, with the stage index passed
+  to the right-hand side (a closed loop holds its inputs per stage) and the
+  stage states returned; the closed-loop rollouts, the plant's step and its
+  Jacobian and the delay predictor of a sampled law use it.
+
+Both are the same method; the two sums differ at rounding level only, and
+each path keeps its own so that its pinned values stay bit for bit.
+"""
 
 from __future__ import annotations
 
@@ -18,7 +33,7 @@ from .validation import (
     refuses_text,
 )
 
-__all__ = ["ButcherTableau", "RK4", "rk_step", "integrate_fixed_step"]
+__all__ = ["ButcherTableau", "RK4", "rk_step", "rk4_step", "integrate_fixed_step"]
 
 
 @refuses_text(text=("name",))
@@ -125,19 +140,36 @@ def _rk_step(f: Callable[[float, np.ndarray], np.ndarray], t: float, z: np.ndarr
     return out
 
 
-def _rk4_classic(f: Callable[[int, float, np.ndarray], np.ndarray], t: float, z: np.ndarray,
-                 h: float) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
-    """One classical RK4 step (Eqs. (94)–(95)) in the textbook arithmetic
-    ``z + h/6 (k1 + 2 k2 + 2 k3 + k4)``, for the closed-loop rollouts.
+def rk4_step(f: Callable[[int, float, np.ndarray], np.ndarray], t: float, z: np.ndarray,
+             h: float) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
+    """One classical RK4 step, Eqs. (94)–(95), in the textbook arithmetic.
 
-    The same method as :data:`RK4` through :func:`rk_step`, but the sums are
-    formed in a different order, so the two differ at rounding level; the
-    rollouts and their pinned values use this one.
+    z^{i+1} = z + h/6 (k1 + 2 k2 + 2 k3 + k4) with k_s = f(s, t + c_s h, Z_s),
+    c = (0, 1/2, 1/2, 1) and stage states Z_1 = z, Z_2 = z + h/2 k1,
+    Z_3 = z + h/2 k2, Z_4 = z + h k3.  The same method as :func:`rk_step` with
+    :data:`RK4`, whose sums are formed in another order (they differ at
+    rounding level).  No argument checks: this is the inner loop of the
+    closed-loop rollouts.
 
-    ``f(stage, t, z)`` gets the stage index 0..3 (a sampled controller holds
-    its input per stage).  Returns z^{i+1} and the four stage states
-    (z, z + h/2 k1, z + h/2 k2, z + h k3), which the plant's exact step
-    Jacobian needs.
+    Parameters
+    ----------
+    f : callable ``(stage, t, z) -> ndarray``
+        Right-hand side z' = f(t, z); ``stage`` is 0..3, so that a closed loop
+        can hold an input per stage (a sampled controller).
+    t : float
+        Time t^i at the start of the step (s).
+    z : ndarray
+        State z^i (any shape f accepts, e.g. a matrix for a variational
+        equation).
+    h : float
+        Step length Δt (s).
+
+    Returns
+    -------
+    z_next : ndarray
+        z^{i+1} at t^i + h.
+    stages : tuple of 4 ndarray
+        The stage states (Z_1, Z_2, Z_3, Z_4), e.g. for the step's Jacobian.
     """
     k1 = f(0, t, z)
     z2 = z + 0.5 * h * k1

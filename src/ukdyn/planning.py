@@ -19,6 +19,7 @@ import sympy as sp
 
 from .errors import PlanningError
 from .expressions import as_expr
+from .lambdify import numeric_function
 from .validation import as_float, check_instance, refuses_text
 
 __all__ = [
@@ -221,12 +222,12 @@ class Plan:
                  self.phidot, self.phiddot,
                  sp.atan2(eta_p, xi_p).subs(on), sp.sqrt(xi_p**2 + eta_p**2).subs(on),
                  gt, gd, gdd]
-        self._fn = sp.lambdify(t, exprs, modules="numpy", cse=True)
-        self._speed = sp.lambdify(g, sp.sqrt(xi_p**2 + eta_p**2), modules="numpy")
+        self._fn = numeric_function(t, exprs, cse=True)
+        self._speed = numeric_function(g, sp.sqrt(xi_p**2 + eta_p**2), cse=False)
         ratio = (eta_p / xi_p).subs(on)
         if ratio.has(sp.zoo, sp.nan):  # ξ' ≡ 0 along the plan: arctan(η'/ξ') = ±π/2, the sign of η'
             ratio = sp.oo * sp.sign(eta_p.subs(on))
-        self._arctan_ratio = sp.lambdify(t, ratio, modules="numpy")
+        self._arctan_ratio = numeric_function(t, ratio, cse=False)
         self._table: tuple[np.ndarray, np.ndarray] | None = None
         self._offset = self._branch_offset(heading)
 

@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Iterable, Sequence
+from typing import Any, Callable, Iterable, Sequence
 
 import sympy as sp
 
 from .errors import ConstraintError
 from .expressions import as_expr, as_matrix
+from .lambdify import numeric_function
 from .validation import as_bool, refuses_text
 
 __all__ = ["SymbolicUK", "symbolic_udwadia_kalaba", "simplify_matrix", "drop_manifold_terms", "generic_rank",
@@ -146,11 +147,14 @@ def generic_rank(K: sp.MatrixBase, *, points: int = 3, seed: int = 0, rtol: floa
     syms = sorted(K.free_symbols, key=str)
     rng = np.random.default_rng(seed)
     best = -1
+    fn: Callable[..., Any] | None
     try:
-        fn = sp.lambdify(syms, K, modules="numpy", cse=True)
+        fn = numeric_function(syms, K, cse=True)
     except Exception:  # noqa: BLE001 - not printable to NumPy: decide symbolically
         fn = None
-    for _ in range(points if fn is not None else 0):
+    for _ in range(points):
+        if fn is None:
+            break
         with np.errstate(all="ignore"):
             try:
                 val = np.asarray(fn(*rng.uniform(0.5, 1.5, len(syms))), dtype=float)

@@ -61,6 +61,7 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
+from ..lambdify import numeric_function
 from ..planning import Plan
 from ..validation import refuses_text
 from .errors import GainDesignError
@@ -240,12 +241,12 @@ class DFLTracking:
         import sympy as sp
 
         tt = self.plan.law.t
-        fn = sp.lambdify(tt, sp.diff(self.plan.rddot, tt), modules="numpy", cse=True)
+        fn = numeric_function(tt, sp.diff(self.plan.rddot, tt), cse=True, shape=(2,))
         object.__setattr__(self, "_jerk_fn", fn)
 
     def _jerk(self, t: float) -> np.ndarray:
         """r⃛(t), shape (2,)."""
-        return np.asarray(self._jerk_fn(float(t)), dtype=float).reshape(2)
+        return self._jerk_fn(float(t))
 
     def __call__(self, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """u, shape (2,)."""

@@ -20,7 +20,7 @@ from typing import Callable, Mapping, Sequence, cast
 import numpy as np
 
 from ..errors import ArgumentError, UkdynError
-from ..integrators import _rk4_classic
+from ..integrators import rk4_step
 from ..planning import Plan
 from ..simulate import time_grid
 from ..dynamics import SampledController, uncallable_law_hint
@@ -454,7 +454,7 @@ def rollout(plant: ParametricPlant, controller: Controller, q0: np.ndarray, qd0:
                     return np.concatenate([plant.rhs(tt, zz[:2 * n], uu, p_true, push(tt, zz[:2 * n], w)),
                                            plant.rhs(tt, zz[2 * n:], uu, p_mod)])
                 y0 = np.concatenate([z, zh])
-            y1 = _rk4_classic(F, tk, y0, h)[0]
+            y1 = rk4_step(F, tk, y0, h)[0]
             if estimator is None:
                 z = zh = y1
             else:

@@ -19,6 +19,7 @@ import numpy as np
 import scipy.linalg as sla
 import sympy as sp
 
+from ..lambdify import numeric_function
 from ..planning import Plan
 from .errors import GainDesignError
 from .plant import Controller, ParametricPlant
@@ -100,8 +101,8 @@ def manifold_basis(plant: ParametricPlant, t: float, z: np.ndarray, *, rtol: flo
         else:
             G = sp.Matrix(rows).jacobian(sp.Matrix([*c.q, *c.qd]))
             psyms = [s.symbol(nm) for nm in plant.parameter_names]
-            fn = sp.lambdify([c.t, *c.q, *c.qd, *psyms], G, modules="numpy")
-            _G_CACHE[key] = lambda tt, zz, p, fn=fn, sh=G.shape: np.asarray(fn(tt, *zz, *p), float).reshape(sh)
+            fn = numeric_function([c.t, *c.q, *c.qd, *psyms], G, cse=False, shape=G.shape)
+            _G_CACHE[key] = lambda tt, zz, p, fn=fn: fn(tt, *zz, *p)
     fn = _G_CACHE[key]
     if fn is None:
         return np.eye(2 * plant.n)

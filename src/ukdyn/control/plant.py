@@ -24,8 +24,9 @@ import sympy as sp
 
 from ..dynamics import Controller
 from ..errors import ModelError, ParameterError
-from ..integrators import _rk4_classic
+from ..integrators import rk4_step
 from ..inverse import TrackingLaw
+from ..lambdify import numeric_function
 from ..model import MechanicalSystem
 from ..errors import ArgumentError
 from ..validation import refuses_text
@@ -33,14 +34,8 @@ from ..validation import refuses_text
 __all__ = ["ParametricPlant", "FastLaw", "Controller"]
 
 
-def _lambdify(args: Sequence[sp.Symbol], expr: sp.Matrix) -> Callable[..., np.ndarray]:
-    fn = sp.lambdify(args, expr, modules="numpy", cse=True)
-    shape = expr.shape
-
-    def call(*a: float) -> np.ndarray:
-        return np.asarray(fn(*a), dtype=float).reshape(shape)
-
-    return call
+def _compiled(args: Sequence[sp.Symbol], expr: sp.Matrix) -> Callable[..., np.ndarray]:
+    return numeric_function(args, expr, cse=True, shape=expr.shape)
 
 
 @refuses_text()
@@ -138,11 +133,11 @@ class ParametricPlant:
         N = self.rhs_symbolic
         zs = sp.Matrix(z)
         return {
-            "M": _lambdify(args_q, s.mass_matrix),
-            "Q": _lambdify(args, s.forces),
-            "B": _lambdify(args_q, s.input_matrix),
-            "Jz": _lambdify([*t, *z, *u, *p], N.jacobian(zs)),
-            "Ju": _lambdify([*t, *z, *u, *p], N.jacobian(sp.Matrix(u))),
+            "M": _compiled(args_q, s.mass_matrix),
+            "Q": _compiled(args, s.forces),
+            "B": _compiled(args_q, s.input_matrix),
+            "Jz": _compiled([*t, *z, *u, *p], N.jacobian(zs)),
+            "Ju": _compiled([*t, *z, *u, *p], N.jacobian(sp.Matrix(u))),
         }
 
     # ------------------------------------------------------------ numeric
@@ -188,7 +183,7 @@ class ParametricPlant:
         if not rows:
             return None
         _, _, _, p = self._symbols
-        return _lambdify([c.t, *c.q, *c.qd, *p], sp.Matrix.vstack(*rows))
+        return _compiled([c.t, *c.q, *c.qd, *p], sp.Matrix.vstack(*rows))
 
     def constraint_matrix(self, t: float, z: np.ndarray, p: np.ndarray) -> np.ndarray:
         """A(q), shape (m, n), of the monitored constraints at velocity level (A q' = b, Eq. (3)).
@@ -231,16 +226,12 @@ class ParametricPlant:
         Phi : ndarray, shape (2n, 2n) or None
             ∂z_next/∂z (chain rule through the four stages).
         """
-        h = dt
-        z_next, (_, z2, z3, z4) = _rk4_classic(lambda _s, tt, zz: self.rhs(tt, zz, u, p), t, z, h)
+        z_next, stages = rk4_step(lambda _s, tt, zz: self.rhs(tt, zz, u, p), t, z, dt)
         if not jacobian:
             return z_next, None
-        I = np.eye(z.size)
-        J1 = self.jacobians(t, z, u, p)[0]
-        J2 = self.jacobians(t + 0.5 * h, z2, u, p)[0] @ (I + 0.5 * h * J1)
-        J3 = self.jacobians(t + 0.5 * h, z3, u, p)[0] @ (I + 0.5 * h * J2)
-        J4 = self.jacobians(t + h, z4, u, p)[0] @ (I + h * J3)
-        return z_next, I + h / 6.0 * (J1 + 2 * J2 + 2 * J3 + J4)
+        # the same RK4 on the variational equation Φ' = ∂N/∂z(t, z(t)) Φ, Φ(t) = I, with z at the stages
+        Phi, _ = rk4_step(lambda s, tt, P: self.jacobians(tt, stages[s], u, p)[0] @ P, t, np.eye(z.size), dt)
+        return z_next, Phi
 
 
 @refuses_text()

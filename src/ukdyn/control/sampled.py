@@ -30,6 +30,7 @@ import numpy as np
 
 from ..dynamics import is_sampled, uncallable_law_hint
 from ..errors import UkdynError
+from ..integrators import rk4_step
 from .plant import Controller
 from ..errors import ArgumentError
 from ..validation import refuses_text
@@ -151,15 +152,12 @@ class SampledFeedback:
             du = pend[j]
             t0 = float(t) + j * h
 
-            def u(tt: float, du: np.ndarray | None = du) -> np.ndarray:
+            def rhs(_stage: int, tt: float, zz: np.ndarray, du: np.ndarray | None = du) -> np.ndarray:
                 uf = self.feedforward(tt)
-                return uf if du is None else uf + (du if self.bound is None else self.bound.scale(uf, du))
+                u = uf if du is None else uf + (du if self.bound is None else self.bound.scale(uf, du))
+                return pl.rhs(tt, zz, u, p)
 
-            k1 = pl.rhs(t0, z, u(t0), p)
-            k2 = pl.rhs(t0 + 0.5 * h, z + 0.5 * h * k1, u(t0 + 0.5 * h), p)
-            k3 = pl.rhs(t0 + 0.5 * h, z + 0.5 * h * k2, u(t0 + 0.5 * h), p)
-            k4 = pl.rhs(t0 + h, z + h * k3, u(t0 + h), p)
-            z = z + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+            z = rk4_step(rhs, t0, z, h)[0]
         return z
 
     def sample(self, t: float, q: np.ndarray, qd: np.ndarray, *, pending: Sequence[np.ndarray] = ()) -> np.ndarray:

@@ -83,6 +83,7 @@ from ..constraints import (
 from ..coordinates import Coordinates, coordinates
 from ..errors import ModelError
 from ..expressions import as_expr
+from ..lambdify import numeric_function
 from ..model import MechanicalSystem
 
 __all__ = ["from_mechanics", "mechanics_substitution"]
@@ -305,8 +306,7 @@ def _split_redundant(coords: Coordinates, hol: list, vel: list, parameters: Mapp
     syms = sorted(exprs.free_symbols - set(c.q) - set(c.qd) - {c.t}, key=str)
     values = {s: parameters[s.name] for s in syms if s.name in parameters}
     rest = [s for s in syms if s not in values]
-    fn = sp.lambdify([c.t, *c.q, *c.qd, *rest], exprs.xreplace({k: sp.Float(v) for k, v in values.items()}),
-                     modules="numpy", cse=True)
+    fn = numeric_function([c.t, *c.q, *c.qd, *rest], exprs, cse=True, values=values)
     n, nh = c.n, len(hol)
     h = 1e-30
     rng = np.random.default_rng(seed)

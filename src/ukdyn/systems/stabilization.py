@@ -33,6 +33,7 @@ from ..constraints import KIND_ORDER
 from ..dynamics import forward_dynamics
 from ..errors import ConstraintError, ModelError, NonFiniteError, UkdynError
 from ..integrators import RK4, rk_step
+from ..lambdify import numeric_function
 from ..model import MechanicalSystem, NumericSystem
 from ..simulate import SimulationResult, time_grid
 
@@ -40,13 +41,8 @@ __all__ = ["ConstraintFunctions", "constraint_functions", "baumgarte", "project"
            "simulate_projected", "drift"]
 
 
-def _lambdify(expr: sp.Matrix, args: list, params: dict):
-    mat = sp.Matrix(expr).xreplace({k: sp.Float(v) for k, v in params.items()})
-    shape = mat.shape
-    if shape[0] * shape[1] == 0:
-        return lambda *a: np.zeros(shape)
-    fn = sp.lambdify(args, mat, modules="numpy", cse=True)
-    return lambda *a: np.asarray(fn(*a), dtype=float).reshape(shape)
+def _compiled(expr: sp.Matrix, args: list, params: dict):
+    return numeric_function(args, expr, cse=True, shape=expr.shape, values=params)
 
 
 @dataclass(frozen=True, eq=False)
@@ -72,11 +68,11 @@ class ConstraintFunctions:
         p = dict(s.parameters)
         return {
             "n_f": f.shape[0], "n_g": g.shape[0],
-            "f": _lambdify(f, argq, p),
-            "f_q": _lambdify(f.jacobian(c.q_vec) if hol else sp.zeros(0, c.n), argq, p),
-            "f_t": _lambdify(f.diff(c.t), argq, p),
-            "g": _lambdify(g, argv, p),
-            "g_qd": _lambdify(g.jacobian(c.qd_vec) if vel else sp.zeros(0, c.n), argv, p),
+            "f": _compiled(f, argq, p),
+            "f_q": _compiled(f.jacobian(c.q_vec) if hol else sp.zeros(0, c.n), argq, p),
+            "f_t": _compiled(f.diff(c.t), argq, p),
+            "g": _compiled(g, argv, p),
+            "g_qd": _compiled(g.jacobian(c.qd_vec) if vel else sp.zeros(0, c.n), argv, p),
         }
 
     @property
