@@ -274,7 +274,7 @@ def place_gain(A: np.ndarray, B: np.ndarray, poles: Sequence[complex]) -> np.nda
 
 @refuses_text()
 def manifold_lqr(lin: Linearization, Q: np.ndarray, R: np.ndarray, *,
-                 minimal: bool = False) -> tuple[np.ndarray, Callable[[float, np.ndarray, np.ndarray], np.ndarray]]:
+                 minimal: bool = False) -> tuple[np.ndarray, Controller]:
     """LQR on a constrained linearization from :func:`ukdyn.linearize`.
 
     Parameters

@@ -25,7 +25,7 @@ import sympy as sp
 from ..dynamics import Controller
 from ..errors import ModelError, ParameterError
 from ..integrators import rk4_step
-from ..inverse import TrackingLaw
+from ..inverse import Reference, TrackingLaw
 from ..lambdify import numeric_function
 from ..model import MechanicalSystem
 from ..errors import ArgumentError
@@ -251,7 +251,7 @@ class FastLaw:
     """
 
     law: TrackingLaw
-    reference: Callable[[float], Mapping[str, Sequence[float]]]
+    reference: Reference
 
     def force(self, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """Q_t, shape (n,), Eq. (81)."""

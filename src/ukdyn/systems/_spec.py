@@ -10,6 +10,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 
+from ..dynamics import Controller
 from ..model import MechanicalSystem, NumericSystem
 
 __all__ = ["DemoSpec", "kinetic_energy"]
@@ -50,7 +51,7 @@ class DemoSpec:
     q0: np.ndarray
     qd0: np.ndarray
     draw: Drawing
-    controller: Callable[[float, np.ndarray, np.ndarray], np.ndarray] | None = None
+    controller: Controller | None = None
     energy: Callable[[float, np.ndarray, np.ndarray], float] | None = None
     reference: Callable[[float], dict] | None = None
     t_final: float = 10.0
