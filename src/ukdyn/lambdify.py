@@ -16,8 +16,8 @@ through :func:`numeric_function`, so that the choices are made once:
   shaped like array arguments), for callers that broadcast over time grids or
   evaluate at complex points.
 
-This module depends on nothing but SymPy and NumPy; it is the leaf of the
-compile layer (:mod:`ukdyn.compile` builds the kernels of a model on it).
+This module depends on nothing but SymPy, NumPy and :mod:`ukdyn.errors`; it
+is the leaf of the compile layer (:mod:`ukdyn.compile` builds the kernels of a model on it).
 """
 
 from __future__ import annotations
@@ -26,6 +26,8 @@ from typing import Any, Callable, Literal, Mapping, Sequence
 
 import numpy as np
 import sympy as sp
+
+from .errors import ArgumentError
 
 __all__ = ["numeric_function", "substitute_values"]
 
@@ -87,7 +89,8 @@ def numeric_function(
     callable
     """
     if backend not in _BACKENDS:
-        raise ValueError(f"backend must be one of {_BACKENDS}, got {backend!r:.60}")
+        raise ArgumentError(f"backend must be one of {_BACKENDS} (NumPy for simulation, mpmath for "
+                            f"extended-precision checks), got {backend!r:.60}")
     if values:
         expr = substitute_values(expr, values)  # type: ignore[arg-type]
     if shape is not None and int(np.prod(shape)) == 0:
