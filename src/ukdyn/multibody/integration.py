@@ -24,7 +24,7 @@ from ..dynamics import Controller
 from ..errors import NonFiniteError, ShapeError, UkdynError
 from ..integrators import RK4, ButcherTableau
 from ..simulate import SimulationResult, time_grid
-from ..systems.stabilization import _weighted_correction
+from ..stabilization import _weighted_correction
 from .constraints import ConstraintSet, FrameConstraint
 from .dynamics import Method, as_constraint_set, forward_dynamics
 from .model import RobotModel

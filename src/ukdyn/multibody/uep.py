@@ -31,7 +31,7 @@ from scipy.linalg.lapack import dsyev as _dsyev
 from scipy.linalg.lapack import dtrtri as _dtrtri
 
 from ..errors import ShapeError
-from ..systems.tracking import FeasibilityReport
+from ..feasibility import FeasibilityReport
 from ..errors import MassMatrixError
 from ..udwadia_kalaba import UKResult, consistency_scale
 from ..underactuation import input_null_space_numeric

@@ -90,7 +90,7 @@ def cart_and_pole_report(reference, t, system: MechanicalSystem | None = None, *
         Residual ||B_u u - Q_t|| with Q_t = M q_d'' - Q_b: the pole torque the
         motion needs and no actuator provides.
     """
-    from .tracking import prescribed_motion_report
+    from ..feasibility import prescribed_motion_report
 
     s = cartpole() if system is None else system
     t = np.atleast_1d(np.asarray(t, dtype=float))

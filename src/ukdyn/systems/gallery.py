@@ -34,7 +34,7 @@ from ..simulate import SimulationResult, simulate
 from . import acrobot, cartpole, nlink, pendulum, rolling_disk, sleigh, trailer
 from ._spec import DemoSpec
 from .robots import ROBOT_DEMOS, run_robot_demo
-from .stabilization import baumgarte, drift, simulate_projected
+from ..stabilization import baumgarte, drift, simulate_projected
 from ..validation import refuses_text
 
 __all__ = ["DEMOS", "ROBOT_DEMOS", "GalleryOutput", "run_demo", "simulate_demo"]

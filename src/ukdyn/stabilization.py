@@ -29,12 +29,12 @@ from functools import cached_property
 import numpy as np
 import sympy as sp
 
-from ..constraints import KIND_ORDER
-from ..dynamics import forward_dynamics
-from ..errors import ConstraintError, ModelError, NonFiniteError, UkdynError
-from ..integrators import RK4, rk_step
-from ..model import MechanicalSystem, NumericSystem
-from ..simulate import SimulationResult, time_grid
+from .constraints import KIND_ORDER
+from .dynamics import forward_dynamics
+from .errors import ConstraintError, ModelError, NonFiniteError, UkdynError
+from .integrators import RK4, rk_step
+from .model import MechanicalSystem, NumericSystem
+from .simulate import SimulationResult, time_grid
 
 __all__ = ["ConstraintFunctions", "constraint_functions", "baumgarte", "project",
            "simulate_projected", "drift"]

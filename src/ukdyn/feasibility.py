@@ -17,10 +17,10 @@ from typing import Sequence
 
 import numpy as np
 
-from ..errors import ShapeError, UnrealizableTrajectoryError
-from ..inverse import Reference, TrackingLaw
-from ..simulate import SimulationResult, simulate
-from ..udwadia_kalaba import udwadia_kalaba
+from .errors import ShapeError, UnrealizableTrajectoryError
+from .inverse import Reference, TrackingLaw
+from .simulate import SimulationResult, simulate
+from .udwadia_kalaba import udwadia_kalaba
 
 __all__ = ["FeasibilityReport", "tracking_residual", "check_feasibility", "prescribed_motion_report",
            "simulate_tracking"]
