@@ -273,3 +273,65 @@ def test_closed_forms_too_large_for_symbolic_use_are_refused_at_once():
     assert symbolic_udwadia_kalaba(M, Q, form.A, form.b, simplify=False).Qc.shape == (2, 1)
     with pytest.raises(ModelError, match="too large for any symbolic step"):
         symbolic_udwadia_kalaba(M, Q, form.A, form.b, simplify=False, max_tree_size=10)
+
+
+def test_validate_system_lists_every_problem_of_a_broken_model_at_once():
+    """Text, shapes, symmetry, a constraint not linear in q'' and duplicate names: one list, one error."""
+    from ukdyn import AccelerationConstraint, InvalidSystemError, ModelProblem, NotLinearInAccelerationError
+    from ukdyn import TextNotAllowedError, validate_system
+
+    c = ukdyn.coordinates("x y")
+    x, y = c.q
+    xdd, ydd = c.qdd
+    M = sp.Matrix([[1, x], [0, 1]])  # not symmetric
+    Q = sp.Matrix([0, 0, 1])  # shape (3, 1)
+    h = AccelerationConstraint(xdd**2 - y, name="h")  # quadratic in q''
+    rod = HolonomicConstraint(x**2 + y**2 - 1, name="h")  # the name again
+    fields = dict(coords=c, mass_matrix=M, forces=Q, constraints=(rod, h))
+    problems = validate_system(**fields)
+    assert all(isinstance(p, ModelProblem) for p in problems)
+    assert [p.quantity for p in problems] == ["forces", "mass_matrix", "constraints", "constraints"]
+    assert [p.error for p in problems][2:] == [NotLinearInAccelerationError, ukdyn.ConstraintError]
+    with pytest.raises(InvalidSystemError) as info:
+        MechanicalSystem(**fields, input_matrix=[["u"], [0]])  # and text where B_u belongs
+    err = info.value
+    assert len(err.problems) == 5 and err.problems[0].quantity == "input_matrix"
+    assert isinstance(err, TextNotAllowedError) and isinstance(err, NotLinearInAccelerationError)
+    assert isinstance(err, ModelError) and not isinstance(err, ParameterError)
+    msg = str(err)
+    for piece in ("is text", "forces has shape (3, 1)", "not symmetric at entries [(0, 1)]", "not linear in q''",
+                  "repeated: ['h']"):
+        assert piece in msg, piece
+    assert msg.count("\n  - ") == 5
+
+
+def test_parameter_problems_are_listed_with_the_structural_ones():
+    c, M, Q, rod = _pendulum_parts()
+    with pytest.raises(ParameterError) as info:  # also a KeyError, as a ParameterError alone
+        MechanicalSystem(coords=c, mass_matrix=M, forces=Q.col_join(sp.Matrix([1])), constraints=(rod,),
+                         parameters={"m": 1.0, "gg": 9.81, "l": 1.0})
+    assert [p.quantity for p in info.value.problems] == ["forces", "parameters"]
+    assert isinstance(info.value, KeyError) and "did you mean 'g'" in str(info.value)
+    assert ukdyn.validate_system(c, M, Q, constraints=(rod,), parameters={"m": 1.0, "g": 9.81, "l": 1.0}) == []
+
+
+def test_validate_system_refuses_text_and_a_valid_model_has_no_problem():
+    c, M, Q, rod = _pendulum_parts()
+    with pytest.raises(ukdyn.TextNotAllowedError, match="mass_matrix"):
+        ukdyn.validate_system(c, [["m", 0], [0, 1]], Q)
+    s = MechanicalSystem(coords=c, mass_matrix=M, forces=Q, constraints=(rod,),
+                         parameters={"m": 1.0, "g": 9.81, "l": 1.0}, input_matrix=sp.Matrix([[1], [0]]))
+    assert ukdyn.validate_system(s.coords, s.mass_matrix, s.forces, parameters=s.parameters,
+                                 constraints=s.constraints, input_matrix=s.input_matrix,
+                                 input_names=s.input_names) == []
+
+
+def test_invalid_system_error_pickles_with_its_types():
+    import pickle
+
+    c, M, Q, rod = _pendulum_parts()
+    with pytest.raises(ukdyn.InvalidSystemError) as info:
+        MechanicalSystem(coords=c, mass_matrix=M, forces=Q, constraints=(rod,), parameters={"mass": 1.0})
+    back = pickle.loads(pickle.dumps(info.value))
+    assert type(back) is type(info.value) and isinstance(back, ParameterError)
+    assert str(back) == str(info.value) and back.problems == info.value.problems

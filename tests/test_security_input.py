@@ -68,6 +68,7 @@ TEXT_PARAMETERS: dict[tuple[str, str], str] = {
     ("MechanicalSystem", "input_names"): "labels of the inputs; stored and printed only",
     ("NumericSystem", "coordinate_names"): "labels of the coordinates; stored and printed only",
     ("NumericSystem", "input_names"): "labels of the inputs; stored and printed only",
+    ("validate_system", "input_names"): "labels of the inputs; counted, never parsed",
     ("run_demo", "out_dir"): "an output directory path; used as a filesystem path only",
     ("write_study", "out_dir"): "an output directory path; used as a filesystem path only",
     ("CompiledSystem", "key"): "the cache key label of a generated module; stored and printed only",
@@ -80,7 +81,7 @@ TEXT_PARAMETERS: dict[tuple[str, str], str] = {
 # Plain result records: they store what they are given and convert nothing; they are built
 # with every field set to the payload and must run nothing (no error is required).
 RECORDS = {"SimulationResult", "SymbolicUK", "SystemTerms", "UKResult", "InputRecovery", "Rollout",
-           "StudyResult", "BatchResult", "FastResult", "UKSolution", "Linearization"}
+           "StudyResult", "BatchResult", "FastResult", "UKSolution", "Linearization", "ModelProblem"}
 
 
 class Fixtures:
@@ -206,6 +207,7 @@ BASELINE = {
     "ukdyn.underactuation_constraint": lambda F: dict(M=sp.eye(2), Q_b=sp.Matrix([0, -1]), B_u=sp.Matrix([[1], [0]]),
                                                 coords=F.coords),
     "ukdyn.underactuation_terms": lambda F: dict(M=np.eye(2), Q_b=np.ones(2), B_u=np.array([[1.0], [0.0]])),
+    "ukdyn.validate_system": lambda F: dict(coords=F.coords, mass_matrix=sp.eye(2), forces=sp.Matrix([0, -1])),
     # ukdyn.control
     "ukdyn.control.Disturbances": lambda F: {},
     "ukdyn.control.CorrectionBound": lambda F: {},

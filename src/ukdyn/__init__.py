@@ -18,6 +18,7 @@ from .errors import (
     DivergenceError,
     ExpressionError,
     InconsistentConstraintsError,
+    InvalidSystemError,
     LinearizationError,
     MassMatrixError,
     ModelError,
@@ -36,7 +37,7 @@ from .errors import (
 from .integrators import RK4, ButcherTableau, integrate_fixed_step, rk_step
 from .inverse import TrackingLaw
 from .linearization import Linearization, linearize
-from .model import MechanicalSystem, NumericSystem, SystemTerms
+from .model import MechanicalSystem, ModelProblem, NumericSystem, SystemTerms, validate_system
 from .planning import (
     Path,
     Plan,
@@ -67,7 +68,8 @@ __all__ = [
     "AccelerationConstraint", "ArgumentError", "ButcherTableau", "Constraint", "ConstraintError", "Coordinates",
     "DivergenceError",
     "ExpressionError", "HolonomicConstraint", "InconsistentConstraintsError", "IndexOneForm",
-    "InputRecovery", "Linearization", "LinearizationError", "MassMatrixError", "MechanicalSystem", "ModelError",
+    "InputRecovery", "InvalidSystemError", "Linearization", "LinearizationError", "MassMatrixError", "MechanicalSystem",
+    "ModelError", "ModelProblem",
     "NonFiniteError", "NotLinearInAccelerationError", "NumericSystem", "OutputExistsError", "OutputPathError",
     "ParameterError", "Path", "Plan",
     "PlanningError", "RK4", "ShapeError", "SimulationResult", "SingularConfigurationError",
@@ -77,5 +79,5 @@ __all__ = [
     "input_null_space_numeric", "integrate_fixed_step", "linear_time_law", "linearize", "paper_eight",
     "paper_ellipse", "quadratic_time_law", "ratio_constraint", "recover_inputs", "rk_step",
     "simulate", "state_function", "symbolic_udwadia_kalaba", "udwadia_kalaba",
-    "underactuation_constraint", "underactuation_terms", "__version__",
+    "underactuation_constraint", "underactuation_terms", "validate_system", "__version__",
 ]

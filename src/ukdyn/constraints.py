@@ -148,6 +148,25 @@ class Constraint:
                 )
         return problems
 
+    def check_linear(self, coords: Coordinates, A: sp.Matrix | None = None) -> list[str]:
+        """Problems with the linearity in q'' of an acceleration constraint (empty if none, Eq. (12)).
+
+        Parameters
+        ----------
+        coords : Coordinates
+        A : sympy.Matrix, optional
+            dh/dq'' when already computed.
+        """
+        if self.kind != "acceleration":
+            return []
+        first = jacobian(self.exprs, coords.qdd_vec) if A is None else A
+        nonlinear = [s for s in jacobian(first, coords.qdd_vec) if sp.simplify(s) != 0]  # every d²h_i/dq''²
+        if not nonlinear:
+            return []
+        return [f"acceleration constraint {self.name!r} is not linear in q'' "
+                f"(Eq. 12 requires h = A_h q'' - b_h); e.g. d²h/dq''² contains {nonlinear[0]}. "
+                "Rewrite it so that q'' appears only linearly"]
+
     def index_one(self, coords: Coordinates) -> IndexOneForm:
         """A and b of this constraint at the acceleration level (Eqs. 12–16)."""
         problems = self.check_variables(coords)
@@ -164,14 +183,9 @@ class Constraint:
             b = -jacobian(e, q) * qd - e.diff(t)  # Eq. (16)
         else:
             A = jacobian(e, qdd)
-            second = jacobian(A, qdd)  # every d²h_i/dq''²
-            nonlinear = [s for s in second if sp.simplify(s) != 0]
+            nonlinear = self.check_linear(coords, A)
             if nonlinear:
-                raise NotLinearInAccelerationError(
-                    f"acceleration constraint {self.name!r} is not linear in q'' "
-                    f"(Eq. 12 requires h = A_h q'' - b_h); e.g. d²h/dq''² contains {nonlinear[0]}. "
-                    "Rewrite it so that q'' appears only linearly"
-                )
+                raise NotLinearInAccelerationError("; ".join(nonlinear))
             zero = {s: 0 for s in coords.qdd}
             b = -e.subs(zero)  # h = A_h q'' - b_h
         return IndexOneForm(A=sp.Matrix(A), b=sp.Matrix(b), groups=((self.name, self.size),))

@@ -18,6 +18,7 @@ __all__ = [
     "InconsistentConstraintsError",
     "NotLinearInAccelerationError",
     "ModelError",
+    "InvalidSystemError",
     "ParameterError",
     "SingularConfigurationError",
     "UnrealizableTrajectoryError",
@@ -79,6 +80,59 @@ class ParameterError(ModelError, KeyError):
 
     def __str__(self) -> str:  # KeyError would quote the message
         return str(self.args[0]) if self.args else ""
+
+
+class InvalidSystemError(ModelError):
+    """A system description has one or more problems, all of them listed at once.
+
+    ``problems`` holds them (:class:`ukdyn.model.ModelProblem`: the quantity, the
+    message, the error type the problem alone would be).  The raised object is
+    also an instance of each of those error types (see :func:`invalid_system_error`),
+    so a handler for, e.g., :class:`ParameterError` or :class:`ShapeError` still
+    catches a model whose only problem is of that kind.
+    """
+
+    def __init__(self, message: str, problems: tuple = ()) -> None:
+        super().__init__(message)
+        self.problems = tuple(problems)
+
+    def __str__(self) -> str:  # KeyError (in a combination with ParameterError) would quote the message
+        return str(self.args[0]) if self.args else ""
+
+    def __reduce__(self) -> tuple:  # the combined classes are not importable: rebuild them by their bases
+        kinds = tuple(b for b in type(self).__bases__ if b is not InvalidSystemError)
+        return (invalid_system_error, (self.args[0] if self.args else "", self.problems, kinds))
+
+
+_COMBINED: dict[tuple[type, ...], type] = {}
+
+
+def invalid_system_error(message: str, problems: tuple = (), kinds: tuple[type, ...] = ()) -> InvalidSystemError:
+    """An :class:`InvalidSystemError` that is also an instance of every error type in ``kinds``.
+
+    Parameters
+    ----------
+    message : str
+        The whole message (every problem listed).
+    problems : tuple
+        The problems, stored as ``problems`` on the error.
+    kinds : tuple of type
+        Error types (subclasses of :class:`UkdynError`) the error must also be.
+
+    Returns
+    -------
+    InvalidSystemError
+    """
+    bases = [k for k in dict.fromkeys(kinds) if not issubclass(InvalidSystemError, k)]
+    bases = [k for k in bases if not any(o is not k and issubclass(o, k) for o in bases)]
+    key = tuple(sorted(bases, key=lambda k: k.__qualname__))
+    cls = _COMBINED.get(key)
+    if cls is None:
+        cls = InvalidSystemError if not key else type(
+            "InvalidSystemError", (InvalidSystemError, *key),
+            {"__module__": __name__, "__qualname__": "InvalidSystemError", "__doc__": InvalidSystemError.__doc__})
+        _COMBINED[key] = cls
+    return cls(message, problems)
 
 
 class SingularConfigurationError(UkdynError, ValueError):

@@ -19,11 +19,13 @@ import sympy as sp
 from .compile import Kernel, compile_kernel, resolve_parameters
 from .constraints import Constraint, IndexOneForm, index_one_form, jacobian
 from .coordinates import Coordinates
-from .errors import ArgumentError, ModelError, ParameterError, ShapeError
-from .expressions import as_matrix
+from .errors import (ArgumentError, ConstraintError, InvalidSystemError, ModelError, NotLinearInAccelerationError,
+                     ParameterError, ShapeError, UkdynError, invalid_system_error)
+from .expressions import as_matrix, refuse_text
 from .validation import as_groups, refuses_text
 
-__all__ = ["MechanicalSystem", "NumericSystem", "SystemTerms", "as_numeric", "asymmetric_entries"]
+__all__ = ["MechanicalSystem", "ModelProblem", "NumericSystem", "SystemTerms", "as_numeric", "asymmetric_entries",
+           "validate_system"]
 
 # names of MechanicalSystem checks that with_() may skip (the fields they read are unchanged)
 _TRUSTED: ContextVar[frozenset[str]] = ContextVar("ukdyn_model_trusted", default=frozenset())
@@ -171,26 +173,11 @@ class NumericSystem:
     name: str = "system"
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "groups", as_groups(self.groups, f"groups of NumericSystem {self.name!r}"))
-        problems = []
-        if isinstance(self.n, (bool, np.bool_)) or not isinstance(self.n, (int, np.integer)) or self.n < 1:
-            problems.append(f"n must be a positive integer, got {self.n!r}")
-        for attr in ("mass_matrix", "forces"):
-            if not callable(getattr(self, attr)):
-                problems.append(f"{attr} must be callable")
-        for attr in ("constraints", "input_matrix", "position_residual", "velocity_residual"):
-            v = getattr(self, attr)
-            if v is not None and not callable(v):
-                problems.append(f"{attr} must be callable or None")
-        if self.constraints is None and self.groups:
-            problems.append("groups given but no constraints callable")
-        n_ok = int(self.n) if isinstance(self.n, (int, np.integer)) else 0
-        names = tuple(self.coordinate_names) or tuple(f"q{i}" for i in range(n_ok))
-        if len(names) != self.n:
-            problems.append(f"{len(names)} coordinate names for n = {self.n}")
+        problems, normalized = _numeric_checks(self)
         if problems:
-            raise ModelError(f"invalid NumericSystem {self.name!r}: " + "; ".join(problems))
-        object.__setattr__(self, "coordinate_names", names)
+            raise _invalid(f"invalid NumericSystem {self.name!r}", problems)
+        for attr, value in normalized.items():
+            object.__setattr__(self, attr, value)
 
     @property
     def n_inputs(self) -> int:
@@ -238,7 +225,7 @@ class NumericSystem:
         return B
 
 
-@refuses_text(text=("name", "input_names", "parameters"))  # parameters: checked by resolve_parameters
+# no @refuses_text: validate_system refuses text in every field itself, listed with the other problems
 @dataclass(frozen=True, eq=False)
 class MechanicalSystem:
     """A symbolic mechanical system M(q,t) q'' = Q_b(q,q',t) + Q_c (+ B_u u).
@@ -276,68 +263,13 @@ class MechanicalSystem:
     monitored: tuple[Constraint, ...] = ()
 
     def __post_init__(self) -> None:
-        c = self.coords
-        if not isinstance(c, Coordinates):
-            raise ArgumentError(f"coords must be Coordinates (see ukdyn.coordinates), got {type(c).__name__}")
-        if not isinstance(self.parameters, Mapping):
-            raise ArgumentError(f"parameters must be a mapping of names to numbers, got {type(self.parameters).__name__}")
-        n = c.n
-        problems: list[str] = []
-        # fields that with_() carried over unchanged from an already validated model
-        trusted = _TRUSTED.get()
-        M = as_matrix(self.mass_matrix, "mass_matrix")
-        Q = as_matrix(self.forces, "forces")
-        if Q.shape == (1, n) and n > 1:
-            Q = Q.T
-        if M.shape != (n, n):
-            problems.append(f"mass_matrix has shape {M.shape}, expected ({n}, {n}) for coordinates {c.names}")
-        if Q.shape != (n, 1):
-            problems.append(f"forces has shape {Q.shape}, expected ({n}, 1)")
-        if M.shape == (n, n) and "mass_matrix" not in trusted:
-            asym = asymmetric_entries(M)
-            if asym:
-                problems.append(f"mass_matrix is not symmetric at entries {asym}")
-            bad = M.free_symbols & (set(c.qd) | set(c.qdd))
-            if bad:
-                problems.append(f"mass_matrix may depend on q and t only, found {sorted(map(str, bad))}")
-        bad = Q.free_symbols & set(c.qdd)
-        if bad:
-            problems.append(f"forces may not depend on accelerations, found {sorted(map(str, bad))}")
-        cons = tuple(self.constraints)
-        mons = tuple(self.monitored)
-        for con in (() if "constraints" in trusted else (*cons, *mons)):
-            if not isinstance(con, Constraint):
-                problems.append(f"constraints must be Constraint objects, got {type(con).__name__}")
-            else:
-                problems.extend(con.check_variables(c))
-        B = None
-        if self.input_matrix is not None:
-            B = as_matrix(self.input_matrix, "input_matrix")
-            if B.shape[0] != n:
-                problems.append(f"input_matrix has shape {B.shape}, expected ({n}, n_u)")
-            bad = B.free_symbols & (set(c.qd) | set(c.qdd))
-            if bad:
-                problems.append(f"input_matrix may depend on q and t only, found {sorted(map(str, bad))}")
-        names = tuple(self.input_names)
-        if B is not None and not names:
-            names = tuple(f"u{i + 1}" for i in range(B.shape[1]))
-        if B is not None and len(names) != B.shape[1]:
-            problems.append(f"{len(names)} input names for {B.shape[1]} input columns")
-        if B is None and names:
-            problems.append("input_names given without input_matrix")
+        problems, normalized = _mechanical_checks(self.coords, self.mass_matrix, self.forces, self.parameters,
+                                                  self.constraints, self.input_matrix, self.input_names,
+                                                  self.monitored)
         if problems:
-            raise ModelError(f"invalid model {self.name!r}:\n  - " + "\n  - ".join(problems))
-        object.__setattr__(self, "mass_matrix", M)
-        object.__setattr__(self, "forces", Q)
-        object.__setattr__(self, "constraints", cons)
-        object.__setattr__(self, "monitored", mons)
-        object.__setattr__(self, "input_matrix", B)
-        object.__setattr__(self, "input_names", names)
-        if "parameters" in trusted:
-            return
-        exprs = [*M, *Q, *(e for con in (*cons, *mons) for e in con.exprs), *(B if B is not None else [])]
-        resolved = resolve_parameters(exprs, self.parameters, c.all_symbols())
-        object.__setattr__(self, "parameters", resolved)
+            raise _invalid(f"invalid model {self.name!r}", problems)
+        for attr, value in normalized.items():
+            object.__setattr__(self, attr, value)
 
     # ------------------------------------------------------------------ symbolic
     @property
@@ -537,6 +469,223 @@ class MechanicalSystem:
     def input_influence(self, t: float, q: np.ndarray) -> np.ndarray:
         """Numeric B_u(q, t)."""
         return self.numeric.input_influence(t, q)
+
+
+@dataclass(frozen=True)
+class ModelProblem:
+    """One problem of a system description, as :func:`validate_system` reports it.
+
+    Attributes
+    ----------
+    quantity : str
+        The field it concerns: ``"coords"``, ``"mass_matrix"`` (M, Eq. (1)),
+        ``"forces"`` (Q_b, Eq. (1)), ``"constraints"`` (Eqs. (2)–(4)),
+        ``"input_matrix"`` (B_u, Eq. (29)), ``"input_names"``, ``"parameters"``, ...
+    message : str
+        What is wrong, with the values, and what to do.
+    error : type
+        The error this problem alone is (:class:`~ukdyn.ModelError`,
+        :class:`~ukdyn.ParameterError`, :class:`~ukdyn.TextNotAllowedError`, ...).
+    """
+
+    quantity: str
+    message: str
+    error: type = ModelError
+
+    def __str__(self) -> str:
+        return self.message
+
+
+def _invalid(head: str, problems: list[ModelProblem]) -> InvalidSystemError:
+    """One error listing every problem; an instance of each problem's error type too."""
+    return invalid_system_error(head + ":\n  - " + "\n  - ".join(p.message for p in problems), tuple(problems),
+                                tuple(p.error for p in problems))
+
+
+def _numeric_checks(s: NumericSystem) -> tuple[list[ModelProblem], dict[str, object]]:
+    """Problems of a NumericSystem's fields, and the normalized ``groups`` and ``coordinate_names``."""
+    problems: list[ModelProblem] = []
+    out: dict[str, object] = {}
+    try:
+        out["groups"] = groups = as_groups(s.groups, f"groups of NumericSystem {s.name!r}")
+    except UkdynError as exc:
+        problems.append(ModelProblem("groups", str(exc), type(exc)))
+        groups = ()
+    if isinstance(s.n, (bool, np.bool_)) or not isinstance(s.n, (int, np.integer)) or s.n < 1:
+        problems.append(ModelProblem("n", f"n must be a positive integer, got {s.n!r}"))
+    for attr in ("mass_matrix", "forces"):
+        if not callable(getattr(s, attr)):
+            problems.append(ModelProblem(attr, f"{attr} must be callable"))
+    for attr in ("constraints", "input_matrix", "position_residual", "velocity_residual"):
+        v = getattr(s, attr)
+        if v is not None and not callable(v):
+            problems.append(ModelProblem(attr, f"{attr} must be callable or None"))
+    if s.constraints is None and groups:
+        problems.append(ModelProblem("groups", "groups given but no constraints callable"))
+    n_ok = int(s.n) if isinstance(s.n, (int, np.integer)) else 0
+    names = tuple(s.coordinate_names) or tuple(f"q{i}" for i in range(n_ok))
+    if len(names) != s.n:
+        problems.append(ModelProblem("coordinate_names", f"{len(names)} coordinate names for n = {s.n}"))
+    out["coordinate_names"] = names
+    return problems, out
+
+
+def _mechanical_checks(coords: object, mass_matrix: object, forces: object, parameters: object,
+                       constraints: object, input_matrix: object, input_names: object,
+                       monitored: object) -> tuple[list[ModelProblem], dict[str, object]]:
+    """Every problem of the fields of a MechanicalSystem, and the normalized fields.
+
+    Text anywhere is one of the problems (refused, never evaluated).  The
+    checks that ``with_()`` marked as trusted (fields carried over from a
+    validated model) are skipped.
+    """
+    problems: list[ModelProblem] = []
+
+    def add(quantity: str, message: str, error: type = ModelError) -> None:
+        problems.append(ModelProblem(quantity, message, error))
+
+    def refused(value: object, quantity: str) -> bool:
+        try:
+            refuse_text(value, f"MechanicalSystem: argument {quantity}")
+        except UkdynError as exc:
+            add(quantity, str(exc), type(exc))
+            return True
+        return False
+
+    def parse(value: object, quantity: str) -> sp.Matrix | None:
+        try:
+            return as_matrix(value, quantity)
+        except UkdynError as exc:
+            add(quantity, str(exc), type(exc))
+            return None
+
+    trusted = _TRUSTED.get()  # fields that with_() carried over unchanged from an already validated model
+    c = coords if isinstance(coords, Coordinates) else None
+    if c is None and not refused(coords, "coords"):
+        add("coords", f"coords must be Coordinates (see ukdyn.coordinates), got {type(coords).__name__}",
+            ArgumentError)
+    params_ok = isinstance(parameters, Mapping)
+    if not params_ok:
+        add("parameters", f"parameters must be a mapping of names to numbers, got {type(parameters).__name__}",
+            ArgumentError)
+    M = parse(mass_matrix, "mass_matrix")
+    Q = parse(forces, "forces")
+    B = parse(input_matrix, "input_matrix") if input_matrix is not None else None
+    parsed = M is not None and Q is not None and (B is not None or input_matrix is None)
+    n = c.n if c is not None else 0
+    if c is not None and Q is not None and Q.shape == (1, n) and n > 1:
+        Q = Q.T
+    if c is not None and M is not None:
+        if M.shape != (n, n):
+            add("mass_matrix", f"mass_matrix has shape {M.shape}, expected ({n}, {n}) for coordinates {c.names}")
+    if c is not None and Q is not None and Q.shape != (n, 1):
+        add("forces", f"forces has shape {Q.shape}, expected ({n}, 1)")
+    if c is not None and M is not None and M.shape == (n, n) and "mass_matrix" not in trusted:
+        asym = asymmetric_entries(M)
+        if asym:
+            add("mass_matrix", f"mass_matrix is not symmetric at entries {asym}")
+        bad = M.free_symbols & (set(c.qd) | set(c.qdd))
+        if bad:
+            add("mass_matrix", f"mass_matrix may depend on q and t only, found {sorted(map(str, bad))}")
+    if c is not None and Q is not None:
+        bad = Q.free_symbols & set(c.qdd)
+        if bad:
+            add("forces", f"forces may not depend on accelerations, found {sorted(map(str, bad))}")
+    groups: dict[str, tuple[object, ...]] = {}
+    for quantity, value in (("constraints", constraints), ("monitored", monitored)):
+        if refused(value, quantity):
+            parsed = False
+            continue
+        try:
+            groups[quantity] = tuple(cast("tuple[object, ...]", value))
+        except TypeError:
+            add(quantity, f"{quantity} must be a sequence of Constraint objects, got {type(value).__name__}")
+            parsed = False
+    cons, mons = groups.get("constraints", ()), groups.get("monitored", ())
+    if any(not isinstance(con, Constraint) for con in (*cons, *mons)):
+        parsed = False
+    if "constraints" not in trusted:
+        for con in (*cons, *mons):
+            if not isinstance(con, Constraint):
+                add("constraints", f"constraints must be Constraint objects, got {type(con).__name__}")
+            elif c is not None:
+                for msg in con.check_variables(c):
+                    add("constraints", msg)
+        if c is not None:
+            for con in cons:
+                if isinstance(con, Constraint):
+                    for msg in con.check_linear(c):
+                        add("constraints", msg, NotLinearInAccelerationError)
+        names = [con.name for con in cons if isinstance(con, Constraint)]
+        dup = sorted({nm for nm in names if names.count(nm) > 1})
+        if dup:
+            add("constraints", f"constraint names must be unique, repeated: {dup}", ConstraintError)
+    if B is not None and c is not None:
+        if B.shape[0] != n:
+            add("input_matrix", f"input_matrix has shape {B.shape}, expected ({n}, n_u)")
+        bad = B.free_symbols & (set(c.qd) | set(c.qdd))
+        if bad:
+            add("input_matrix", f"input_matrix may depend on q and t only, found {sorted(map(str, bad))}")
+    input_names = tuple(cast("tuple[str, ...]", input_names))
+    if B is not None and not input_names:
+        input_names = tuple(f"u{i + 1}" for i in range(B.shape[1]))
+    if B is not None and len(input_names) != B.shape[1]:
+        add("input_names", f"{len(input_names)} input names for {B.shape[1]} input columns")
+    if input_matrix is None and input_names:
+        add("input_names", "input_names given without input_matrix")
+    out: dict[str, object] = {"mass_matrix": M, "forces": Q, "constraints": cons, "monitored": mons,
+                              "input_matrix": B, "input_names": input_names}
+    if "parameters" in trusted or not (parsed and c is not None and params_ok):
+        return problems, out  # parameters are judged against parsed expressions only
+    assert M is not None and Q is not None
+    exprs = [*M, *Q, *(e for con in (*cons, *mons) for e in cast(Constraint, con).exprs),
+             *(B if B is not None else [])]
+    try:
+        out["parameters"] = resolve_parameters(exprs, cast(Mapping, parameters), c.all_symbols())
+    except ParameterError as exc:
+        add("parameters", str(exc), ParameterError)
+    return problems, out
+
+
+@refuses_text(text=("input_names",), keyed=("parameters",))
+def validate_system(coords: Coordinates, mass_matrix: sp.Matrix, forces: sp.Matrix, *,
+                    parameters: Mapping[sp.Symbol | str, float] | None = None,
+                    constraints: tuple[Constraint, ...] = (), input_matrix: sp.Matrix | None = None,
+                    input_names: tuple[str, ...] = (), monitored: tuple[Constraint, ...] = ()) -> list[ModelProblem]:
+    """Every problem of a symbolic model description, without raising.
+
+    The checks :class:`MechanicalSystem` runs on construction (it raises one
+    :class:`~ukdyn.errors.InvalidSystemError` listing all of them): the shapes
+    of M (n, n), Q_b (n, 1) and B_u (n, n_u) of Eqs. (1) and (29), the symmetry
+    of M, M and B_u depending on q and t only, Q_b free of q'', each constraint
+    at its level (Eqs. (2)–(4)), acceleration constraints linear in q''
+    (Eq. (12)), unique constraint names, the number of input names, and every
+    free symbol having a value (unknown or misspelt parameters).  Text in an
+    argument is refused before any check (the constructor lists it with the
+    other problems instead).
+
+    Parameters
+    ----------
+    coords : Coordinates
+    mass_matrix : sympy.Matrix, shape (n, n)
+        M(q, t), Eq. (1).
+    forces : sympy.Matrix, shape (n, 1)
+        Q_b(q, q', t), Eq. (1).
+    parameters : mapping of Symbol or str to float, optional
+    constraints : sequence of Constraint
+        Eqs. (2)–(4).
+    input_matrix : sympy.Matrix, shape (n, n_u), optional
+        B_u(q, t), Eq. (29).
+    input_names : sequence of str
+    monitored : sequence of Constraint
+
+    Returns
+    -------
+    list of ModelProblem
+        In the order of the fields; empty for a valid description.
+    """
+    return _mechanical_checks(coords, mass_matrix, forces, {} if parameters is None else parameters, constraints,
+                              input_matrix, input_names, monitored)[0]
 
 
 def as_numeric(system: "MechanicalSystem | NumericSystem") -> NumericSystem:
