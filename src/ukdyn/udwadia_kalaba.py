@@ -1,5 +1,15 @@
 """The numeric Udwadia–Kalaba solve, Eqs. (22)–(28), and its diagnostics.
 
+Steps
+-----
+:func:`udwadia_kalaba` runs, in order: :func:`check_inputs` (shapes and
+finiteness of Eq. (19)), :func:`factor_mass` (Cholesky factor of M, or None when
+singular) and :func:`augment_singular_mass` (Eq. (28)), a_b and e (Eqs. (23),
+(24)), :func:`scaled_constraint_matrix` (G = A L⁻ᵀ, optional row
+equilibration), :func:`kinetic_pseudoinverse` (F = K⁺, Eq. (25)),
+:func:`constraint_forces` (λ, Q_c, a_c, q'', Eqs. (21)–(27)) and
+:func:`check_consistency` (residual and verdict).  Each is usable alone.
+
 Pseudoinverse policy
 --------------------
 The constraint feedback matrix F = K⁺ of Eq. (25) is the Moore–Penrose
@@ -57,7 +67,9 @@ from .errors import (
 )
 from .validation import as_float, as_float_array, as_groups, as_tolerance
 
-__all__ = ["UKResult", "udwadia_kalaba", "InconsistencyPolicy", "consistency_scale"]
+__all__ = ["UKResult", "udwadia_kalaba", "InconsistencyPolicy", "consistency_scale", "check_inputs", "factor_mass",
+           "augment_singular_mass", "scaled_constraint_matrix", "kinetic_pseudoinverse", "constraint_forces",
+           "check_consistency"]
 
 InconsistencyPolicy = Literal["raise", "warn", "ignore"]
 
@@ -244,8 +256,27 @@ def _solve_lower(L: np.ndarray, B: np.ndarray) -> np.ndarray:
     return np.linalg.solve(L, B)
 
 
-def _factor_mass(M: np.ndarray, symmetry_rtol: float) -> np.ndarray | None:
-    """Lower Cholesky factor of M, or None when M is singular PSD."""
+def factor_mass(M: np.ndarray, symmetry_rtol: float) -> np.ndarray | None:
+    """Lower Cholesky factor L of M = L Lᵀ, or None when M is singular positive semi-definite.
+
+    Parameters
+    ----------
+    M : ndarray, shape (n, n)
+        Mass matrix of Eq. (1).
+    symmetry_rtol : float
+        Largest accepted max |M - Mᵀ| relative to max |M|.
+
+    Returns
+    -------
+    ndarray, shape (n, n), or None
+        None when a pivot of the factor is at the noise level n·ε·|M|·1e3 (M
+        singular to working precision; see :func:`augment_singular_mass`).
+
+    Raises
+    ------
+    MassMatrixError
+        When M is not symmetric, or indefinite beyond that noise level.
+    """
     n = M.shape[0]
     scale = float(np.max(np.abs(M))) if M.size else 0.0
     if scale == 0.0:
@@ -289,6 +320,253 @@ def consistency_scale(A: np.ndarray, a_b: np.ndarray, qdd: np.ndarray, b: np.nda
     nA = float(np.linalg.norm(A))
     return nA * (float(np.sqrt(a_b @ a_b)) + float(np.sqrt(qdd @ qdd))) + float(np.sqrt(b @ b)) \
         + np.finfo(float).tiny
+
+
+def check_inputs(M: object, Q: object, A: object, b: object) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The four inputs of Eq. (19) as finite float arrays of matching shapes.
+
+    n is read from the square M; an empty A (and b) becomes shape (0, n).  A
+    mismatch names the quantity that is wrong: Q when it disagrees with M, M
+    when Q and A agree with each other but not with M.
+
+    Parameters
+    ----------
+    M : array_like, shape (n, n)
+        Mass matrix.
+    Q : array_like, shape (n,)
+        Applied generalized force Q_b.
+    A : array_like, shape (n_c, n)
+        Constraint matrix of Eq. (17).
+    b : array_like, shape (n_c,)
+        Right-hand side of Eq. (17).
+
+    Returns
+    -------
+    M, Q, A, b : ndarray
+
+    Raises
+    ------
+    ShapeError, NonFiniteError, ArgumentError
+    """
+    M = _as_float_array(M, "mass matrix M", 2)
+    Q = _as_float_array(Q, "force vector Q", 1)
+    if M.shape[0] != M.shape[1]:
+        raise ShapeError(f"mass matrix M must be square, shape (n, n), got {M.shape}")
+    n = M.shape[0]
+    A = _as_float_array(A, "constraint matrix A")
+    b = _as_float_array(b, "constraint vector b")
+    if Q.shape != (n,):
+        k = Q.shape[0]
+        if A.ndim == 2 and A.size and A.shape[1] == k:
+            raise ShapeError(f"mass matrix M must have shape ({k}, {k}) to match Q of shape ({k},) and A of "
+                             f"shape {A.shape}, got {M.shape}")
+        raise ShapeError(f"force vector Q must have shape ({n},) to match M of shape {M.shape}, got {Q.shape}")
+    if A.size == 0 and b.size == 0:
+        A = np.zeros((0, n))
+        b = np.zeros(0)
+    if A.ndim != 2 or A.shape[1] != n:
+        raise ShapeError(f"constraint matrix A must have shape (n_c, {n}), got {A.shape}")
+    if b.shape != (A.shape[0],):
+        raise ShapeError(f"constraint vector b must have shape ({A.shape[0]},) to match A {A.shape}, got {b.shape}")
+    for arr, name in ((M, "mass matrix M"), (Q, "force vector Q"), (A, "constraint matrix A"), (b, "constraint vector b")):
+        _check_finite(arr, name)
+    return M, Q, A, b
+
+
+def augment_singular_mass(M: np.ndarray, Q: np.ndarray, A: np.ndarray,
+                          b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """M̃ = M + α AᵀA and Q̃ = Q + α Aᵀb for a singular M with C = [M; A] of full column rank.
+
+    Since A q'' = b, the (q'', λ) of Eq. (19) also solves the problem with
+    (M̃, Q̃), and M̃ is positive definite exactly when C of Eq. (28) has full
+    column rank (Udwadia & Phohomsiri 2006).  α matches the scales of M and AᵀA.
+
+    Parameters
+    ----------
+    M : ndarray, shape (n, n)
+        Singular positive semi-definite mass matrix (zero allowed).
+    Q : ndarray, shape (n,)
+    A : ndarray, shape (n_c, n)
+    b : ndarray, shape (n_c,)
+
+    Returns
+    -------
+    M_aug, Q_aug : ndarray
+
+    Raises
+    ------
+    MassMatrixError
+        When rank C < n: the constrained acceleration is not unique.
+    """
+    n, m = M.shape[0], A.shape[0]
+    C = np.vstack([M, A])
+    sC = np.linalg.svd(C, compute_uv=False)
+    tolC = max(C.shape) * _EPS * (sC[0] if sC.size else 0.0) * 1e3
+    rank_C = int(np.sum(sC > tolC))
+    if rank_C < n:
+        raise MassMatrixError(
+            f"mass matrix M is singular and C = [M; A] (Eq. 28) has rank {rank_C} < n = {n}: "
+            "the constrained acceleration is not unique. Add the missing inertia or the "
+            f"constraints that fix the massless directions (singular values of C: {sC})"
+        )
+    # any alpha > 0 works; match the scales of M and AᵀA (M = 0 is allowed: then C = A)
+    m_norm = float(np.linalg.norm(M, 2))
+    alpha = ((m_norm if m_norm > 0.0 else 1.0) / max(np.linalg.norm(A, 2) ** 2, _EPS)) if m else 1.0
+    return M + alpha * (A.T @ A), Q + alpha * (A.T @ b)
+
+
+def scaled_constraint_matrix(L: np.ndarray, A: np.ndarray, *,
+                             equilibrate: bool = False) -> tuple[np.ndarray, np.ndarray | None]:
+    """G = A L⁻ᵀ, so that K = A M⁻¹ Aᵀ = G Gᵀ (Eq. (25)) without forming M⁻¹.
+
+    Parameters
+    ----------
+    L : ndarray, shape (n, n)
+        Lower Cholesky factor of M (or of the augmented M̃).
+    A : ndarray, shape (n_c, n)
+    equilibrate : bool
+        Scale every row of G to unit norm (rows of zero norm are kept).
+
+    Returns
+    -------
+    G : ndarray, shape (n_c, n)
+        With the rows scaled when ``equilibrate``.
+    d : ndarray, shape (n_c,), or None
+        The row scales (G = D A L⁻ᵀ), None without equilibration.
+    """
+    # np.linalg.solve, not scipy's solve_triangular: the latter
+    # costs ~10 ms per tiny call under multithreaded OpenBLAS on a busy machine (measured)
+    G = _solve_lower(L, A.T).T
+    if not equilibrate:
+        return G, None
+    rn = np.linalg.norm(G, axis=1)
+    d = np.where(rn > 0, 1.0 / np.where(rn > 0, rn, 1.0), 1.0)
+    return G * d[:, None], d
+
+
+def kinetic_pseudoinverse(G: np.ndarray, rtol: float) -> tuple[np.ndarray, np.ndarray, int, np.ndarray | None]:
+    """K = G Gᵀ and its pseudoinverse F = K⁺ (Eq. (25)) under the rank decision σᵢ(K) <= rtol·σ_max(K).
+
+    With n_c <= n a Cholesky factor K = R Rᵀ that certifies λ_min(K) >
+    rtol·λ_max(K) gives K⁺ = K⁻¹ directly; otherwise the SVD of G = U S Vᵀ
+    gives K⁺ = U_r S_r⁻² U_rᵀ over the singular values kept (module docstring).
+
+    Parameters
+    ----------
+    G : ndarray, shape (n_c, n)
+        Scaled constraint matrix (:func:`scaled_constraint_matrix`), n_c >= 1.
+    rtol : float
+        Relative tolerance on the singular values of K.
+
+    Returns
+    -------
+    K : ndarray, shape (n_c, n_c)
+    F : ndarray, shape (n_c, n_c)
+        K⁺.
+    rank : int
+        Singular values of K kept.
+    sv : ndarray or None
+        Singular values of K from the SVD, None on the certified Cholesky path.
+    """
+    m, n = G.shape
+    K = G @ G.T
+    chol = _certified_cholesky(K, rtol) if m <= n else None
+    if chol is not None:
+        # every eigenvalue of K is provably above rtol·λ_max: K⁺ = K⁻¹, no SVD needed
+        Rinv, _ = chol
+        return K, Rinv.T @ Rinv, m, None
+    U, s, _ = np.linalg.svd(G, full_matrices=False)
+    sK = s * s
+    keep = sK > rtol * sK[0] if sK[0] > 0 else np.zeros_like(sK, dtype=bool)
+    Ur = U[:, keep]
+    return K, (Ur / sK[keep]) @ Ur.T, int(np.sum(keep)), sK  # K⁺, Eq. (25)
+
+
+def constraint_forces(L: np.ndarray, A: np.ndarray, a_b: np.ndarray, e: np.ndarray, F: np.ndarray,
+                      d: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """λ, Q_c, a_c and q'' from the pseudoinverse F of the (scaled) K, Eqs. (21)–(27).
+
+    Parameters
+    ----------
+    L : ndarray, shape (n, n)
+        Lower Cholesky factor of M.
+    A : ndarray, shape (n_c, n)
+    a_b : ndarray, shape (n,)
+        Unconstrained acceleration M⁻¹ Q_b, Eq. (23).
+    e : ndarray, shape (n_c,)
+        Acceleration error b - A a_b, Eq. (24).
+    F : ndarray, shape (n_c, n_c)
+        K⁺ of the rows scaled by ``d`` (Eq. (25)).
+    d : ndarray, shape (n_c,), optional
+        Row scales of the equilibrated solve.
+
+    Returns
+    -------
+    lam : ndarray, shape (n_c,)
+        λ = -F e for the original rows (D F_s D e with scales), Eq. (22).
+    Qc : ndarray, shape (n,)
+        Q_c = -Aᵀ λ, Eqs. (21) and (26).
+    a_c : ndarray, shape (n,)
+        M⁻¹ Q_c, Eq. (27).
+    qdd : ndarray, shape (n,)
+        a_b + a_c, Eq. (22).
+    """
+    lam = -F @ (e if d is None else e * d)  # Eq. (22)
+    if d is not None:  # back to the original rows: λ = D λ_s
+        lam = d * lam
+    Qc = -A.T @ lam  # Eq. (21), (26)
+    a_c = _cho_solve(L, Qc)  # Eq. (27)
+    return lam, Qc, a_c, a_b + a_c
+
+
+def check_consistency(A: np.ndarray, qdd: np.ndarray, b: np.ndarray, a_b: np.ndarray, rank: int, *,
+                      consistency_rtol: float = 1e-8, on_inconsistent: InconsistencyPolicy = "raise",
+                      stacklevel: int = 2) -> float:
+    """The residual ||A q'' - b||, and the verdict on it when rank(K) < n_c.
+
+    With rank(K) = n_c a solution always exists and the residual is rounding;
+    otherwise a residual above ``consistency_rtol`` times
+    :func:`consistency_scale` means A q'' = b (Eq. (17)) has no solution.
+
+    Parameters
+    ----------
+    A : ndarray, shape (n_c, n)
+    qdd : ndarray, shape (n,)
+    b : ndarray, shape (n_c,)
+    a_b : ndarray, shape (n,)
+        Unconstrained acceleration, Eq. (23) (part of the scale).
+    rank : int
+        rank(K).
+    consistency_rtol : float
+    on_inconsistent : {"raise", "warn", "ignore"}
+    stacklevel : int
+        Of the warning (2: the caller of this function).
+
+    Returns
+    -------
+    float
+        ||A q'' - b||.
+
+    Raises
+    ------
+    InconsistentConstraintsError
+        With the residual and the rank, when inconsistent and ``on_inconsistent="raise"``.
+    """
+    m = A.shape[0]
+    residual = float(np.linalg.norm(A @ qdd - b))
+    scale = consistency_scale(A, a_b, qdd, b)
+    if rank < m and residual > consistency_rtol * scale and on_inconsistent != "ignore":
+        msg = (
+            f"constraints A q'' = b are inconsistent: least-squares residual ||A q'' - b|| = "
+            f"{residual:.3e} (relative {residual / scale:.3e} > {consistency_rtol:.1e}); "
+            f"rank(K) = {rank} of n_c = {m} rows. Remove the conflicting constraints, check that "
+            "the state satisfies the position/velocity constraints, or pass "
+            "on_inconsistent='warn' to accept the least-squares acceleration"
+        )
+        if on_inconsistent == "raise":
+            raise InconsistentConstraintsError(msg)
+        warnings.warn(msg, RuntimeWarning, stacklevel=stacklevel)
+    return residual
 
 
 def udwadia_kalaba(
@@ -348,22 +626,8 @@ def udwadia_kalaba(
     ------
     ShapeError, NonFiniteError, MassMatrixError, InconsistentConstraintsError
     """
-    M = _as_float_array(M, "mass matrix M", 2)
-    Q = _as_float_array(Q, "force vector Q", 1)
-    n = Q.shape[0]
-    if M.shape != (n, n):
-        raise ShapeError(f"mass matrix M must have shape ({n}, {n}) to match Q of shape ({n},), got {M.shape}")
-    A = _as_float_array(A, "constraint matrix A")
-    b = _as_float_array(b, "constraint vector b")
-    if A.size == 0 and b.size == 0:
-        A = np.zeros((0, n))
-        b = np.zeros(0)
-    if A.ndim != 2 or A.shape[1] != n:
-        raise ShapeError(f"constraint matrix A must have shape (n_c, {n}), got {A.shape}")
-    if b.shape != (A.shape[0],):
-        raise ShapeError(f"constraint vector b must have shape ({A.shape[0]},) to match A {A.shape}, got {b.shape}")
-    for arr, name in ((M, "mass matrix M"), (Q, "force vector Q"), (A, "constraint matrix A"), (b, "constraint vector b")):
-        _check_finite(arr, name)
+    M, Q, A, b = check_inputs(M, Q, A, b)
+    n = M.shape[0]
     m = A.shape[0]
     slices = _groups_to_slices(groups, m)
     rtol = as_tolerance(rtol, "rtol (pseudoinverse tolerance on the singular values of K)",
@@ -375,25 +639,11 @@ def udwadia_kalaba(
     if not isinstance(on_inconsistent, str) or on_inconsistent not in ("raise", "warn", "ignore"):
         raise ArgumentError(f"on_inconsistent must be 'raise', 'warn' or 'ignore', got {str(on_inconsistent)[:40]!r}")
 
-    L = _factor_mass(M, symmetry_rtol)
+    L = factor_mass(M, symmetry_rtol)
     mass_singular = L is None
-    Ms, Qs = M, Q
+    Qs = Q
     if L is None:
-        C = np.vstack([M, A])
-        sC = np.linalg.svd(C, compute_uv=False)
-        tolC = max(C.shape) * _EPS * (sC[0] if sC.size else 0.0) * 1e3
-        rank_C = int(np.sum(sC > tolC))
-        if rank_C < n:
-            raise MassMatrixError(
-                f"mass matrix M is singular and C = [M; A] (Eq. 28) has rank {rank_C} < n = {n}: "
-                "the constrained acceleration is not unique. Add the missing inertia or the "
-                f"constraints that fix the massless directions (singular values of C: {sC})"
-            )
-        # any alpha > 0 works; match the scales of M and AᵀA (M = 0 is allowed: then C = A)
-        m_norm = float(np.linalg.norm(M, 2))
-        alpha = ((m_norm if m_norm > 0.0 else 1.0) / max(np.linalg.norm(A, 2) ** 2, _EPS)) if m else 1.0
-        Ms = M + alpha * (A.T @ A)
-        Qs = Q + alpha * (A.T @ b)
+        Ms, Qs = augment_singular_mass(M, Q, A, b)
         L = np.linalg.cholesky(0.5 * (Ms + Ms.T))
 
     a_b = _cho_solve(L, Qs)  # Eq. (23)
@@ -404,54 +654,16 @@ def udwadia_kalaba(
                         K=K, F=K, rank=0, sv=np.zeros(0), residual=0.0, rtol=rtol,
                         groups=slices, mass_singular=mass_singular, M=M, A=A)
 
-    # G = A L^-T, K = G Gᵀ.  np.linalg.solve, not scipy's solve_triangular: the latter
-    # costs ~10 ms per tiny call under multithreaded OpenBLAS on a busy machine (measured)
-    G = _solve_lower(L, A.T).T
-    if equilibrate:
-        rn = np.linalg.norm(G, axis=1)
-        d = np.where(rn > 0, 1.0 / np.where(rn > 0, rn, 1.0), 1.0)
-        G = G * d[:, None]
-        e_s = e * d
-    else:
-        d = None
-        e_s = e
-    K = G @ G.T
-    chol = _certified_cholesky(K, rtol) if m <= n else None
-    if chol is not None:
-        # every eigenvalue of K is provably above rtol·λ_max: K⁺ = K⁻¹, no SVD needed
-        Rinv, _ = chol
-        F = Rinv.T @ Rinv
-        r, sK = m, None
-    else:
-        U, s, _ = np.linalg.svd(G, full_matrices=False)
-        sK = s * s
-        keep = sK > rtol * sK[0] if sK[0] > 0 else np.zeros_like(sK, dtype=bool)
-        r = int(np.sum(keep))
-        Ur = U[:, keep]
-        F = (Ur / sK[keep]) @ Ur.T  # K⁺, Eq. (25)
-    lam = -F @ e_s  # Eq. (22)
+    G, d = scaled_constraint_matrix(L, A, equilibrate=bool(equilibrate))
+    K, F, r, sK = kinetic_pseudoinverse(G, rtol)
+    lam, Qc, a_c, qdd = constraint_forces(L, A, a_b, e, F, d)
     K_solved = None
-    if d is not None:  # back to the original rows: λ = D λ_s, K = D⁻¹ K_s D⁻¹, F = D F_s D
-        lam = d * lam
+    if d is not None:  # K and F of the original rows: K = D⁻¹ K_s D⁻¹, F = D F_s D
         K_solved = K
         K = K / np.outer(d, d)
         F = F * np.outer(d, d)
-    Qc = -A.T @ lam  # Eq. (21), (26)
-    a_c = _cho_solve(L, Qc)  # Eq. (27)
-    qdd = a_b + a_c
-    residual = float(np.linalg.norm(A @ qdd - b))
-    scale = consistency_scale(A, a_b, qdd, b)
-    if r < m and residual > consistency_rtol * scale and on_inconsistent != "ignore":
-        msg = (
-            f"constraints A q'' = b are inconsistent: least-squares residual ||A q'' - b|| = "
-            f"{residual:.3e} (relative {residual / scale:.3e} > {consistency_rtol:.1e}); "
-            f"rank(K) = {r} of n_c = {m} rows. Remove the conflicting constraints, check that "
-            "the state satisfies the position/velocity constraints, or pass "
-            "on_inconsistent='warn' to accept the least-squares acceleration"
-        )
-        if on_inconsistent == "raise":
-            raise InconsistentConstraintsError(msg)
-        warnings.warn(msg, RuntimeWarning, stacklevel=2)
+    residual = check_consistency(A, qdd, b, a_b, r, consistency_rtol=consistency_rtol,
+                                 on_inconsistent=on_inconsistent, stacklevel=3)
     _check_finite(qdd, "constrained acceleration q''")
     return UKResult(qdd=qdd, lam=lam, Qc=Qc, a_b=a_b, a_c=a_c, e=e, K=K, F=F, rank=r,
                     sv=sK, residual=residual, rtol=rtol, groups=slices,
