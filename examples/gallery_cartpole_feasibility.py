@@ -7,7 +7,7 @@ import numpy as np
 
 import ukdyn
 from ukdyn.systems import cartpole as cp
-from ukdyn.systems.tracking import simulate_tracking
+from ukdyn.feasibility import simulate_tracking
 
 law = cp.pole_tracking()
 ref = cp.swing_reference(0.6, 2.0)

@@ -8,8 +8,9 @@ import sympy as sp
 
 import ukdyn
 from ukdyn.constraints import HolonomicConstraint
-from ukdyn.control import (Disturbances, FastLaw, GainDesignError, ParametricPlant, baumgarte, paper_law,
-                           perturbed_initial_state, regular_law, rollout, tracking_metrics, travel_direction)
+from ukdyn.control import (Disturbances, FastLaw, GainDesignError, ParametricPlant, paper_law,
+                           perturbed_initial_state, regular_law, rollout, stabilized_constraint, tracking_metrics,
+                           travel_direction)
 from ukdyn.robots.unicycle import unicycle
 
 
@@ -18,14 +19,14 @@ def plant():
     return ParametricPlant(unicycle().eliminate_constraints(on_manifold=True))
 
 
-def test_baumgarte_keeps_A_and_adds_feedback_to_b():
+def test_stabilized_constraint_keeps_A_and_adds_feedback_to_b():
     s = unicycle()
     c = s.coords
     x, _, th = c.q
     xi = sp.Function("xi")(c.t)
     f = HolonomicConstraint([x - xi], name="f")
     plain = f.index_one(c)
-    stab = baumgarte(f, c, omega=3.0, zeta=0.5).index_one(c)
+    stab = stabilized_constraint(f, c, omega=3.0, zeta=0.5).index_one(c)
     assert sp.simplify(plain.A - stab.A) == sp.zeros(1, 3)
     xd = c.qd[0]
     expected = plain.b[0] - 2 * 0.5 * 3.0 * (xd - xi.diff(c.t)) - 9.0 * (x - xi)
@@ -33,11 +34,11 @@ def test_baumgarte_keeps_A_and_adds_feedback_to_b():
 
 
 @pytest.mark.parametrize("omega,zeta", [(0.0, 1.0), (-2.0, 1.0), (5.0, -0.1), (float("nan"), 1.0)])
-def test_baumgarte_rejects_unstable_gains(omega, zeta):
+def test_stabilized_constraint_rejects_unstable_gains(omega, zeta):
     s = unicycle()
     f = HolonomicConstraint([s.coords.q[0]], name="f")
     with pytest.raises(GainDesignError, match="omega|zeta"):
-        baumgarte(f, s.coords, omega=omega, zeta=zeta)
+        stabilized_constraint(f, s.coords, omega=omega, zeta=zeta)
 
 
 def test_regular_At_is_well_conditioned_for_every_heading():

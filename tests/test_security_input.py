@@ -224,7 +224,7 @@ BASELINE = {
     "ukdyn.control.ParametricPlant": lambda F: dict(system=F.unicycle.eliminate_constraints(on_manifold=True)),
     "ukdyn.control.SampledFeedback": lambda F: dict(law=F.controller, reference_state=F.plan.state),
     "ukdyn.control.Sensor": lambda F: dict(name="s", h=F.sensor.h, sigma=np.ones(3)),
-    "ukdyn.control.baumgarte": lambda F: dict(constraint=F.holonomic, coords=F.coords, omega=1.0),
+    "ukdyn.control.stabilized_constraint": lambda F: dict(constraint=F.holonomic, coords=F.coords, omega=1.0),
     "ukdyn.control.check_second_order_gains": lambda F: dict(omega=1.0, zeta=1.0, size=1),
     "ukdyn.control.dlqr_gain": lambda F: dict(Ad=np.eye(1), Bd=np.eye(1), Q=np.eye(1), R=np.eye(1)),
     "ukdyn.control.zoh_discretize": lambda F: dict(A=-np.eye(1), B=np.eye(1), dt=0.1),

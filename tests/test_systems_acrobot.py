@@ -8,7 +8,7 @@ from sympy.physics import mechanics as me
 
 import ukdyn
 from ukdyn.systems import acrobot as ac
-from ukdyn.systems.tracking import check_feasibility, simulate_tracking
+from ukdyn.feasibility import check_feasibility, simulate_tracking
 
 RTOL = 1e-10
 P = ac.DEFAULTS

@@ -8,7 +8,7 @@ from sympy.physics import mechanics as me
 
 import ukdyn
 from ukdyn.systems import cartpole as cp
-from ukdyn.systems.tracking import check_feasibility, simulate_tracking
+from ukdyn.feasibility import check_feasibility, simulate_tracking
 
 RTOL = 1e-10
 
@@ -89,7 +89,7 @@ def test_overprescribed_motion_is_reported_not_simulated():
 def test_motion_from_the_uep_law_is_realizable_when_fully_prescribed():
     d = cp.demo()
     r = ukdyn.simulate(d.system, d.q0, d.qd0, t_final=1.0, dt=0.01, controller=d.controller)
-    from ukdyn.systems.tracking import prescribed_motion_report
+    from ukdyn.feasibility import prescribed_motion_report
     rep = prescribed_motion_report(d.system, r.t, r.q, r.qd, r.qdd)
     assert rep.feasible and rep.relative_residual.max() <= 1e-12
 

@@ -6,7 +6,7 @@ import pytest
 
 import ukdyn
 from ukdyn.systems import nlink as nl
-from ukdyn.systems.stabilization import drift, simulate_projected
+from ukdyn.stabilization import drift, simulate_projected
 
 P = nl.DEFAULTS
 

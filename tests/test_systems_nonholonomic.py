@@ -7,7 +7,7 @@ import pytest
 import ukdyn
 from ukdyn.systems import rolling_disk as rd
 from ukdyn.systems import sleigh as sl
-from ukdyn.systems.stabilization import drift, simulate_projected
+from ukdyn.stabilization import drift, simulate_projected
 
 RTOL = 1e-10
 

@@ -9,7 +9,7 @@ from sympy.physics import mechanics as me
 
 import ukdyn
 from ukdyn.systems import pendulum as pd
-from ukdyn.systems.stabilization import baumgarte, drift, project, simulate_projected
+from ukdyn.stabilization import baumgarte_system, drift, project, simulate_projected
 
 RTOL = 1e-10  # relative agreement of q'' and Q_c with the independent derivation
 
@@ -95,7 +95,7 @@ def test_energy_conserved_and_drift_removed_by_projection(make):
 def test_baumgarte_reduces_drift():
     d = pd.simple_demo()
     r0 = ukdyn.simulate(d.system, d.q0, d.qd0, t_final=4.0, dt=0.01)
-    rb = ukdyn.simulate(baumgarte(d.system, alpha=1.0), d.q0, d.qd0, t_final=4.0, dt=0.01)
+    rb = ukdyn.simulate(baumgarte_system(d.system, alpha=1.0), d.q0, d.qd0, t_final=4.0, dt=0.01)
     f0, fb = drift(d.system, r0)["f"][-1], drift(d.system, rb)["f"][-1]
     assert fb < 0.25 * f0  # measured ratio 0.105 (1.8e-7 vs 1.7e-6)
 
@@ -107,7 +107,7 @@ def test_project_lands_on_manifold_and_rejects_bad_alpha():
     dr = drift(s, type("R", (), {"t": [0.0], "q": [qp], "qd": [vp]})())
     assert dr["f"][0] <= 1e-13 and dr["g"][0] <= 1e-13
     with pytest.raises(ukdyn.ConstraintError, match="alpha"):
-        baumgarte(s, alpha=-1.0)
+        baumgarte_system(s, alpha=-1.0)
 
 
 def test_bad_parameter_is_rejected():

@@ -6,7 +6,7 @@ import sympy as sp
 
 import ukdyn
 from ukdyn.systems import trailer as tr
-from ukdyn.systems.stabilization import drift, simulate_projected
+from ukdyn.stabilization import drift, simulate_projected
 
 P = tr.DEFAULTS
 

@@ -149,5 +149,5 @@ class DivergenceMonitor:
             rule = f"drift_tol = {self.drift_tol:g} times max(1, ||q0||)" if div.quantity.startswith("|f|") \
                 else f"drift_tol = {self.drift_tol:g} times max(1, ||q'0||)"
             hint = (f"Try a smaller dt (now {dt:g}), or constraint stabilization "
-                    "(ukdyn.systems.stabilization.baumgarte or simulate_projected), or a larger drift_tol")
+                    "(ukdyn.stabilization.baumgarte_system or simulate_projected), or a larger drift_tol")
         return f"the run diverged: {what} ({rule}); the result ends there. {hint}"

@@ -8,7 +8,7 @@ f and g drift with the integration error.  Two standard remedies:
 
       A_f q'' = b_f - 2α (f_q q' + f_t) - β² f,      A_g q'' = b_g - 2α g.
 
-  :func:`baumgarte` returns a :class:`~ukdyn.NumericSystem` that any
+  :func:`baumgarte_system` returns a :class:`~ukdyn.NumericSystem` that any
   :func:`ukdyn.simulate` call accepts.
 
 * **Projection** onto the constraint manifold after every step.  Positions by
@@ -36,7 +36,7 @@ from .integrators import RK4, rk_step
 from .model import MechanicalSystem, NumericSystem
 from .simulate import SimulationResult, time_grid
 
-__all__ = ["ConstraintFunctions", "constraint_functions", "baumgarte", "project",
+__all__ = ["ConstraintFunctions", "constraint_functions", "baumgarte_system", "project",
            "simulate_projected", "drift"]
 
 
@@ -142,8 +142,11 @@ def drift(system: MechanicalSystem, result: SimulationResult) -> dict[str, np.nd
     return {"f": nf, "g": ng}
 
 
-def baumgarte(system: MechanicalSystem, *, alpha: float, beta: float | None = None) -> NumericSystem:
-    """The system with Baumgarte-stabilized constraints (acceleration level).
+def baumgarte_system(system: MechanicalSystem, *, alpha: float, beta: float | None = None) -> NumericSystem:
+    """The system with Baumgarte-stabilized physical constraints (acceleration level).
+
+    Not to be confused with :func:`ukdyn.control.stabilized_constraint`, which
+    stabilizes one virtual constraint of a tracking law.
 
     Parameters
     ----------

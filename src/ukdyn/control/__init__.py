@@ -1,6 +1,6 @@
 """Feedback, estimation and robustness around the UK + UEP inverse dynamics.
 
-* :func:`baumgarte` — stabilized virtual constraints (f̈ + 2ζω ḟ + ω² f = 0).
+* :func:`stabilized_constraint` — stabilized virtual constraints (f̈ + 2ζω ḟ + ω² f = 0).
 * :func:`paper_law`, :func:`regular_law` — the paper's formulation (Eq. (77))
   and a regular tangential/heading formulation for the unicycle.
 * :func:`linearize`, :func:`manifold_basis`, :func:`lqr_gain`, :func:`place_gain`,
@@ -29,7 +29,8 @@ from .linear import (LQRTracking, constraint_sensor, dlqr_gain, linearize, lqr_g
 from .plant import FastLaw, ParametricPlant
 from .sampled import SampledFeedback, SamplingDesignError, SamplingError, is_sampled
 from .saturation import UNICYCLE_CORRECTION_CAPS, CorrectionBound, unicycle_channels
-from .stabilized import baumgarte, check_second_order_gains
+from .stabilized import baumgarte as baumgarte  # deprecated name of stabilized_constraint, not in __all__
+from .stabilized import check_second_order_gains, stabilized_constraint
 
 if TYPE_CHECKING:  # pragma: no cover -- for type checkers only; at run time see __getattr__ below
     from ..robots.unicycle_laws import paper_law, regular_law, travel_direction
@@ -39,7 +40,7 @@ if TYPE_CHECKING:  # pragma: no cover -- for type checkers only; at run time see
 __all__ = [
     "COMBINED", "Disturbances", "EstimatorError", "ExtendedKalmanFilter", "FastLaw", "GainDesignError",
     "LQRTracking", "ObservabilityError", "ParametricPlant", "Rollout", "SampledFeedback", "SamplingError", "Sensor",
-    "StudyResult", "baumgarte",
+    "StudyResult", "stabilized_constraint",
     "check_second_order_gains", "dlqr_gain", "zoh_discretize", "linearize", "lqr_gain", "make_ekf", "manifold_basis",
     "manifold_lqr", "uk_ekf_step", "constraint_sensor", "observability_matrix",
     "odometry_sensor", "paper_law", "perturbed_initial_state", "place_gain", "pose_sensor", "regular_law",

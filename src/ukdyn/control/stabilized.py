@@ -15,6 +15,7 @@ feedback terms vanish and the law is the paper's feedforward.
 
 from __future__ import annotations
 
+import warnings
 from typing import Sequence
 
 import numpy as np
@@ -27,7 +28,7 @@ from ..expressions import refuse_text
 from .errors import GainDesignError
 from ..validation import refuses_text
 
-__all__ = ["baumgarte", "check_second_order_gains"]
+__all__ = ["stabilized_constraint", "check_second_order_gains"]
 
 
 @refuses_text(text=("omega", "zeta"))  # refused below with a GainDesignError
@@ -81,9 +82,12 @@ def check_second_order_gains(omega: float | Sequence[float], zeta: float | Seque
 
 
 @refuses_text(text=("name", "omega", "zeta"))
-def baumgarte(constraint: Constraint, coords: Coordinates, *, omega: float | Sequence[float],
-              zeta: float | Sequence[float] = 1.0, name: str | None = None) -> Constraint:
-    """Stabilized version of a virtual constraint as an acceleration constraint.
+def stabilized_constraint(constraint: Constraint, coords: Coordinates, *, omega: float | Sequence[float],
+                          zeta: float | Sequence[float] = 1.0, name: str | None = None) -> Constraint:
+    """Stabilized version of a virtual constraint as an acceleration constraint (Baumgarte).
+
+    Not to be confused with :func:`ukdyn.stabilization.baumgarte_system`, which
+    stabilizes the physical constraints of a whole system.
 
     Parameters
     ----------
@@ -127,3 +131,21 @@ def baumgarte(constraint: Constraint, coords: Coordinates, *, omega: float | Seq
             gd = (sp.Matrix([f]).jacobian(q) * qd)[0] + (sp.Matrix([f]).jacobian(qd) * qdd)[0] + sp.diff(f, t)
             rows.append(gd + 2 * sp.Float(z[i] * w[i]) * f)
     return AccelerationConstraint(rows, name=name or f"{constraint.name}_stab")
+
+
+@refuses_text(text=("name", "omega", "zeta"))
+def baumgarte(constraint: Constraint, coords: Coordinates, *, omega: float | Sequence[float],
+              zeta: float | Sequence[float] = 1.0, name: str | None = None) -> Constraint:
+    """Deprecated name of :func:`stabilized_constraint` (the same call).
+
+    Parameters
+    ----------
+    constraint : Constraint
+    coords : Coordinates
+    omega : float or sequence of float
+    zeta : float or sequence of float
+    name : str, optional
+    """
+    warnings.warn("ukdyn.control.baumgarte is deprecated: use ukdyn.control.stabilized_constraint "
+                  "(the same function)", DeprecationWarning, stacklevel=2)
+    return stabilized_constraint(constraint, coords, omega=omega, zeta=zeta, name=name)

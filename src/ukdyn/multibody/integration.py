@@ -9,7 +9,7 @@ method keeps its classical order (4 for RK4) on SE(3) × ℝⁿ.  For a model
 whose joints are all 1-D revolute/prismatic the step is the ordinary one.
 
 :func:`project_state` is the kinetic-energy-metric projection of
-:mod:`ukdyn.systems.stabilization` on the manifold: positions by Gauss–Newton
+:mod:`ukdyn.stabilization` on the manifold: positions by Gauss–Newton
 Δ = -M⁻¹ A_pᵀ (A_p M⁻¹ A_pᵀ)⁺ φ(q), q ← q ⊕ Δ, then velocities onto A v = c.
 """
 

@@ -15,7 +15,7 @@ contact forces and joint torques (Eq. (84)): the base rows N_bᵀ Q_t = N_bᵀ A
 (N_b = ker(B_uᵀ)) give the minimum-norm f, and B_u u = Q_t - A_cᵀ f gives u.
 
 When the contacts cannot balance the base wrench of the prescribed motion, A v̇ = b
-has no solution: the :class:`~ukdyn.systems.tracking.FeasibilityReport` carries the
+has no solution: the :class:`~ukdyn.feasibility.FeasibilityReport` carries the
 residuals, as for the cart-pole.
 """
 

@@ -15,7 +15,7 @@ n_φ = [−sin φ, cos φ], the virtual constraints are
     f_1 = t_θᵀ (p − r)                                    (tangential error)
     f_2 = θ − φ(t) + atan(κ d · n_φᵀ (p − r))             (heading, corrected by the lateral error)
 
-stabilized by Baumgarte (``baumgarte``), together with the UEP constraint
+stabilized by Baumgarte (``stabilized_constraint``), together with the UEP constraint
 written with the bounded basis N_u = [−sin θ, cos θ, 0]ᵀ.  The rows of A_t are
 [−m sin θ, m cos θ, 0], [cos θ, sin θ, e_n], [∂f_2/∂x, ∂f_2/∂y, 1]: the first two
 are orthogonal for every θ and the third carries θ, so A_t is regular
@@ -35,7 +35,7 @@ from ..constraints import HolonomicConstraint
 from ..inverse import TrackingLaw
 from ..planning import Plan
 from ..control.errors import GainDesignError
-from ..control.stabilized import baumgarte, check_second_order_gains
+from ..control.stabilized import check_second_order_gains, stabilized_constraint
 from .unicycle import unicycle
 from ..validation import refuses_text
 
@@ -82,7 +82,7 @@ def paper_law(parameters: Mapping[str, float] | None = None, *, omega: float | S
     xi, phi = sp.Function("xi")(t), sp.Function("phi")(t)
     f = HolonomicConstraint([x - xi, th - phi], name="trajectory")
     if omega is not None:
-        f = baumgarte(f, s.coords, omega=omega, zeta=zeta)
+        f = stabilized_constraint(f, s.coords, omega=omega, zeta=zeta)
     else:  # zeta unused, still checked: no silently ignored bad value
         check_second_order_gains(1.0, zeta, 1 if np.ndim(zeta) == 0 else len(cast(Sequence[float], zeta)))
     return TrackingLaw(system=s, trajectory=(f,))
@@ -184,6 +184,6 @@ def _regular_law(parameters: Mapping[str, float] | None = None, *, direction: in
         a = 2.0 * c / math.pi
         correction = sp.Float(a) * sp.atan(sp.Float(kappa * direction / a) * e_n)
     f = HolonomicConstraint([e_t, th - phi + correction], name="regular")
-    stab = baumgarte(f, s.coords, omega=omega, zeta=zeta)
+    stab = stabilized_constraint(f, s.coords, omega=omega, zeta=zeta)
     N = sp.Matrix([-sp.sin(th), sp.cos(th), 0])
     return TrackingLaw(system=s, trajectory=(stab,), null_space=N)

@@ -86,7 +86,7 @@ def cart_and_pole_report(reference, t, system: MechanicalSystem | None = None, *
 
     Returns
     -------
-    ukdyn.systems.tracking.FeasibilityReport
+    ukdyn.feasibility.FeasibilityReport
         Residual ||B_u u - Q_t|| with Q_t = M q_d'' - Q_b: the pole torque the
         motion needs and no actuator provides.
     """

@@ -34,7 +34,7 @@ from ..simulate import SimulationResult, simulate
 from . import acrobot, cartpole, nlink, pendulum, rolling_disk, sleigh, trailer
 from ._spec import DemoSpec
 from .robots import ROBOT_DEMOS, run_robot_demo
-from ..stabilization import baumgarte, drift, simulate_projected
+from ..stabilization import baumgarte_system, drift, simulate_projected
 from ..validation import refuses_text
 
 __all__ = ["DEMOS", "ROBOT_DEMOS", "GalleryOutput", "run_demo", "simulate_demo"]
@@ -95,7 +95,7 @@ def simulate_demo(spec: DemoSpec, *, t_final: float | None = None, dt: float | N
     if stabilization == "projection" and ms is not None:
         res = simulate_projected(ms, spec.q0, spec.qd0, t_final=T, dt=h, controller=spec.controller)
     elif stabilization == "baumgarte" and ms is not None:
-        res = simulate(baumgarte(ms, alpha=alpha), spec.q0, spec.qd0, t_final=T, dt=h, controller=spec.controller)
+        res = simulate(baumgarte_system(ms, alpha=alpha), spec.q0, spec.qd0, t_final=T, dt=h, controller=spec.controller)
     else:
         res = simulate(s, spec.q0, spec.qd0, t_final=T, dt=h, controller=spec.controller)
     elapsed = time.perf_counter() - t0
