@@ -21,7 +21,8 @@ from .constraints import Constraint, IndexOneForm, index_one_form, jacobian
 from .coordinates import Coordinates
 from .errors import (ArgumentError, ConstraintError, InvalidSystemError, ModelError, NotLinearInAccelerationError,
                      ParameterError, ShapeError, UkdynError, invalid_system_error)
-from .expressions import as_matrix, refuse_text
+from .expressions import refuse_text
+from .expressions import as_matrix
 from .validation import as_groups, refuses_text
 
 __all__ = ["MechanicalSystem", "ModelProblem", "NumericSystem", "SystemTerms", "as_numeric", "asymmetric_entries",
