@@ -68,8 +68,7 @@ __all__ = [
     "AccelerationConstraint", "ArgumentError", "ButcherTableau", "Constraint", "ConstraintError", "Coordinates",
     "DivergenceError",
     "ExpressionError", "HolonomicConstraint", "InconsistentConstraintsError", "IndexOneForm",
-    "InputRecovery", "InvalidSystemError", "Linearization", "LinearizationError", "MassMatrixError", "MechanicalSystem",
-    "ModelError", "ModelProblem",
+    "InputRecovery", "Linearization", "LinearizationError", "MassMatrixError", "MechanicalSystem", "ModelError",
     "NonFiniteError", "NotLinearInAccelerationError", "NumericSystem", "OutputExistsError", "OutputPathError",
     "ParameterError", "Path", "Plan",
     "PlanningError", "RK4", "ShapeError", "SimulationResult", "SingularConfigurationError",
@@ -79,5 +78,6 @@ __all__ = [
     "input_null_space_numeric", "integrate_fixed_step", "linear_time_law", "linearize", "paper_eight",
     "paper_ellipse", "quadratic_time_law", "ratio_constraint", "recover_inputs", "rk_step",
     "simulate", "state_function", "symbolic_udwadia_kalaba", "udwadia_kalaba",
-    "underactuation_constraint", "underactuation_terms", "validate_system", "__version__",
+    "underactuation_constraint", "underactuation_terms", "__version__",
+    "InvalidSystemError", "ModelProblem", "validate_system",
 ]

@@ -435,7 +435,7 @@ def scaled_constraint_matrix(L: np.ndarray, A: np.ndarray, *,
         The row scales (G = D A L⁻ᵀ), None without equilibration.
     """
     # np.linalg.solve, not scipy's solve_triangular: the latter
-    # costs ~10 ms per tiny call under multithreaded OpenBLAS on a busy machine (measured)
+    # is slow per tiny call under multithreaded OpenBLAS on a busy machine (measured)
     G = _solve_lower(L, A.T).T
     if not equilibrate:
         return G, None
