@@ -531,6 +531,82 @@ def _numeric_checks(s: NumericSystem) -> tuple[list[ModelProblem], dict[str, obj
     return problems, out
 
 
+def _refused(value: object, quantity: str, problems: list[ModelProblem]) -> bool:
+    """Record text anywhere in ``value`` as a problem (it is never evaluated)."""
+    try:
+        refuse_text(value, f"MechanicalSystem: argument {quantity}")
+    except UkdynError as exc:
+        problems.append(ModelProblem(quantity, str(exc), type(exc)))
+        return True
+    return False
+
+
+def _parsed(value: object, quantity: str, problems: list[ModelProblem]) -> sp.Matrix | None:
+    """``value`` as a SymPy matrix, or None with the reason recorded (text, wrong type, ...)."""
+    try:
+        return as_matrix(value, quantity)
+    except UkdynError as exc:
+        problems.append(ModelProblem(quantity, str(exc), type(exc)))
+        return None
+
+
+def _term_problems(c: Coordinates, M: sp.Matrix | None, Q: sp.Matrix | None, *,
+                   mass_checked: bool) -> list[ModelProblem]:
+    """Shapes of M and Q_b (Eq. (1)), symmetry of M, and the variables each may depend on."""
+    n = c.n
+    out: list[ModelProblem] = []
+    if M is not None and M.shape != (n, n):
+        out.append(ModelProblem("mass_matrix", f"mass_matrix has shape {M.shape}, expected ({n}, {n}) for "
+                                               f"coordinates {c.names}"))
+    if Q is not None and Q.shape != (n, 1):
+        out.append(ModelProblem("forces", f"forces has shape {Q.shape}, expected ({n}, 1)"))
+    if M is not None and M.shape == (n, n) and not mass_checked:
+        asym = asymmetric_entries(M)
+        if asym:
+            out.append(ModelProblem("mass_matrix", f"mass_matrix is not symmetric at entries {asym}"))
+        bad = M.free_symbols & (set(c.qd) | set(c.qdd))
+        if bad:
+            out.append(ModelProblem("mass_matrix", f"mass_matrix may depend on q and t only, found "
+                                                   f"{sorted(map(str, bad))}"))
+    if Q is not None:
+        bad = Q.free_symbols & set(c.qdd)
+        if bad:
+            out.append(ModelProblem("forces", f"forces may not depend on accelerations, found {sorted(map(str, bad))}"))
+    return out
+
+
+def _input_matrix_problems(c: Coordinates, B: sp.Matrix) -> list[ModelProblem]:
+    """Shape of B_u (Eq. (29)) and the variables it may depend on."""
+    out: list[ModelProblem] = []
+    if B.shape[0] != c.n:
+        out.append(ModelProblem("input_matrix", f"input_matrix has shape {B.shape}, expected ({c.n}, n_u)"))
+    bad = B.free_symbols & (set(c.qd) | set(c.qdd))
+    if bad:
+        out.append(ModelProblem("input_matrix", f"input_matrix may depend on q and t only, found "
+                                                f"{sorted(map(str, bad))}"))
+    return out
+
+
+def _constraint_problems(c: Coordinates | None, cons: tuple[object, ...],
+                         mons: tuple[object, ...]) -> list[ModelProblem]:
+    """Constraint objects, each at its level (Eqs. (2)–(4)), linear in q'' (Eq. (12)), unique names."""
+    out: list[ModelProblem] = []
+    for con in (*cons, *mons):
+        if not isinstance(con, Constraint):
+            out.append(ModelProblem("constraints", f"constraints must be Constraint objects, got {type(con).__name__}"))
+        elif c is not None:
+            out.extend(ModelProblem("constraints", msg) for msg in con.check_variables(c))
+    enforced = [con for con in cons if isinstance(con, Constraint)]
+    if c is not None:
+        out.extend(ModelProblem("constraints", msg, NotLinearInAccelerationError)
+                   for con in enforced for msg in con.check_linear(c))
+    names = [con.name for con in enforced]
+    dup = sorted({nm for nm in names if names.count(nm) > 1})
+    if dup:
+        out.append(ModelProblem("constraints", f"constraint names must be unique, repeated: {dup}", ConstraintError))
+    return out
+
+
 def _mechanical_checks(coords: object, mass_matrix: object, forces: object, parameters: object,
                        constraints: object, input_matrix: object, input_names: object,
                        monitored: object) -> tuple[list[ModelProblem], dict[str, object]]:
@@ -541,110 +617,55 @@ def _mechanical_checks(coords: object, mass_matrix: object, forces: object, para
     validated model) are skipped.
     """
     problems: list[ModelProblem] = []
-
-    def add(quantity: str, message: str, error: type = ModelError) -> None:
-        problems.append(ModelProblem(quantity, message, error))
-
-    def refused(value: object, quantity: str) -> bool:
-        try:
-            refuse_text(value, f"MechanicalSystem: argument {quantity}")
-        except UkdynError as exc:
-            add(quantity, str(exc), type(exc))
-            return True
-        return False
-
-    def parse(value: object, quantity: str) -> sp.Matrix | None:
-        try:
-            return as_matrix(value, quantity)
-        except UkdynError as exc:
-            add(quantity, str(exc), type(exc))
-            return None
-
     trusted = _TRUSTED.get()  # fields that with_() carried over unchanged from an already validated model
     c = coords if isinstance(coords, Coordinates) else None
-    if c is None and not refused(coords, "coords"):
-        add("coords", f"coords must be Coordinates (see ukdyn.coordinates), got {type(coords).__name__}",
-            ArgumentError)
-    params_ok = isinstance(parameters, Mapping)
-    if not params_ok:
-        add("parameters", f"parameters must be a mapping of names to numbers, got {type(parameters).__name__}",
-            ArgumentError)
-    M = parse(mass_matrix, "mass_matrix")
-    Q = parse(forces, "forces")
-    B = parse(input_matrix, "input_matrix") if input_matrix is not None else None
-    parsed = M is not None and Q is not None and (B is not None or input_matrix is None)
-    n = c.n if c is not None else 0
-    if c is not None and Q is not None and Q.shape == (1, n) and n > 1:
+    if c is None and not _refused(coords, "coords", problems):
+        problems.append(ModelProblem("coords", f"coords must be Coordinates (see ukdyn.coordinates), got "
+                                               f"{type(coords).__name__}", ArgumentError))
+    if not isinstance(parameters, Mapping):
+        problems.append(ModelProblem("parameters", f"parameters must be a mapping of names to numbers, got "
+                                                   f"{type(parameters).__name__}", ArgumentError))
+    M = _parsed(mass_matrix, "mass_matrix", problems)
+    Q = _parsed(forces, "forces", problems)
+    B = _parsed(input_matrix, "input_matrix", problems) if input_matrix is not None else None
+    if c is not None and Q is not None and Q.shape == (1, c.n) and c.n > 1:
         Q = Q.T
-    if c is not None and M is not None:
-        if M.shape != (n, n):
-            add("mass_matrix", f"mass_matrix has shape {M.shape}, expected ({n}, {n}) for coordinates {c.names}")
-    if c is not None and Q is not None and Q.shape != (n, 1):
-        add("forces", f"forces has shape {Q.shape}, expected ({n}, 1)")
-    if c is not None and M is not None and M.shape == (n, n) and "mass_matrix" not in trusted:
-        asym = asymmetric_entries(M)
-        if asym:
-            add("mass_matrix", f"mass_matrix is not symmetric at entries {asym}")
-        bad = M.free_symbols & (set(c.qd) | set(c.qdd))
-        if bad:
-            add("mass_matrix", f"mass_matrix may depend on q and t only, found {sorted(map(str, bad))}")
-    if c is not None and Q is not None:
-        bad = Q.free_symbols & set(c.qdd)
-        if bad:
-            add("forces", f"forces may not depend on accelerations, found {sorted(map(str, bad))}")
-    groups: dict[str, tuple[object, ...]] = {}
+    if c is not None:
+        problems += _term_problems(c, M, Q, mass_checked="mass_matrix" in trusted)
+    seqs: dict[str, tuple[object, ...]] = {}
     for quantity, value in (("constraints", constraints), ("monitored", monitored)):
-        if refused(value, quantity):
-            parsed = False
+        if _refused(value, quantity, problems):
             continue
         try:
-            groups[quantity] = tuple(cast("tuple[object, ...]", value))
+            seqs[quantity] = tuple(cast("tuple[object, ...]", value))
         except TypeError:
-            add(quantity, f"{quantity} must be a sequence of Constraint objects, got {type(value).__name__}")
-            parsed = False
-    cons, mons = groups.get("constraints", ()), groups.get("monitored", ())
-    if any(not isinstance(con, Constraint) for con in (*cons, *mons)):
-        parsed = False
+            problems.append(ModelProblem(quantity, f"{quantity} must be a sequence of Constraint objects, got "
+                                                   f"{type(value).__name__}"))
+    cons, mons = seqs.get("constraints", ()), seqs.get("monitored", ())
     if "constraints" not in trusted:
-        for con in (*cons, *mons):
-            if not isinstance(con, Constraint):
-                add("constraints", f"constraints must be Constraint objects, got {type(con).__name__}")
-            elif c is not None:
-                for msg in con.check_variables(c):
-                    add("constraints", msg)
-        if c is not None:
-            for con in cons:
-                if isinstance(con, Constraint):
-                    for msg in con.check_linear(c):
-                        add("constraints", msg, NotLinearInAccelerationError)
-        names = [con.name for con in cons if isinstance(con, Constraint)]
-        dup = sorted({nm for nm in names if names.count(nm) > 1})
-        if dup:
-            add("constraints", f"constraint names must be unique, repeated: {dup}", ConstraintError)
-    if B is not None and c is not None:
-        if B.shape[0] != n:
-            add("input_matrix", f"input_matrix has shape {B.shape}, expected ({n}, n_u)")
-        bad = B.free_symbols & (set(c.qd) | set(c.qdd))
-        if bad:
-            add("input_matrix", f"input_matrix may depend on q and t only, found {sorted(map(str, bad))}")
-    input_names = tuple(cast("tuple[str, ...]", input_names))
-    if B is not None and not input_names:
-        input_names = tuple(f"u{i + 1}" for i in range(B.shape[1]))
-    if B is not None and len(input_names) != B.shape[1]:
-        add("input_names", f"{len(input_names)} input names for {B.shape[1]} input columns")
-    if input_matrix is None and input_names:
-        add("input_names", "input_names given without input_matrix")
+        problems += _constraint_problems(c, cons, mons)
+    if c is not None and B is not None:
+        problems += _input_matrix_problems(c, B)
+    names = tuple(cast("tuple[str, ...]", input_names))
+    if B is not None and not names:
+        names = tuple(f"u{i + 1}" for i in range(B.shape[1]))
+    if B is not None and len(names) != B.shape[1]:
+        problems.append(ModelProblem("input_names", f"{len(names)} input names for {B.shape[1]} input columns"))
+    if input_matrix is None and names:
+        problems.append(ModelProblem("input_names", "input_names given without input_matrix"))
     out: dict[str, object] = {"mass_matrix": M, "forces": Q, "constraints": cons, "monitored": mons,
-                              "input_matrix": B, "input_names": input_names}
-    if "parameters" in trusted or not (parsed and c is not None and params_ok):
-        return problems, out  # parameters are judged against parsed expressions only
-    assert M is not None and Q is not None
-    exprs = [*M, *Q, *(e for con in (*cons, *mons) for e in cast(Constraint, con).exprs),
+                              "input_matrix": B, "input_names": names}
+    # the parameters are judged against the expressions, so only when every one of them was read
+    complete = (M is not None and Q is not None and (B is not None or input_matrix is None)
+                and len(seqs) == 2 and all(isinstance(k, Constraint) for k in (*cons, *mons)))
+    if "parameters" in trusted or c is None or not isinstance(parameters, Mapping) or not complete:
+        return problems, out
+    exprs = [*cast(sp.Matrix, M), *cast(sp.Matrix, Q), *(e for k in (*cons, *mons) for e in cast(Constraint, k).exprs),
              *(B if B is not None else [])]
     try:
-        out["parameters"] = resolve_parameters(exprs, cast(Mapping, parameters), c.all_symbols())
+        out["parameters"] = resolve_parameters(exprs, parameters, c.all_symbols())
     except ParameterError as exc:
-        add("parameters", str(exc), ParameterError)
+        problems.append(ModelProblem("parameters", str(exc), ParameterError))
     return problems, out
 
 
