@@ -66,7 +66,7 @@ def lie_rk_step(robot: RobotModel, accel: Accel, t: float, q: np.ndarray, v: np.
         qi = robot.integrate(q, th) if i else q
         kth.append(vi if (euclid or i == 0) else np.linalg.solve(robot.integrate_jacobian(q, th), vi))
         kv.append(np.asarray(accel(t + c[i] * dt, qi, vi), dtype=float))
-    th = sum(dt * bw[i] * kth[i] for i in range(s) if bw[i] != 0.0)
+    th = np.asarray(sum(dt * bw[i] * kth[i] for i in range(s) if bw[i] != 0.0), dtype=float)
     vn = v + sum(dt * bw[i] * kv[i] for i in range(s) if bw[i] != 0.0)
     return robot.integrate(q, th), vn
 

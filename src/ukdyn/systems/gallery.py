@@ -160,7 +160,7 @@ def _plots(spec: DemoSpec, res: SimulationResult, summary: dict, out: Path, *, a
         plotting.gallery_animation(out / "animation.gif", res.t, res.q, spec.draw, title=spec.name, fps=fps,
                                    extent=spec.extent)
         files.append("animation.gif")
-    rows = [[k, v] for k, v in summary.items() if isinstance(v, (int, float)) and not isinstance(v, bool)]
+    rows = [(k, v) for k, v in summary.items() if isinstance(v, (int, float)) and not isinstance(v, bool)]
     units_of = {"t_final": "s", "dt": "s", "simulation_seconds": "s", "steps": "–", "max_f": "units of f",
                 "max_g": "units of ḟ, g", "energy_error": "J",
                 "tracking_error": "units of the prescribed coordinates"}
