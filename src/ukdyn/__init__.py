@@ -18,6 +18,7 @@ from .errors import (
     DivergenceError,
     ExpressionError,
     InconsistentConstraintsError,
+    InvalidSystemError,
     LinearizationError,
     MassMatrixError,
     ModelError,
@@ -36,7 +37,7 @@ from .errors import (
 from .integrators import RK4, ButcherTableau, integrate_fixed_step, rk_step
 from .inverse import TrackingLaw
 from .linearization import Linearization, linearize
-from .model import MechanicalSystem, NumericSystem, SystemTerms
+from .model import MechanicalSystem, ModelProblem, NumericSystem, SystemTerms, validate_system
 from .planning import (
     Path,
     Plan,
@@ -78,4 +79,5 @@ __all__ = [
     "paper_ellipse", "quadratic_time_law", "ratio_constraint", "recover_inputs", "rk_step",
     "simulate", "state_function", "symbolic_udwadia_kalaba", "udwadia_kalaba",
     "underactuation_constraint", "underactuation_terms", "__version__",
+    "InvalidSystemError", "ModelProblem", "validate_system",
 ]

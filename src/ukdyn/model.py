@@ -18,7 +18,9 @@ import sympy as sp
 
 from .constraints import Constraint, IndexOneForm, index_one_form, jacobian
 from .coordinates import Coordinates
-from .errors import ArgumentError, ModelError, ParameterError, ShapeError
+from .errors import (ArgumentError, ConstraintError, InvalidSystemError, ModelError, NotLinearInAccelerationError,
+                     ParameterError, ShapeError, UkdynError, invalid_system_error)
+from .expressions import refuse_text
 from .expressions import as_matrix
 from .lambdify import numeric_function
 from .parameters import resolve_parameters
@@ -27,7 +29,8 @@ from .validation import as_groups, refuses_text
 if TYPE_CHECKING:
     from .compile import Kernel
 
-__all__ = ["MechanicalSystem", "NumericSystem", "SystemTerms", "as_numeric", "asymmetric_entries"]
+__all__ = ["MechanicalSystem", "ModelProblem", "NumericSystem", "SystemTerms", "as_numeric", "asymmetric_entries",
+           "validate_system"]
 
 # names of MechanicalSystem checks that with_() may skip (the fields they read are unchanged)
 _TRUSTED: ContextVar[frozenset[str]] = ContextVar("ukdyn_model_trusted", default=frozenset())
@@ -175,26 +178,11 @@ class NumericSystem:
     name: str = "system"
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "groups", as_groups(self.groups, f"groups of NumericSystem {self.name!r}"))
-        problems = []
-        if isinstance(self.n, (bool, np.bool_)) or not isinstance(self.n, (int, np.integer)) or self.n < 1:
-            problems.append(f"n must be a positive integer, got {self.n!r}")
-        for attr in ("mass_matrix", "forces"):
-            if not callable(getattr(self, attr)):
-                problems.append(f"{attr} must be callable")
-        for attr in ("constraints", "input_matrix", "position_residual", "velocity_residual"):
-            v = getattr(self, attr)
-            if v is not None and not callable(v):
-                problems.append(f"{attr} must be callable or None")
-        if self.constraints is None and self.groups:
-            problems.append("groups given but no constraints callable")
-        n_ok = int(self.n) if isinstance(self.n, (int, np.integer)) else 0
-        names = tuple(self.coordinate_names) or tuple(f"q{i}" for i in range(n_ok))
-        if len(names) != self.n:
-            problems.append(f"{len(names)} coordinate names for n = {self.n}")
+        problems, normalized = _numeric_checks(self)
         if problems:
-            raise ModelError(f"invalid NumericSystem {self.name!r}: " + "; ".join(problems))
-        object.__setattr__(self, "coordinate_names", names)
+            raise _invalid(f"invalid NumericSystem {self.name!r}", problems)
+        for attr, value in normalized.items():
+            object.__setattr__(self, attr, value)
 
     @property
     def n_inputs(self) -> int:
@@ -242,7 +230,7 @@ class NumericSystem:
         return B
 
 
-@refuses_text(text=("name", "input_names", "parameters"))  # parameters: checked by resolve_parameters
+# no @refuses_text: validate_system refuses text in every field itself, listed with the other problems
 @dataclass(frozen=True, eq=False)
 class MechanicalSystem:
     """A symbolic mechanical system M(q,t) q'' = Q_b(q,q',t) + Q_c (+ B_u u).
@@ -280,68 +268,13 @@ class MechanicalSystem:
     monitored: tuple[Constraint, ...] = ()
 
     def __post_init__(self) -> None:
-        c = self.coords
-        if not isinstance(c, Coordinates):
-            raise ArgumentError(f"coords must be Coordinates (see ukdyn.coordinates), got {type(c).__name__}")
-        if not isinstance(self.parameters, Mapping):
-            raise ArgumentError(f"parameters must be a mapping of names to numbers, got {type(self.parameters).__name__}")
-        n = c.n
-        problems: list[str] = []
-        # fields that with_() carried over unchanged from an already validated model
-        trusted = _TRUSTED.get()
-        M = as_matrix(self.mass_matrix, "mass_matrix")
-        Q = as_matrix(self.forces, "forces")
-        if Q.shape == (1, n) and n > 1:
-            Q = Q.T
-        if M.shape != (n, n):
-            problems.append(f"mass_matrix has shape {M.shape}, expected ({n}, {n}) for coordinates {c.names}")
-        if Q.shape != (n, 1):
-            problems.append(f"forces has shape {Q.shape}, expected ({n}, 1)")
-        if M.shape == (n, n) and "mass_matrix" not in trusted:
-            asym = asymmetric_entries(M)
-            if asym:
-                problems.append(f"mass_matrix is not symmetric at entries {asym}")
-            bad = M.free_symbols & (set(c.qd) | set(c.qdd))
-            if bad:
-                problems.append(f"mass_matrix may depend on q and t only, found {sorted(map(str, bad))}")
-        bad = Q.free_symbols & set(c.qdd)
-        if bad:
-            problems.append(f"forces may not depend on accelerations, found {sorted(map(str, bad))}")
-        cons = tuple(self.constraints)
-        mons = tuple(self.monitored)
-        for con in (() if "constraints" in trusted else (*cons, *mons)):
-            if not isinstance(con, Constraint):
-                problems.append(f"constraints must be Constraint objects, got {type(con).__name__}")
-            else:
-                problems.extend(con.check_variables(c))
-        B = None
-        if self.input_matrix is not None:
-            B = as_matrix(self.input_matrix, "input_matrix")
-            if B.shape[0] != n:
-                problems.append(f"input_matrix has shape {B.shape}, expected ({n}, n_u)")
-            bad = B.free_symbols & (set(c.qd) | set(c.qdd))
-            if bad:
-                problems.append(f"input_matrix may depend on q and t only, found {sorted(map(str, bad))}")
-        names = tuple(self.input_names)
-        if B is not None and not names:
-            names = tuple(f"u{i + 1}" for i in range(B.shape[1]))
-        if B is not None and len(names) != B.shape[1]:
-            problems.append(f"{len(names)} input names for {B.shape[1]} input columns")
-        if B is None and names:
-            problems.append("input_names given without input_matrix")
+        problems, normalized = _mechanical_checks(self.coords, self.mass_matrix, self.forces, self.parameters,
+                                                  self.constraints, self.input_matrix, self.input_names,
+                                                  self.monitored)
         if problems:
-            raise ModelError(f"invalid model {self.name!r}:\n  - " + "\n  - ".join(problems))
-        object.__setattr__(self, "mass_matrix", M)
-        object.__setattr__(self, "forces", Q)
-        object.__setattr__(self, "constraints", cons)
-        object.__setattr__(self, "monitored", mons)
-        object.__setattr__(self, "input_matrix", B)
-        object.__setattr__(self, "input_names", names)
-        if "parameters" in trusted:
-            return
-        exprs = [*M, *Q, *(e for con in (*cons, *mons) for e in con.exprs), *(B if B is not None else [])]
-        resolved = resolve_parameters(exprs, self.parameters, c.all_symbols())
-        object.__setattr__(self, "parameters", resolved)
+            raise _invalid(f"invalid model {self.name!r}", problems)
+        for attr, value in normalized.items():
+            object.__setattr__(self, attr, value)
 
     # ------------------------------------------------------------------ symbolic
     @property
@@ -487,6 +420,244 @@ class MechanicalSystem:
     def input_influence(self, t: float, q: np.ndarray) -> np.ndarray:
         """Numeric B_u(q, t)."""
         return self.numeric.input_influence(t, q)
+
+
+@dataclass(frozen=True)
+class ModelProblem:
+    """One problem of a system description, as :func:`validate_system` reports it.
+
+    Attributes
+    ----------
+    quantity : str
+        The field it concerns: ``"coords"``, ``"mass_matrix"`` (M, Eq. (1)),
+        ``"forces"`` (Q_b, Eq. (1)), ``"constraints"`` (Eqs. (2)–(4)),
+        ``"input_matrix"`` (B_u, Eq. (29)), ``"input_names"``, ``"parameters"``, ...
+    message : str
+        What is wrong, with the values, and what to do.
+    error : type
+        The error this problem alone is (:class:`~ukdyn.ModelError`,
+        :class:`~ukdyn.ParameterError`, :class:`~ukdyn.TextNotAllowedError`, ...).
+    """
+
+    quantity: str
+    message: str
+    error: type = ModelError
+
+    def __str__(self) -> str:
+        return self.message
+
+
+def _invalid(head: str, problems: list[ModelProblem]) -> InvalidSystemError:
+    """One error listing every problem; an instance of each problem's error type too."""
+    return invalid_system_error(head + ":\n  - " + "\n  - ".join(p.message for p in problems), tuple(problems),
+                                tuple(p.error for p in problems))
+
+
+def _numeric_checks(s: NumericSystem) -> tuple[list[ModelProblem], dict[str, object]]:
+    """Problems of a NumericSystem's fields, and the normalized ``groups`` and ``coordinate_names``."""
+    problems: list[ModelProblem] = []
+    out: dict[str, object] = {}
+    try:
+        out["groups"] = groups = as_groups(s.groups, f"groups of NumericSystem {s.name!r}")
+    except UkdynError as exc:
+        problems.append(ModelProblem("groups", str(exc), type(exc)))
+        groups = ()
+    if isinstance(s.n, (bool, np.bool_)) or not isinstance(s.n, (int, np.integer)) or s.n < 1:
+        problems.append(ModelProblem("n", f"n must be a positive integer, got {s.n!r}"))
+    for attr in ("mass_matrix", "forces"):
+        if not callable(getattr(s, attr)):
+            problems.append(ModelProblem(attr, f"{attr} must be callable"))
+    for attr in ("constraints", "input_matrix", "position_residual", "velocity_residual"):
+        v = getattr(s, attr)
+        if v is not None and not callable(v):
+            problems.append(ModelProblem(attr, f"{attr} must be callable or None"))
+    if s.constraints is None and groups:
+        problems.append(ModelProblem("groups", "groups given but no constraints callable"))
+    n_ok = int(s.n) if isinstance(s.n, (int, np.integer)) else 0
+    names = tuple(s.coordinate_names) or tuple(f"q{i}" for i in range(n_ok))
+    if len(names) != s.n:
+        problems.append(ModelProblem("coordinate_names", f"{len(names)} coordinate names for n = {s.n}"))
+    out["coordinate_names"] = names
+    return problems, out
+
+
+def _refused(value: object, quantity: str, problems: list[ModelProblem]) -> bool:
+    """Record text anywhere in ``value`` as a problem (it is never evaluated)."""
+    try:
+        refuse_text(value, f"MechanicalSystem: argument {quantity}")
+    except UkdynError as exc:
+        problems.append(ModelProblem(quantity, str(exc), type(exc)))
+        return True
+    return False
+
+
+def _parsed(value: object, quantity: str, problems: list[ModelProblem]) -> sp.Matrix | None:
+    """``value`` as a SymPy matrix, or None with the reason recorded (text, wrong type, ...)."""
+    try:
+        return as_matrix(value, quantity)
+    except UkdynError as exc:
+        problems.append(ModelProblem(quantity, str(exc), type(exc)))
+        return None
+
+
+def _term_problems(c: Coordinates, M: sp.Matrix | None, Q: sp.Matrix | None, *,
+                   mass_checked: bool) -> list[ModelProblem]:
+    """Shapes of M and Q_b (Eq. (1)), symmetry of M, and the variables each may depend on."""
+    n = c.n
+    out: list[ModelProblem] = []
+    if M is not None and M.shape != (n, n):
+        out.append(ModelProblem("mass_matrix", f"mass_matrix has shape {M.shape}, expected ({n}, {n}) for "
+                                               f"coordinates {c.names}"))
+    if Q is not None and Q.shape != (n, 1):
+        out.append(ModelProblem("forces", f"forces has shape {Q.shape}, expected ({n}, 1)"))
+    if M is not None and M.shape == (n, n) and not mass_checked:
+        asym = asymmetric_entries(M)
+        if asym:
+            out.append(ModelProblem("mass_matrix", f"mass_matrix is not symmetric at entries {asym}"))
+        bad = M.free_symbols & (set(c.qd) | set(c.qdd))
+        if bad:
+            out.append(ModelProblem("mass_matrix", f"mass_matrix may depend on q and t only, found "
+                                                   f"{sorted(map(str, bad))}"))
+    if Q is not None:
+        bad = Q.free_symbols & set(c.qdd)
+        if bad:
+            out.append(ModelProblem("forces", f"forces may not depend on accelerations, found {sorted(map(str, bad))}"))
+    return out
+
+
+def _input_matrix_problems(c: Coordinates, B: sp.Matrix) -> list[ModelProblem]:
+    """Shape of B_u (Eq. (29)) and the variables it may depend on."""
+    out: list[ModelProblem] = []
+    if B.shape[0] != c.n:
+        out.append(ModelProblem("input_matrix", f"input_matrix has shape {B.shape}, expected ({c.n}, n_u)"))
+    bad = B.free_symbols & (set(c.qd) | set(c.qdd))
+    if bad:
+        out.append(ModelProblem("input_matrix", f"input_matrix may depend on q and t only, found "
+                                                f"{sorted(map(str, bad))}"))
+    return out
+
+
+def _constraint_problems(c: Coordinates | None, cons: tuple[object, ...],
+                         mons: tuple[object, ...]) -> list[ModelProblem]:
+    """Constraint objects, each at its level (Eqs. (2)–(4)), linear in q'' (Eq. (12)), unique names."""
+    out: list[ModelProblem] = []
+    for con in (*cons, *mons):
+        if not isinstance(con, Constraint):
+            out.append(ModelProblem("constraints", f"constraints must be Constraint objects, got {type(con).__name__}"))
+        elif c is not None:
+            out.extend(ModelProblem("constraints", msg) for msg in con.check_variables(c))
+    enforced = [con for con in cons if isinstance(con, Constraint)]
+    if c is not None:
+        out.extend(ModelProblem("constraints", msg, NotLinearInAccelerationError)
+                   for con in enforced for msg in con.check_linear(c))
+    names = [con.name for con in enforced]
+    dup = sorted({nm for nm in names if names.count(nm) > 1})
+    if dup:
+        out.append(ModelProblem("constraints", f"constraint names must be unique, repeated: {dup}", ConstraintError))
+    return out
+
+
+def _mechanical_checks(coords: object, mass_matrix: object, forces: object, parameters: object,
+                       constraints: object, input_matrix: object, input_names: object,
+                       monitored: object) -> tuple[list[ModelProblem], dict[str, object]]:
+    """Every problem of the fields of a MechanicalSystem, and the normalized fields.
+
+    Text anywhere is one of the problems (refused, never evaluated).  The
+    checks that ``with_()`` marked as trusted (fields carried over from a
+    validated model) are skipped.
+    """
+    problems: list[ModelProblem] = []
+    trusted = _TRUSTED.get()  # fields that with_() carried over unchanged from an already validated model
+    c = coords if isinstance(coords, Coordinates) else None
+    if c is None and not _refused(coords, "coords", problems):
+        problems.append(ModelProblem("coords", f"coords must be Coordinates (see ukdyn.coordinates), got "
+                                               f"{type(coords).__name__}", ArgumentError))
+    if not isinstance(parameters, Mapping):
+        problems.append(ModelProblem("parameters", f"parameters must be a mapping of names to numbers, got "
+                                                   f"{type(parameters).__name__}", ArgumentError))
+    M = _parsed(mass_matrix, "mass_matrix", problems)
+    Q = _parsed(forces, "forces", problems)
+    B = _parsed(input_matrix, "input_matrix", problems) if input_matrix is not None else None
+    if c is not None and Q is not None and Q.shape == (1, c.n) and c.n > 1:
+        Q = Q.T
+    if c is not None:
+        problems += _term_problems(c, M, Q, mass_checked="mass_matrix" in trusted)
+    seqs: dict[str, tuple[object, ...]] = {}
+    for quantity, value in (("constraints", constraints), ("monitored", monitored)):
+        if _refused(value, quantity, problems):
+            continue
+        try:
+            seqs[quantity] = tuple(cast("tuple[object, ...]", value))
+        except TypeError:
+            problems.append(ModelProblem(quantity, f"{quantity} must be a sequence of Constraint objects, got "
+                                                   f"{type(value).__name__}"))
+    cons, mons = seqs.get("constraints", ()), seqs.get("monitored", ())
+    if "constraints" not in trusted:
+        problems += _constraint_problems(c, cons, mons)
+    if c is not None and B is not None:
+        problems += _input_matrix_problems(c, B)
+    names = tuple(cast("tuple[str, ...]", input_names))
+    if B is not None and not names:
+        names = tuple(f"u{i + 1}" for i in range(B.shape[1]))
+    if B is not None and len(names) != B.shape[1]:
+        problems.append(ModelProblem("input_names", f"{len(names)} input names for {B.shape[1]} input columns"))
+    if input_matrix is None and names:
+        problems.append(ModelProblem("input_names", "input_names given without input_matrix"))
+    out: dict[str, object] = {"mass_matrix": M, "forces": Q, "constraints": cons, "monitored": mons,
+                              "input_matrix": B, "input_names": names}
+    # the parameters are judged against the expressions, so only when every one of them was read
+    complete = (M is not None and Q is not None and (B is not None or input_matrix is None)
+                and len(seqs) == 2 and all(isinstance(k, Constraint) for k in (*cons, *mons)))
+    if "parameters" in trusted or c is None or not isinstance(parameters, Mapping) or not complete:
+        return problems, out
+    exprs = [*cast(sp.Matrix, M), *cast(sp.Matrix, Q), *(e for k in (*cons, *mons) for e in cast(Constraint, k).exprs),
+             *(B if B is not None else [])]
+    try:
+        out["parameters"] = resolve_parameters(exprs, parameters, c.all_symbols())
+    except ParameterError as exc:
+        problems.append(ModelProblem("parameters", str(exc), ParameterError))
+    return problems, out
+
+
+@refuses_text(text=("input_names",), keyed=("parameters",))
+def validate_system(coords: Coordinates, mass_matrix: sp.Matrix, forces: sp.Matrix, *,
+                    parameters: Mapping[sp.Symbol | str, float] | None = None,
+                    constraints: tuple[Constraint, ...] = (), input_matrix: sp.Matrix | None = None,
+                    input_names: tuple[str, ...] = (), monitored: tuple[Constraint, ...] = ()) -> list[ModelProblem]:
+    """Every problem of a symbolic model description, without raising.
+
+    The checks :class:`MechanicalSystem` runs on construction (it raises one
+    :class:`~ukdyn.errors.InvalidSystemError` listing all of them): the shapes
+    of M (n, n), Q_b (n, 1) and B_u (n, n_u) of Eqs. (1) and (29), the symmetry
+    of M, M and B_u depending on q and t only, Q_b free of q'', each constraint
+    at its level (Eqs. (2)–(4)), acceleration constraints linear in q''
+    (Eq. (12)), unique constraint names, the number of input names, and every
+    free symbol having a value (unknown or misspelt parameters).  Text in an
+    argument is refused before any check (the constructor lists it with the
+    other problems instead).
+
+    Parameters
+    ----------
+    coords : Coordinates
+    mass_matrix : sympy.Matrix, shape (n, n)
+        M(q, t), Eq. (1).
+    forces : sympy.Matrix, shape (n, 1)
+        Q_b(q, q', t), Eq. (1).
+    parameters : mapping of Symbol or str to float, optional
+    constraints : sequence of Constraint
+        Eqs. (2)–(4).
+    input_matrix : sympy.Matrix, shape (n, n_u), optional
+        B_u(q, t), Eq. (29).
+    input_names : sequence of str
+    monitored : sequence of Constraint
+
+    Returns
+    -------
+    list of ModelProblem
+        In the order of the fields; empty for a valid description.
+    """
+    return _mechanical_checks(coords, mass_matrix, forces, {} if parameters is None else parameters, constraints,
+                              input_matrix, input_names, monitored)[0]
 
 
 def as_numeric(system: "MechanicalSystem | NumericSystem") -> NumericSystem:

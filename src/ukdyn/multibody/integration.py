@@ -9,7 +9,7 @@ method keeps its classical order (4 for RK4) on SE(3) × ℝⁿ.  For a model
 whose joints are all 1-D revolute/prismatic the step is the ordinary one.
 
 :func:`project_state` is the kinetic-energy-metric projection of
-:mod:`ukdyn.systems.stabilization` on the manifold: positions by Gauss–Newton
+:mod:`ukdyn.stabilization` on the manifold: positions by Gauss–Newton
 Δ = -M⁻¹ A_pᵀ (A_p M⁻¹ A_pᵀ)⁺ φ(q), q ← q ⊕ Δ, then velocities onto A v = c.
 """
 
@@ -24,7 +24,7 @@ from ..dynamics import Controller
 from ..errors import NonFiniteError, ShapeError, UkdynError
 from ..integrators import RK4, ButcherTableau
 from ..simulate import SimulationResult, time_grid
-from ..systems.stabilization import _weighted_correction
+from ..stabilization import _weighted_correction
 from .constraints import ConstraintSet, FrameConstraint
 from .dynamics import Method, as_constraint_set, forward_dynamics
 from .model import RobotModel
@@ -66,7 +66,7 @@ def lie_rk_step(robot: RobotModel, accel: Accel, t: float, q: np.ndarray, v: np.
         qi = robot.integrate(q, th) if i else q
         kth.append(vi if (euclid or i == 0) else np.linalg.solve(robot.integrate_jacobian(q, th), vi))
         kv.append(np.asarray(accel(t + c[i] * dt, qi, vi), dtype=float))
-    th = sum(dt * bw[i] * kth[i] for i in range(s) if bw[i] != 0.0)
+    th = np.asarray(sum(dt * bw[i] * kth[i] for i in range(s) if bw[i] != 0.0), dtype=float)
     vn = v + sum(dt * bw[i] * kv[i] for i in range(s) if bw[i] != 0.0)
     return robot.integrate(q, th), vn
 

@@ -15,7 +15,7 @@ contact forces and joint torques (Eq. (84)): the base rows N_bᵀ Q_t = N_bᵀ A
 (N_b = ker(B_uᵀ)) give the minimum-norm f, and B_u u = Q_t - A_cᵀ f gives u.
 
 When the contacts cannot balance the base wrench of the prescribed motion, A v̇ = b
-has no solution: the :class:`~ukdyn.systems.tracking.FeasibilityReport` carries the
+has no solution: the :class:`~ukdyn.feasibility.FeasibilityReport` carries the
 residuals, as for the cart-pole.
 """
 
@@ -31,7 +31,7 @@ from scipy.linalg.lapack import dsyev as _dsyev
 from scipy.linalg.lapack import dtrtri as _dtrtri
 
 from ..errors import ShapeError
-from ..systems.tracking import FeasibilityReport
+from ..feasibility import FeasibilityReport
 from ..errors import MassMatrixError
 from ..udwadia_kalaba import UKResult, consistency_scale
 from ..underactuation import input_null_space_numeric
