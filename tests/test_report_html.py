@@ -133,7 +133,7 @@ def _measure(tmp: Path, report: Path) -> dict:
 def paper_report(tmp_path_factory):
     """report.html of a short paper study (T = 0.1 s), as ``ukdyn paper`` writes it (~10-20 s: derivation)."""
     from ukdyn.report import write_paper_report, write_run_figures
-    from ukdyn.robots.paper_study import TrackingJob, paper_plans, run_trackings
+    from ukdyn.robots.paper_study import PAPER_RMS, TrackingJob, paper_plans, run_trackings
 
     tmp = tmp_path_factory.mktemp("paper-report")
     runs = run_trackings([TrackingJob(name=n, plan=p) for n, p in paper_plans().items()], dt=5e-3, t_final=0.1,
@@ -141,7 +141,7 @@ def paper_report(tmp_path_factory):
     for name, r in runs.items():
         write_run_figures(r, tmp, label={"ellipse": 1, "eight": 2}[name],
                           figure_numbers={"ellipse": (2, 3, 4), "eight": (5, 6, 7)}[name], stem=name)
-    return write_paper_report(tmp, runs, {}, settings={"dt [s]": 5e-3, "T [s]": 0.1})
+    return write_paper_report(tmp, runs, {}, paper=PAPER_RMS, settings={"dt [s]": 5e-3, "T [s]": 0.1})
 
 
 @pytest.mark.slow

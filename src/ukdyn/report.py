@@ -317,14 +317,31 @@ def paper_tables(runs: Mapping[str, TrackingRun], rounded: Mapping[str, Tracking
 
 
 def write_paper_report(directory: str | os.PathLike, runs: Mapping[str, TrackingRun],
-                       rounded: Mapping[str, TrackingRun], *, settings: Mapping[str, object]) -> Path:
+                       rounded: Mapping[str, TrackingRun], *, paper: Mapping[str, Mapping[str, float]],
+                       settings: Mapping[str, object]) -> Path:
     """``report.html`` for ``ukdyn paper``: Tables 4–5 next to the paper's, Figs. 2–7, settings, versions.
 
     The figures are the ``fig*.svg`` and ``deviations_*.svg`` files that
     :func:`write_run_figures` wrote into ``directory``.
-    """
-    from .robots.paper_study import PAPER_RMS
 
+    Parameters
+    ----------
+    directory : path
+        Existing directory holding the figures; the report is ``directory / "report.html"``.
+    runs : mapping of str to TrackingRun
+        ``ellipse`` and/or ``eight`` from the exact initial states.
+    rounded : mapping of str to TrackingRun
+        The same from the rounded initial conditions of Tables 2–3 (may be empty).
+    paper : mapping
+        The printed reference values, ``paper[name]["x_rms" | "y_rms"]`` (m), e.g.
+        :data:`ukdyn.robots.paper_study.PAPER_RMS`.
+    settings : mapping
+        The run's settings, listed at the end of the page.
+
+    Returns
+    -------
+    Path
+    """
     d = Path(directory)
     captions = {"time_law": "time law γ(t)", "controls": "control actions v₁, v₂ (Eq. (85)) and wheel torques "
                 "u₁, u₂ (Eq. (87))", "configuration": "x, y, θ and the planar path, desired drawn over simulated",
@@ -347,7 +364,7 @@ def write_paper_report(directory: str | os.PathLike, runs: Mapping[str, Tracking
     first = next(iter(runs.values())).result
     full = {"integrator": first.method, "steps N": int(first.t.size - 1), "trajectories": ", ".join(runs),
             **settings}
-    return write_html_report(d, "ukdyn paper: Figs. 2–7 and Tables 4–5", figs, paper_tables(runs, rounded, PAPER_RMS),
+    return write_html_report(d, "ukdyn paper: Figs. 2–7 and Tables 4–5", figs, paper_tables(runs, rounded, paper),
                              full, intro=intro)
 
 

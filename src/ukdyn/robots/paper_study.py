@@ -2,7 +2,9 @@
 
 Everything here is built on the public API: the unicycle model
 (:func:`ukdyn.robots.unicycle`), its tracking law, a :class:`ukdyn.Plan` and
-:func:`ukdyn.simulate`.
+:func:`ukdyn.simulate`.  :func:`run_paper_study` runs the whole study (what
+``ukdyn paper`` does); :func:`ukdyn.robots.paper_outputs.write_paper_outputs`
+writes its files.
 """
 
 from __future__ import annotations
@@ -15,12 +17,16 @@ import numpy as np
 
 from ..parallel import fork_map, resolve_workers
 from ..planning import Plan, paper_eight, paper_ellipse
-from ..simulate import SimulationResult, simulate
+from ..simulate import SimulationResult, simulate, time_grid
 from ..tracking_run import TrackingRun, rms_all_samples, rms_deviation
 from .unicycle import UnicycleTracking, unicycle_tracking
 
 __all__ = [
+    "PAPER_DT",
     "PAPER_RMS",
+    "PAPER_T_FINAL",
+    "PaperStudy",
+    "RmsComparison",
     "TABLE2",
     "TABLE3",
     "TrackingRun",
@@ -31,6 +37,7 @@ __all__ = [
     "TrackingJob",
     "paper_plans",
     "rounded_initial_state",
+    "run_paper_study",
 ]
 
 PAPER_RMS: dict[str, dict[str, float]] = {
@@ -38,6 +45,11 @@ PAPER_RMS: dict[str, dict[str, float]] = {
     "eight": {"x_rms": 1.532e-10, "y_rms": 1.551e-5},  # Table 5
 }
 """RMS deviations printed in Tables 4 and 5 (m)."""
+
+PAPER_DT = 5e-3
+"""Δt of the paper's runs (s), Eq. (93)."""
+PAPER_T_FINAL = 5.0
+"""T of the paper's runs (s), Eq. (93)."""
 
 TABLE2 = {"x0": 1.5, "y0": 0.0, "theta0": -1.5708, "xdot0": 0.0, "ydot0": 1.0, "thetadot0": 6.0}
 """Initial conditions of the ellipse as printed (rounded) in Table 2."""
@@ -213,3 +225,132 @@ def run_trackings(jobs: Sequence[TrackingJob], *, tracking: UnicycleTracking | N
     finally:
         _BATCH = None
     return {j.name: _tracking_run(j.plan, res, j.name) for j, res in zip(jobs, results)}
+
+
+# --------------------------------------------------------------------------- the whole study
+
+@dataclass(frozen=True, eq=False)
+class RmsComparison:
+    """One line of Tables 4–5: an RMS deviation of ukdyn next to the paper's.
+
+    Attributes
+    ----------
+    trajectory : str
+        ``"ellipse"`` (Table 4) or ``"eight"`` (Table 5).
+    quantity : str
+        ``"x_rms"`` or ``"y_rms"``.
+    ukdyn : float
+        Eq. (100), averaged over t^1..t^N (m).
+    all_samples : float
+        The same average over all N+1 samples, t^0 included (m).
+    paper : float
+        The value printed in the paper (m), :data:`PAPER_RMS`.
+    rounded : float or None
+        Eq. (100) of the run from the rounded initial conditions of Tables 2–3
+        (m); None when that run was not made.
+    """
+
+    trajectory: str
+    quantity: str
+    ukdyn: float
+    all_samples: float
+    paper: float
+    rounded: float | None
+
+
+@dataclass(frozen=True, eq=False)
+class PaperStudy:
+    """The runs of Section 3.6, as :func:`run_paper_study` makes them.
+
+    Attributes
+    ----------
+    runs : dict of str to TrackingRun
+        ``ellipse`` and ``eight`` from the exact initial state of each plan.
+    rounded : dict of str to TrackingRun
+        The same plans from the rounded initial conditions printed in
+        Tables 2–3 (empty when not run).
+    dt, t_final : float
+        Δt and T of Eq. (93) (s).
+    """
+
+    runs: dict[str, TrackingRun]
+    rounded: dict[str, TrackingRun]
+    dt: float
+    t_final: float
+
+    @property
+    def like_for_like(self) -> bool:
+        """True when Δt and T are the paper's (:data:`PAPER_DT`, :data:`PAPER_T_FINAL`)."""
+        return (self.dt, self.t_final) == (PAPER_DT, PAPER_T_FINAL)
+
+    def comparison(self) -> list[RmsComparison]:
+        """Tables 4–5: per trajectory, x_RMS and y_RMS of ukdyn next to :data:`PAPER_RMS`."""
+        out = []
+        for name, run in self.runs.items():
+            for key, i, ref in (("x_rms", 0, "xi"), ("y_rms", 1, "eta")):
+                rr = self.rounded.get(name)
+                out.append(RmsComparison(
+                    trajectory=name, quantity=key, ukdyn=getattr(run, key),
+                    all_samples=rms_all_samples(run.result.q[:, i], run.reference[ref]),
+                    paper=PAPER_RMS[name][key], rounded=None if rr is None else getattr(rr, key)))
+        return out
+
+
+def run_paper_study(*, dt: float = PAPER_DT, t_final: float = PAPER_T_FINAL, rounded: bool = True,
+                    tracking: UnicycleTracking | None = None,
+                    progress: Callable[[str, bool], Callable[[int, int], None] | None] | None = None,
+                    workers: int | None = None) -> PaperStudy:
+    """The numerical study of Section 3.6: the ellipse and the eight under the law of Eq. (88).
+
+    Each plan (Eqs. (96)–(99)) is run from its exact initial state and, with
+    ``rounded``, again from the rounded initial conditions printed in Tables
+    2–3 (they violate pure rolling slightly; the law has no feedback, so the
+    error they start with is never corrected).  The runs go to forked workers
+    (:func:`run_trackings`).
+
+    Parameters
+    ----------
+    dt, t_final : float
+        Δt and T of Eq. (93) (s); T must be a multiple of Δt.  The paper's
+        Tables 4–5 are for 5e-3 s and 5 s.
+    rounded : bool
+        Also run from the rounded initial conditions of Tables 2–3.
+    tracking : UnicycleTracking, optional
+        A prebuilt law (default: Table 1's, derived here).
+    progress : callable ``(label, parallel) -> callback or None``, optional
+        Called once per run with the run's label and whether the runs share
+        the terminal from parallel workers; the ``(done, total)`` callback it
+        returns (or None) reports that run's progress.
+    workers : int, optional
+        Processes, as in :func:`run_trackings`.
+
+    Returns
+    -------
+    PaperStudy
+
+    Raises
+    ------
+    ArgumentError
+        If T is not a positive multiple of Δt.
+    """
+    time_grid(t_final, dt)  # before the derivation
+    plans = paper_plans()
+    parallel = resolve_workers(workers, len(plans) * (2 if rounded else 1)) > 1
+
+    def report(label: str) -> Callable[[int, int], None] | None:
+        return progress(label, parallel) if progress is not None else None
+
+    jobs = []
+    for name, plan in plans.items():
+        jobs.append(TrackingJob(name=name, plan=plan, progress=report(name)))
+        if rounded:
+            q0, qd0 = rounded_initial_state(name)  # off the plan on purpose (Tables 2-3 are rounded)
+            jobs.append(TrackingJob(name=f"{name}{_ROUNDED}", plan=plan, q0=q0, qd0=qd0, check_initial=False,
+                                    warn_off_plan=False, progress=report(f"{name} (rounded)")))
+    done = run_trackings(jobs, tracking=tracking, dt=dt, t_final=t_final, workers=workers)
+    return PaperStudy(runs={n: r for n, r in done.items() if not n.endswith(_ROUNDED)},
+                      rounded={n.removesuffix(_ROUNDED): r for n, r in done.items() if n.endswith(_ROUNDED)},
+                      dt=dt, t_final=t_final)
+
+
+_ROUNDED = "-rounded-ics"
