@@ -24,8 +24,9 @@ from .errors import ModelError
 from .io import write_csv
 from .tracking_run import TrackingRun
 
-__all__ = ["history_columns", "write_history", "write_run_figures", "run_summary", "ReportFigure", "ReportTable",
-           "write_html_report", "paper_tables", "write_paper_report", "write_paper_exports"]
+__all__ = ["history_columns", "write_history", "write_run_figures", "run_summary", "run_record", "write_run_outputs",
+           "ReportFigure", "ReportTable", "write_html_report", "paper_tables", "write_paper_report",
+           "write_paper_exports"]
 
 _UNITS = {
     "t": "s", "x": "m", "y": "m", "theta": "rad", "xdot": "m/s", "ydot": "m/s", "thetadot": "rad/s",
@@ -84,6 +85,60 @@ def run_summary(run: TrackingRun) -> dict[str, float]:
     }
     if r.residual_g is not None:
         out["max_rolling_residual"] = float(np.max(np.abs(r.residual_g)))
+    return out
+
+
+def run_record(run: TrackingRun, *, settings: Mapping[str, object]) -> dict[str, object]:
+    """Everything about one run in one JSON-ready mapping (``summary.json`` of ``ukdyn simulate``).
+
+    Parameters
+    ----------
+    run : TrackingRun
+    settings : mapping
+        The run's settings (Δt, T, method, parameters, ...), stored after the trajectory's name.
+
+    Returns
+    -------
+    dict
+        ``trajectory``, the settings, the path and time law as text, the initial state, the
+        simulation's status and message, and :func:`run_summary`.
+    """
+    plan, res = run.plan, run.result
+    q0, qd0 = res.q[0], res.qd[0]
+    return {"trajectory": plan.name, **settings,
+            "path": {"xi": str(plan.path.xi), "eta": str(plan.path.eta), "gamma(t)": str(plan.law.gamma)},
+            "heading0": float(q0[2]), "q0": q0.tolist(), "qd0": qd0.tolist(),
+            "status": res.status, "message": res.message, **run_summary(run)}
+
+
+def write_run_outputs(run: TrackingRun, out_dir: str | os.PathLike, *, record: Mapping[str, object],
+                      label: int = 1, overwrite: bool = False) -> Path:
+    """``history.csv``, ``summary.json`` and the figures of one run, in a directory created whole or not at all.
+
+    Parameters
+    ----------
+    run : TrackingRun
+    out_dir : path
+        The output directory (:func:`ukdyn.io.atomic_output_dir`).
+    record : mapping
+        Written as ``summary.json`` (:func:`run_record`).
+    label : int
+        Trajectory number in the figure titles.
+    overwrite : bool
+        Replace ``out_dir`` if an earlier ukdyn run wrote it.
+
+    Returns
+    -------
+    Path
+        ``out_dir``.
+    """
+    from .io import atomic_output_dir, write_json
+
+    out = Path(out_dir)
+    with atomic_output_dir(out, overwrite=overwrite) as tmp:
+        write_history(run, tmp / "history.csv")
+        write_json(tmp / "summary.json", dict(record))
+        write_run_figures(run, tmp, label=label, stem=run.plan.name)
     return out
 
 

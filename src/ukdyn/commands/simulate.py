@@ -134,7 +134,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from ..io import atomic_output_dir, check_output_dir, write_json
+    from ..io import check_output_dir
     from ..robots import TABLE1, unicycle_tracking
     from ..robots.paper_study import run_tracking
     from ..simulate import time_grid
@@ -157,23 +157,16 @@ def _run(args: argparse.Namespace) -> int:
     run_ = run_tracking(plan, name=plan.name, dt=args.dt, t_final=args.t_final, q0=args.q0, qd0=args.qd0,
                         tracking=tracking, method=args.method, check_initial=not args.no_check_initial,
                         progress=progress_printer(plan.name, enabled=not args.no_progress))
-    from ..report import run_summary, write_history, write_run_figures
+    from ..report import run_record, write_run_outputs
 
-    q0, qd0 = run_.result.q[0], run_.result.qd[0]
-    summary = {"trajectory": plan.name, "dt": args.dt, "T": args.t_final, "method": args.method,
-               "parameters": params,
-               "path": {"xi": str(plan.path.xi), "eta": str(plan.path.eta), "gamma(t)": str(plan.law.gamma)},
-               "heading0": float(q0[2]), "q0": q0.tolist(), "qd0": qd0.tolist(),
-               "status": run_.result.status, "message": run_.result.message, **run_summary(run_)}
+    summary = run_record(run_, settings={"dt": args.dt, "T": args.t_final, "method": args.method,
+                                         "parameters": params})
     if out is not None:
         import matplotlib
 
         matplotlib.use("Agg")
         phase("ukdyn simulate", f"writing {out} ...", enabled=not args.no_progress)
-        with atomic_output_dir(out, overwrite=args.overwrite) as tmp:
-            write_history(run_, tmp / "history.csv")
-            write_json(tmp / "summary.json", summary)
-            write_run_figures(run_, tmp, label=1, stem=plan.name)
+        write_run_outputs(run_, out, record=summary, label=1, overwrite=args.overwrite)
     print(json.dumps(summary, indent=2))
     if not run_.result.success:
         import sys
