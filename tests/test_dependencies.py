@@ -107,3 +107,18 @@ def test_importing_the_generic_packages_loads_no_case_study():
             "print(sorted(m for m in sys.modules if m == 'ukdyn.robots' or m.startswith('ukdyn.robots.')))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, timeout=120)
     assert out.stdout.strip() == "[]"
+
+
+def test_only_the_command_line_chooses_a_matplotlib_backend():
+    """Library code never calls matplotlib.use / pyplot.switch_backend: the caller (the CLI: Agg) chooses."""
+    bad = []
+    for p in sorted(SRC.rglob("*.py")):
+        rel = p.relative_to(SRC).as_posix()
+        if rel.startswith("commands/") or rel == "cli.py":
+            continue
+        for node in ast.walk(ast.parse(p.read_text(encoding="utf-8"))):
+            if (isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute)
+                    and node.func.attr in ("use", "switch_backend")
+                    and isinstance(node.func.value, ast.Name) and node.func.value.id in ("matplotlib", "mpl", "plt")):
+                bad.append(f"{rel}:{node.lineno}")
+    assert not bad, f"library modules choose a Matplotlib backend: {bad}"

@@ -118,3 +118,57 @@ def test_robustness_legend_counts_bounded_runs():
     legend = err.legends[0]
     assert [t.get_text().split(":")[0] for t in legend.get_texts()] == ["paper", "regular"]
     assert all("ellipse 4/4" in t.get_text() for t in legend.get_texts())
+
+
+# ------------------------------------------------------------------ drawing into the caller's axes / figure
+
+def _run():
+    """The parts of a TrackingRun the paper's figures read: x = ξ + 1e-9 sin t, y = η, θ = φ."""
+    from types import SimpleNamespace
+
+    ref = {"xi": np.cos(T), "eta": 0.5 * np.sin(T), "phi": T, "gamma": 2 * T}
+    q = np.column_stack([ref["xi"] + 1e-9 * np.sin(T), ref["eta"], ref["phi"]])
+    res = SimpleNamespace(t=T, q=q, qd=np.gradient(q, T, axis=0), u=np.column_stack([T, -T]))
+    return SimpleNamespace(name="demo", result=res, reference=ref, v=np.column_stack([0 * T, 2 * T]),
+                           x_rms=1e-9, y_rms=0.0)
+
+
+def _drawn(fig) -> list[np.ndarray]:
+    return [np.asarray(ln.get_ydata(), dtype=float) for ax in fig.axes for ln in ax.lines]
+
+
+def test_time_law_draws_into_the_given_axes():
+    fig, (left, right) = plt.subplots(1, 2)
+    assert plotting.time_law_figure(_run(), label=1, ax=right) is fig
+    assert not left.lines and len(right.lines) == 1
+    np.testing.assert_array_equal(right.lines[0].get_ydata(), 2 * T)  # γ(t), nothing else
+
+
+@pytest.mark.parametrize("draw", [
+    lambda fig: plotting.controls_figure(_run(), label=1, fig=fig),
+    lambda fig: plotting.configuration_figure(_run(), label=1, fig=fig),
+    lambda fig: plotting.tracking_error_figure(_run(), fig=fig),
+    lambda fig: plotting.gallery_motion_figure(T, np.column_stack([T, T]), ["x", "a"], ["m", "rad"], title="d",
+                                               fig=fig),
+    lambda fig: plotting.gallery_drift_figure(T, f=T, g=None, energy_error=None, title="d", stabilization="none",
+                                              fig=fig),
+    lambda fig: plotting.robustness_error_figure(_Study(all_diverged=False), fig=fig),
+    lambda fig: plotting.robustness_paths_figure(_Study(all_diverged=False), fig=fig),
+])
+def test_multi_panel_figures_draw_into_the_given_empty_figure(draw):
+    mine = plt.figure()
+    assert draw(mine) is mine
+    own = draw(None)  # the same drawing in a figure of its own
+    assert len(mine.axes) == len(own.axes) > 0
+    for a, b in zip(_drawn(mine), _drawn(own)):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_a_figure_that_is_not_empty_is_refused():
+    import ukdyn
+
+    fig, _ = plt.subplots()
+    with pytest.raises(ukdyn.ArgumentError, match="fig already holds 1 axes.*empty figure"):
+        plotting.controls_figure(_run(), label=1, fig=fig)
+    with pytest.raises(ukdyn.ArgumentError, match="fig must be a matplotlib Figure.*ax="):
+        plotting.tracking_error_figure(_run(), fig=fig.axes[0])

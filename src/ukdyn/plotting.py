@@ -1,8 +1,10 @@
 """Figures: the paper's numerical section (Figs. 2–7), the gallery and the robustness study.
 
 Most of the library's figures (the multibody robots and the sweep report draw their own).  Library
-code never selects a Matplotlib backend: the command line selects Agg.  Every axis has a label with its
-unit; quantities of different units get separate axes; log axes state the floor below which values are drawn.
+code never selects a Matplotlib backend: the command line selects Agg.  Every figure function returns
+its Figure and draws into the caller's ``ax=`` (one-axis figures) or empty ``fig=`` (several axes)
+when given one.  Every axis has a label with its unit; quantities of different units get separate
+axes; log axes state the floor below which values are drawn.
 """
 
 from __future__ import annotations
@@ -12,7 +14,10 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from .errors import ArgumentError
+
 if TYPE_CHECKING:  # pragma: no cover
+    from matplotlib.axes import Axes
     from matplotlib.figure import Figure
 
     from .tracking_run import TrackingRun
@@ -31,6 +36,20 @@ def _plt():
     return plt
 
 
+def _figure(fig: "Figure | None", figsize: tuple[float, float]) -> "Figure":
+    """``fig`` to draw into (it must be empty), or a new figure of ``figsize`` inches."""
+    if fig is None:
+        return _plt().figure(figsize=figsize)
+    from matplotlib.figure import Figure
+
+    if not isinstance(fig, Figure):
+        raise ArgumentError(f"fig must be a matplotlib Figure, got {type(fig).__name__}; pass ax= for one axis")
+    if fig.axes or fig.texts:
+        raise ArgumentError(f"fig already holds {len(fig.axes)} axes and {len(fig.texts)} texts; pass an empty "
+                            "figure (matplotlib.pyplot.figure()) or none")
+    return fig
+
+
 def save_figure(fig: "Figure", stem: Path) -> list[Path]:
     """Write ``stem.png`` and ``stem.svg``; return the paths."""
     stem = Path(stem)
@@ -43,10 +62,25 @@ def save_figure(fig: "Figure", stem: Path) -> list[Path]:
     return out
 
 
-def time_law_figure(run: "TrackingRun", *, label: int) -> "Figure":
-    """Fig. 2 / Fig. 5: the time law γ(t)."""
-    plt = _plt()
-    fig, ax = plt.subplots(figsize=(6, 4))
+def time_law_figure(run: "TrackingRun", *, label: int, ax: "Axes | None" = None) -> "Figure":
+    """Fig. 2 / Fig. 5: the time law γ(t).
+
+    Parameters
+    ----------
+    run : TrackingRun
+    label : int
+        Trajectory number of the paper (1 ellipse, 2 eight), in the labels.
+    ax : matplotlib Axes, optional
+        Draw into it (default: a new figure).
+
+    Returns
+    -------
+    Figure
+        The figure of ``ax``.
+    """
+    if ax is None:
+        ax = _figure(None, (6, 4)).subplots()
+    fig = ax.figure
     ax.plot(run.result.t, run.reference["gamma"], color="C0")
     ax.set_xlabel("time t (s)")
     ax.set_ylabel(f"curve parameter γ{label} (–)")
@@ -55,12 +89,25 @@ def time_law_figure(run: "TrackingRun", *, label: int) -> "Figure":
     return fig
 
 
-def controls_figure(run: "TrackingRun", *, label: int) -> "Figure":
-    """Fig. 3 / Fig. 6: v1, v2 (Eq. (85)) and u1, u2 (Eq. (87))."""
-    plt = _plt()
+def controls_figure(run: "TrackingRun", *, label: int, fig: "Figure | None" = None) -> "Figure":
+    """Fig. 3 / Fig. 6: v1, v2 (Eq. (85)) and u1, u2 (Eq. (87)).
+
+    Parameters
+    ----------
+    run : TrackingRun
+    label : int
+        Trajectory number of the paper (1 ellipse, 2 eight).
+    fig : matplotlib Figure, optional
+        An empty figure to draw the 2 × 2 panels into (default: a new one).
+
+    Returns
+    -------
+    Figure
+    """
     t = run.result.t
     u = run.result.u if run.result.u is not None else np.zeros((t.size, 2))
-    fig, axs = plt.subplots(2, 2, figsize=(10, 7), sharex=True)
+    fig = _figure(fig, (10, 7))
+    axs = fig.subplots(2, 2, sharex=True)
     panels = [
         (axs[0, 0], run.v[:, 0], "v₁ longitudinal control (N·m)", "a"),
         (axs[0, 1], run.v[:, 1], "v₂ angular control (N·m)", "b"),
@@ -79,12 +126,25 @@ def controls_figure(run: "TrackingRun", *, label: int) -> "Figure":
     return fig
 
 
-def configuration_figure(run: "TrackingRun", *, label: int) -> "Figure":
-    """Fig. 4 / Fig. 7: x, y, θ and the planar path, desired drawn over actual."""
-    plt = _plt()
+def configuration_figure(run: "TrackingRun", *, label: int, fig: "Figure | None" = None) -> "Figure":
+    """Fig. 4 / Fig. 7: x, y, θ and the planar path, desired drawn over actual.
+
+    Parameters
+    ----------
+    run : TrackingRun
+    label : int
+        Trajectory number of the paper (1 ellipse, 2 eight).
+    fig : matplotlib Figure, optional
+        An empty figure to draw the 2 × 2 panels into (default: a new one).
+
+    Returns
+    -------
+    Figure
+    """
     t, q = run.result.t, run.result.q
     ref = run.reference
-    fig, axs = plt.subplots(2, 2, figsize=(10, 8))
+    fig = _figure(fig, (10, 8))
+    axs = fig.subplots(2, 2)
     specs = [
         (axs[0, 0], q[:, 0], ref["xi"], "x (m)", "ξ (desired)", "a"),
         (axs[0, 1], q[:, 1], ref["eta"], "y (m)", "η (desired)", "b"),
@@ -113,11 +173,22 @@ def configuration_figure(run: "TrackingRun", *, label: int) -> "Figure":
     return fig
 
 
-def tracking_error_figure(run: "TrackingRun") -> "Figure":
-    """Deviations x - ξ and y - η whose RMS is Eq. (100)."""
-    plt = _plt()
+def tracking_error_figure(run: "TrackingRun", *, fig: "Figure | None" = None) -> "Figure":
+    """Deviations x - ξ and y - η whose RMS is Eq. (100).
+
+    Parameters
+    ----------
+    run : TrackingRun
+    fig : matplotlib Figure, optional
+        An empty figure to draw the two panels into (default: a new one).
+
+    Returns
+    -------
+    Figure
+    """
     t, q, ref = run.result.t, run.result.q, run.reference
-    fig, axs = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
+    fig = _figure(fig, (7, 6))
+    axs = fig.subplots(2, 1, sharex=True)
     axs[0].plot(t, q[:, 0] - ref["xi"], color="C0")
     axs[0].set_ylabel("x − ξ (m)")
     axs[0].set_title(f"x_RMS = {run.x_rms:.4g} m", loc="right", fontsize=9)
@@ -165,9 +236,8 @@ def _legend_right(ax, n: int) -> None:
               frameon=False, borderaxespad=0.0)
 
 
-def _note_figure(title: str, text: str) -> "Figure":
-    plt = _plt()
-    fig = plt.figure(figsize=(7, 1.8))
+def _note_figure(title: str, text: str, fig: "Figure | None" = None) -> "Figure":
+    fig = _figure(fig, (7, 1.8))
     fig.text(0.5, 0.62, title, ha="center", va="center", fontsize=12)
     fig.text(0.5, 0.32, text, ha="center", va="center", fontsize=9, color="0.25", wrap=True)
     return fig
@@ -184,11 +254,26 @@ def _grouped(units: list[str]) -> list[tuple[str, list[int]]]:
 # --------------------------------------------------------------------------- gallery figures
 
 def gallery_motion_figure(t: np.ndarray, q: np.ndarray, names: list[str], units: list[str], *,
-                          title: str) -> "Figure":
-    """q(t), one axis per unit (lengths in m, angles in rad), legends beside the axes."""
-    plt = _plt()
+                          title: str, fig: "Figure | None" = None) -> "Figure":
+    """q(t), one axis per unit (lengths in m, angles in rad), legends beside the axes.
+
+    Parameters
+    ----------
+    t : ndarray, shape (N+1,)
+    q : ndarray, shape (N+1, n)
+    names, units : list of str
+        Per coordinate, its name and unit.
+    title : str
+    fig : matplotlib Figure, optional
+        An empty figure to draw into (default: a new one).
+
+    Returns
+    -------
+    Figure
+    """
     groups = _grouped(units)
-    fig, axs = plt.subplots(len(groups), 1, figsize=(8, 2.4 + 2.0 * len(groups)), sharex=True, squeeze=False)
+    fig = _figure(fig, (8, 2.4 + 2.0 * len(groups)))
+    axs = fig.subplots(len(groups), 1, sharex=True, squeeze=False)
     for ax, (u, idx) in zip(axs[:, 0], groups):
         for i in idx:
             ax.plot(t, q[:, i], label=names[i])
@@ -202,14 +287,31 @@ def gallery_motion_figure(t: np.ndarray, q: np.ndarray, names: list[str], units:
 
 
 def gallery_force_figure(t: np.ndarray, Qc: np.ndarray, names: list[str], units: list[str], *, title: str,
-                         constrained: bool) -> "Figure":
-    """Q_c(t) of Eq. (26): forces (N) along lengths and moments (N m) along angles on separate axes."""
+                         constrained: bool, fig: "Figure | None" = None) -> "Figure":
+    """Q_c(t) of Eq. (26): forces (N) along lengths and moments (N m) along angles on separate axes.
+
+    Parameters
+    ----------
+    t : ndarray, shape (N+1,)
+    Qc : ndarray, shape (N+1, n)
+    names, units : list of str
+        Per coordinate, its name and unit.
+    title : str
+    constrained : bool
+        False draws a note (Q_c ≡ 0) instead of axes.
+    fig : matplotlib Figure, optional
+        An empty figure to draw into (default: a new one).
+
+    Returns
+    -------
+    Figure
+    """
     if not constrained:
         return _note_figure(f"{title}: constraint force Q_c, Eq. (26)",
-                            "No physical constraints: Q_c ≡ 0 (the inputs and the applied forces act alone).")
-    plt = _plt()
+                            "No physical constraints: Q_c ≡ 0 (the inputs and the applied forces act alone).", fig)
     groups = _grouped(units)
-    fig, axs = plt.subplots(len(groups), 1, figsize=(8, 2.4 + 2.0 * len(groups)), sharex=True, squeeze=False)
+    fig = _figure(fig, (8, 2.4 + 2.0 * len(groups)))
+    axs = fig.subplots(len(groups), 1, sharex=True, squeeze=False)
     for ax, (u, idx) in zip(axs[:, 0], groups):
         unit, kind = _FORCE_OF.get(u, (f"J/{u}", "generalized forces"))
         for i in idx:
@@ -224,11 +326,26 @@ def gallery_force_figure(t: np.ndarray, Qc: np.ndarray, names: list[str], units:
 
 
 def gallery_inputs_figure(t: np.ndarray, u: np.ndarray, names: list[str], units: list[str], *,
-                          title: str) -> "Figure":
-    """u(t), one axis per input unit (N for forces, N m for torques)."""
-    plt = _plt()
+                          title: str, fig: "Figure | None" = None) -> "Figure":
+    """u(t), one axis per input unit (N for forces, N m for torques).
+
+    Parameters
+    ----------
+    t : ndarray, shape (N+1,)
+    u : ndarray, shape (N+1, m)
+    names, units : list of str
+        Per input, its name and unit.
+    title : str
+    fig : matplotlib Figure, optional
+        An empty figure to draw into (default: a new one).
+
+    Returns
+    -------
+    Figure
+    """
     groups = _grouped(units)
-    fig, axs = plt.subplots(len(groups), 1, figsize=(8, 2.4 + 2.0 * len(groups)), sharex=True, squeeze=False)
+    fig = _figure(fig, (8, 2.4 + 2.0 * len(groups)))
+    axs = fig.subplots(len(groups), 1, sharex=True, squeeze=False)
     for ax, (unit, idx) in zip(axs[:, 0], groups):
         for i in idx:
             ax.plot(t, u[:, i], label=names[i])
@@ -246,12 +363,31 @@ def gallery_inputs_figure(t: np.ndarray, u: np.ndarray, names: list[str], units:
 def gallery_drift_figure(t: np.ndarray, *, f: np.ndarray | None, g: np.ndarray | None,
                          energy_error: np.ndarray | None, title: str, stabilization: str,
                          tracking_error: tuple[np.ndarray, str] | None = None,
-                         floor: float = LOG_FLOOR) -> "Figure":
+                         floor: float = LOG_FLOOR, fig: "Figure | None" = None) -> "Figure":
     """Constraint drift, energy error and tracking error, each on its own log axis with a stated floor.
 
-    f : ‖f(q, t)‖ (position level, units of f); g : ‖[ḟ; g]‖ (velocity level, units of f per
-    second / of g); energy_error : |E(t) − E(0)| (J); tracking_error : (max over the
-    prescribed coordinates of |q − q_d|, its unit).
+    Parameters
+    ----------
+    t : ndarray, shape (N+1,)
+    f : ndarray, shape (N+1,), optional
+        ‖f(q, t)‖ (position level, units of f).
+    g : ndarray, shape (N+1,), optional
+        ‖[ḟ; g]‖ (velocity level, units of f per second / of g).
+    energy_error : ndarray, shape (N+1,), optional
+        |E(t) − E(0)| (J).
+    title : str
+    stabilization : str
+        Named in the title.
+    tracking_error : (ndarray, str), optional
+        Max over the prescribed coordinates of |q − q_d|, and its unit.
+    floor : float
+        Log-axis floor; smaller values are drawn at it.
+    fig : matplotlib Figure, optional
+        An empty figure to draw into (default: a new one).
+
+    Returns
+    -------
+    Figure
     """
     track = None
     if tracking_error is not None:
@@ -263,9 +399,9 @@ def gallery_drift_figure(t: np.ndarray, *, f: np.ndarray | None, g: np.ndarray |
               if y is not None]
     if not panels:
         return _note_figure(f"{title}: drift", "No physical constraints and no conserved energy to monitor "
-                            "(the inputs do work).")
-    plt = _plt()
-    fig, axs = plt.subplots(len(panels), 1, figsize=(8, 1.4 + 2.1 * len(panels)), sharex=True, squeeze=False)
+                            "(the inputs do work).", fig)
+    fig = _figure(fig, (8, 1.4 + 2.1 * len(panels)))
+    axs = fig.subplots(len(panels), 1, sharex=True, squeeze=False)
     clipped = False
     for ax, (y, lab) in zip(axs[:, 0], panels):
         if _log_with_floor(ax, t, y, floor=floor, color="C0", lw=1.0):
@@ -388,15 +524,28 @@ def robustness_figures(res, out: Path, *, floor: float = 1e-12) -> list[str]:
     return names
 
 
-def robustness_error_figure(res, *, floor: float = 1e-12) -> "Figure":
-    """Position error vs time: median and min–max band of the bounded runs."""
-    plt = _plt()
+def robustness_error_figure(res, *, floor: float = 1e-12, fig: "Figure | None" = None) -> "Figure":
+    """Position error vs time: median and min–max band of the bounded runs.
+
+    Parameters
+    ----------
+    res : ukdyn.control.StudyResult
+    floor : float
+        Log-axis floor (m); smaller values are drawn at it.
+    fig : matplotlib Figure, optional
+        An empty figure to draw into (default: a new one).
+
+    Returns
+    -------
+    Figure
+    """
     limit = _divergence_limit(res)
     trajs = list(res.references)
     ctrls = list(res.settings["controllers"])
     colours = {c: f"C{i}" for i, c in enumerate(ctrls)}
     # error vs time: median and min-max band of the runs that stayed bounded
-    fig, axes = plt.subplots(1, len(trajs), figsize=(6.2 * len(trajs), 4.2), squeeze=False, sharey=True)
+    fig = _figure(fig, (6.2 * len(trajs), 4.2))
+    axes = fig.subplots(1, len(trajs), squeeze=False, sharey=True)
     handles: dict[str, object] = {}
     counts: dict[str, list[str]] = {c: [] for c in ctrls}
     any_clipped = False
@@ -437,14 +586,25 @@ def robustness_error_figure(res, *, floor: float = 1e-12) -> "Figure":
     return fig
 
 
-def robustness_paths_figure(res) -> "Figure":
-    """Paths of run 0 against the reference, framed to the reference."""
-    plt = _plt()
+def robustness_paths_figure(res, *, fig: "Figure | None" = None) -> "Figure":
+    """Paths of run 0 against the reference, framed to the reference.
+
+    Parameters
+    ----------
+    res : ukdyn.control.StudyResult
+    fig : matplotlib Figure, optional
+        An empty figure to draw into (default: a new one).
+
+    Returns
+    -------
+    Figure
+    """
     trajs = list(res.references)
     ctrls = list(res.settings["controllers"])
     colours = {c: f"C{i}" for i, c in enumerate(ctrls)}
     # paths of run 0, framed to the reference
-    fig, axes = plt.subplots(1, len(trajs), figsize=(6.2 * len(trajs), 4.8), squeeze=False)
+    fig = _figure(fig, (6.2 * len(trajs), 4.8))
+    axes = fig.subplots(1, len(trajs), squeeze=False)
     for ax, tr in zip(axes[0], trajs):
         r = res.references[tr]
         ax.plot(r[:, 0], r[:, 1], "k--", lw=1.3, label="reference r(t)", zorder=5)
@@ -466,14 +626,25 @@ def robustness_paths_figure(res) -> "Figure":
     return fig
 
 
-def robustness_distribution_figure(res) -> "Figure":
-    """Box plots of the windowed position RMS of the bounded runs."""
-    plt = _plt()
+def robustness_distribution_figure(res, *, fig: "Figure | None" = None) -> "Figure":
+    """Box plots of the windowed position RMS of the bounded runs.
+
+    Parameters
+    ----------
+    res : ukdyn.control.StudyResult
+    fig : matplotlib Figure, optional
+        An empty figure to draw into (default: a new one).
+
+    Returns
+    -------
+    Figure
+    """
     trajs = list(res.references)
     ctrls = list(res.settings["controllers"])
     window = res.settings["window"]
     # distribution of the windowed position RMS
-    fig, axes = plt.subplots(1, len(trajs), figsize=(6.2 * len(trajs), 4.4), squeeze=False)
+    fig = _figure(fig, (6.2 * len(trajs), 4.4))
+    axes = fig.subplots(1, len(trajs), squeeze=False)
     for ax, tr in zip(axes[0], trajs):
         data, labels, empty = [], [], []
         for k, c in enumerate(ctrls):
