@@ -405,7 +405,7 @@ def udwadia_kalaba(
                         groups=slices, mass_singular=mass_singular, M=M, A=A)
 
     # G = A L^-T, K = G Gᵀ.  np.linalg.solve, not scipy's solve_triangular: the latter
-    # costs ~10 ms per tiny call under multithreaded OpenBLAS on a busy machine (measured)
+    # is slow per tiny call under multithreaded OpenBLAS on a busy machine (measured)
     G = _solve_lower(L, A.T).T
     if equilibrate:
         rn = np.linalg.norm(G, axis=1)

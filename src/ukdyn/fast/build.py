@@ -40,7 +40,7 @@ def _sr(e: object) -> str:
     SHA-256 of a post-order listing of the *distinct* nodes (each node: its class and the
     numbers of its arguments; atoms by ``srepr``, so names, assumptions and exact numbers
     count), linear in the size of the expression DAG.  ``srepr`` of the whole tree (the
-    previous fingerprint) grows with the tree: 1.7 s for the bicycle's M and Q_b.
+    previous fingerprint) grows with the tree, not the DAG: slow for models as large as the bicycle.
     """
     memo: dict[sp.Basic, int] = {}
     out: list[str] = []

@@ -33,9 +33,8 @@ treated as an attack surface:
   read once, hashed, checked against the authenticated record, and the *same
   bytes* are compiled and run (no second read of the file, no ``.pyc``).
   Regenerating the source instead of trusting the index would cost the
-  symbolic derivation (about 1 s for the paper's unicycle job against 0.13 s
-  for a verified cached start), which is why the index is authenticated
-  rather than recomputed.
+  whole symbolic derivation, several times a verified cached start, which is
+  why the index is authenticated rather than recomputed.
 * A tampered, truncated, unreadable or unauthenticated entry is removed and
   rebuilt with a :class:`CacheWarning`, never a traceback.
 """

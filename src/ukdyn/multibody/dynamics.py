@@ -91,7 +91,7 @@ def uk_from_inverse_products(a_b: np.ndarray, MinvAT: np.ndarray, A: np.ndarray,
     # the rank rule of ukdyn.udwadia_kalaba: a Cholesky factor Ks = R Rᵀ with
     # ||R⁻¹||_F² · trace Ks · rtol < 1 proves λ_min > rtol λ_max (then K⁺ = K⁻¹); otherwise the
     # eigen-decomposition of the symmetric PSD Ks (its SVD) with σᵢ <= rtol σ_max read as zero.
-    # Raw LAPACK calls: a few µs each, where numpy's wrappers cost ~15 µs for tiny matrices
+    # Raw LAPACK calls: for tiny matrices numpy's wrappers cost more than the factorization
     R, info = _dpotrf(Ks, lower=1)
     F = None
     if info == 0:

@@ -60,7 +60,7 @@ the limit: bounded torque demands for large offsets.  ``kanayama``, ``dfl``:
 :data:`BASELINES`."""
 COMBINED = Disturbances(parameter_scale={"m": 1.1, "I_zz": 1.1}, lateral=0.05, heading=0.05,
                         position_noise=1e-3, heading_noise=1e-3)
-"""The issue's combined perturbation: m and I_zz +10 %, 5 cm lateral and 0.05 rad
+"""The combined perturbation of the robustness study: m and I_zz +10 %, 5 cm lateral and 0.05 rad
 heading offset, pose noise 1 mm / 1 mrad every step through the EKF."""
 
 MAX_RUNS = 10_000

@@ -19,7 +19,7 @@ results are bit-identical for any of those.
   u = (w >> 11 + ½)·2⁻⁵³ ∈ (0, 1): uniform = low + (high − low)·u, normal =
   mean + std·Φ⁻¹(u) (``scipy.special.ndtri``).  :func:`case_states` computes
   the SeedSequence states of a whole chunk at once (the same numbers as
-  NumPy's, tested word for word), ~50× faster than a Generator per case.
+  NumPy's, tested word for word), much faster than a Generator per case.
 * robustness studies: ``default_rng([seed, j, i])``, exactly what
   :func:`~ukdyn.control.robustness_study` draws.
 """

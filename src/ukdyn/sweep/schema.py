@@ -612,7 +612,7 @@ def _defaults(data: dict) -> dict:
         from ..robots.unicycle_robustness import COMBINED
 
         ds = d.setdefault("disturbances", {})
-        if not ds:  # the combined perturbation, as ukdyn robustness by default
+        if not ds:  # the combined perturbation COMBINED, as ukdyn robustness by default
             ds.update({"parameter_scale": dict(COMBINED.parameter_scale), "lateral": COMBINED.lateral,
                        "heading": COMBINED.heading, "position_noise": COMBINED.position_noise,
                        "heading_noise": COMBINED.heading_noise})

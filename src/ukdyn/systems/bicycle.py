@@ -28,7 +28,7 @@ mass matrix and the applied forces follow from the velocity Jacobians v_G = J_v 
 M = Σ m J_vᵀ J_v + J_ωᵀ I J_ω, Q_b = Σ J_vᵀ m (g − a₀) − J_ωᵀ (I ω̇₀ + Ω × I ω), where
 a₀, ω̇₀ are the accelerations at q'' = 0.  M is symmetric by construction and is never
 inverted; the constraints are added on the ukdyn side.  Differentiating
-T = ½ q'ᵀ M q' twice instead gives the same M but took ~30 s for this model.
+T = ½ q'ᵀ M q' twice instead gives the same M, far more slowly for this model.
 Inputs: a lean torque on the rear frame and the steer torque between the rear
 and front frames, the paper's T_φ and T_δ.
 
