@@ -235,3 +235,41 @@ def test_run_trackings_in_workers_equals_one_by_one(tracking):
         run_trackings([jobs[0], jobs[0]], tracking=tracking, t_final=0.5)
     with pytest.raises(ValueError, match="workers"):
         run_trackings(jobs, tracking=tracking, t_final=0.5, workers=0)
+
+
+def test_run_paper_study_is_the_four_runs(tracking):
+    """The library's study (what ``ukdyn paper`` calls): the same histories as run_tracking one by one
+    (0.1 s of each plan, and of each from the rounded ICs of Tables 2-3) and Tables 4-5 rows from
+    independent sums; the files are checked end to end by test_cli_paper_end_to_end."""
+    from ukdyn.robots.paper_outputs import write_paper_outputs
+    from ukdyn.robots.paper_study import PaperStudy, run_paper_study
+
+    seen = []
+    study = run_paper_study(dt=5e-3, t_final=0.1, tracking=tracking, workers=1,
+                            progress=lambda label, parallel: seen.append((label, parallel)))
+    assert seen == [("ellipse", False), ("ellipse (rounded)", False), ("eight", False), ("eight (rounded)", False)]
+    assert list(study.runs) == list(study.rounded) == ["ellipse", "eight"] and not study.like_for_like
+    for name, plan in paper_plans().items():
+        one = run_tracking(plan, tracking=tracking, t_final=0.1)
+        np.testing.assert_array_equal(study.runs[name].result.q, one.result.q)
+        q0, qd0 = rounded_initial_state(name)
+        np.testing.assert_array_equal(study.rounded[name].result.q[0], q0)
+        np.testing.assert_array_equal(study.rounded[name].result.qd[0], qd0)
+    rows = study.comparison()
+    assert [(c.trajectory, c.quantity) for c in rows] == [("ellipse", "x_rms"), ("ellipse", "y_rms"),
+                                                          ("eight", "x_rms"), ("eight", "y_rms")]
+    for c in rows:
+        r = study.runs[c.trajectory]
+        i, ref = (0, "xi") if c.quantity == "x_rms" else (1, "eta")
+        e = r.result.q[:, i] - r.reference[ref]
+        assert c.ukdyn == pytest.approx(math.sqrt(np.sum(e[1:] ** 2) / (e.size - 1)), rel=1e-12)  # Eq. (100)
+        assert c.all_samples == pytest.approx(math.sqrt(np.sum(e ** 2) / e.size), rel=1e-12)
+        assert c.paper == PAPER_RMS[c.trajectory][c.quantity]
+        assert c.rounded == getattr(study.rounded[c.trajectory], c.quantity)
+    none = PaperStudy(runs=study.runs, rounded={}, dt=5e-3, t_final=0.1)
+    assert {c.rounded for c in none.comparison()} == {None}
+    assert PaperStudy(runs={}, rounded={}, dt=5e-3, t_final=5.0).like_for_like
+    with pytest.raises(TypeError, match="PaperStudy"):
+        write_paper_outputs(study.runs["ellipse"], "never")
+    with pytest.raises(ukdyn.ArgumentError):
+        run_paper_study(dt=0.003, t_final=0.2, tracking=tracking)  # T not a multiple of dt, before any run
