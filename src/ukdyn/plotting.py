@@ -1,10 +1,10 @@
 """Figures: the paper's numerical section (Figs. 2–7), the gallery and the robustness study.
 
-Most of the library's figures (the multibody robots and the sweep report draw their own).  Library
-code never selects a Matplotlib backend: the command line selects Agg.  Every figure function returns
-its Figure and draws into the caller's ``ax=`` (one-axis figures) or empty ``fig=`` (several axes)
-when given one.  Every axis has a label with its unit; quantities of different units get separate
-axes; log axes state the floor below which values are drawn.
+Most of the library's figures are drawn here (the multibody robots and the sweep report draw their
+own).  Library code never selects a Matplotlib backend: the command line selects Agg.  Every figure
+function returns its Figure and draws into the caller's ``ax=`` (one-axis figures) or empty ``fig=``
+(several axes) when given one.  Every axis has a label with its unit; quantities of different units
+get separate axes; log axes state the floor below which values are drawn.
 """
 
 from __future__ import annotations
