@@ -10,13 +10,14 @@ get separate axes; log axes state the floor below which values are drawn.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
 
 from .errors import ArgumentError
 
 if TYPE_CHECKING:  # pragma: no cover
+    from matplotlib.artist import Artist
     from matplotlib.axes import Axes
     from matplotlib.figure import Figure
 
@@ -80,7 +81,7 @@ def time_law_figure(run: "TrackingRun", *, label: int, ax: "Axes | None" = None)
     """
     if ax is None:
         ax = _figure(None, (6, 4)).subplots()
-    fig = ax.figure
+    fig = cast("Figure", ax.figure)
     ax.plot(run.result.t, run.reference["gamma"], color="C0")
     ax.set_xlabel("time t (s)")
     ax.set_ylabel(f"curve parameter γ{label} (–)")
@@ -546,7 +547,7 @@ def robustness_error_figure(res, *, floor: float = 1e-12, fig: "Figure | None" =
     # error vs time: median and min-max band of the runs that stayed bounded
     fig = _figure(fig, (6.2 * len(trajs), 4.2))
     axes = fig.subplots(1, len(trajs), squeeze=False, sharey=True)
-    handles: dict[str, object] = {}
+    handles: dict[str, Artist] = {}
     counts: dict[str, list[str]] = {c: [] for c in ctrls}
     any_clipped = False
     for ax, tr in zip(axes[0], trajs):
