@@ -19,6 +19,7 @@ from ..parallel import fork_map, resolve_workers
 from ..planning import Plan, paper_eight, paper_ellipse
 from ..simulate import SimulationResult, simulate, time_grid
 from ..tracking_run import TrackingRun, rms_all_samples, rms_deviation
+from ..validation import refuses_text
 from .unicycle import UnicycleTracking, unicycle_tracking
 
 __all__ = [
@@ -296,6 +297,7 @@ class PaperStudy:
         return out
 
 
+@refuses_text()
 def run_paper_study(*, dt: float = PAPER_DT, t_final: float = PAPER_T_FINAL, rounded: bool = True,
                     tracking: UnicycleTracking | None = None,
                     progress: Callable[[str, bool], Callable[[int, int], None] | None] | None = None,
