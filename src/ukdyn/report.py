@@ -24,8 +24,9 @@ from .errors import ModelError
 from .io import write_csv
 from .tracking_run import TrackingRun
 
-__all__ = ["history_columns", "write_history", "write_run_figures", "run_summary", "ReportFigure", "ReportTable",
-           "write_html_report", "paper_tables", "write_paper_report", "write_paper_exports"]
+__all__ = ["history_columns", "write_history", "write_run_figures", "run_summary", "run_record", "write_run_outputs",
+           "ReportFigure", "ReportTable", "write_html_report", "paper_tables", "write_paper_report",
+           "write_paper_exports"]
 
 _UNITS = {
     "t": "s", "x": "m", "y": "m", "theta": "rad", "xdot": "m/s", "ydot": "m/s", "thetadot": "rad/s",
@@ -84,6 +85,60 @@ def run_summary(run: TrackingRun) -> dict[str, float]:
     }
     if r.residual_g is not None:
         out["max_rolling_residual"] = float(np.max(np.abs(r.residual_g)))
+    return out
+
+
+def run_record(run: TrackingRun, *, settings: Mapping[str, object]) -> dict[str, object]:
+    """Everything about one run in one JSON-ready mapping (``summary.json`` of ``ukdyn simulate``).
+
+    Parameters
+    ----------
+    run : TrackingRun
+    settings : mapping
+        The run's settings (Δt, T, method, parameters, ...), stored after the trajectory's name.
+
+    Returns
+    -------
+    dict
+        ``trajectory``, the settings, the path and time law as text, the initial state, the
+        simulation's status and message, and :func:`run_summary`.
+    """
+    plan, res = run.plan, run.result
+    q0, qd0 = res.q[0], res.qd[0]
+    return {"trajectory": plan.name, **settings,
+            "path": {"xi": str(plan.path.xi), "eta": str(plan.path.eta), "gamma(t)": str(plan.law.gamma)},
+            "heading0": float(q0[2]), "q0": q0.tolist(), "qd0": qd0.tolist(),
+            "status": res.status, "message": res.message, **run_summary(run)}
+
+
+def write_run_outputs(run: TrackingRun, out_dir: str | os.PathLike, *, record: Mapping[str, object],
+                      label: int = 1, overwrite: bool = False) -> Path:
+    """``history.csv``, ``summary.json`` and the figures of one run, in a directory created whole or not at all.
+
+    Parameters
+    ----------
+    run : TrackingRun
+    out_dir : path
+        The output directory (:func:`ukdyn.io.atomic_output_dir`).
+    record : mapping
+        Written as ``summary.json`` (:func:`run_record`).
+    label : int
+        Trajectory number in the figure titles.
+    overwrite : bool
+        Replace ``out_dir`` if an earlier ukdyn run wrote it.
+
+    Returns
+    -------
+    Path
+        ``out_dir``.
+    """
+    from .io import atomic_output_dir, write_json
+
+    out = Path(out_dir)
+    with atomic_output_dir(out, overwrite=overwrite) as tmp:
+        write_history(run, tmp / "history.csv")
+        write_json(tmp / "summary.json", dict(record))
+        write_run_figures(run, tmp, label=label, stem=run.plan.name)
     return out
 
 
@@ -317,14 +372,31 @@ def paper_tables(runs: Mapping[str, TrackingRun], rounded: Mapping[str, Tracking
 
 
 def write_paper_report(directory: str | os.PathLike, runs: Mapping[str, TrackingRun],
-                       rounded: Mapping[str, TrackingRun], *, settings: Mapping[str, object]) -> Path:
+                       rounded: Mapping[str, TrackingRun], *, paper: Mapping[str, Mapping[str, float]],
+                       settings: Mapping[str, object]) -> Path:
     """``report.html`` for ``ukdyn paper``: Tables 4–5 next to the paper's, Figs. 2–7, settings, versions.
 
     The figures are the ``fig*.svg`` and ``deviations_*.svg`` files that
     :func:`write_run_figures` wrote into ``directory``.
-    """
-    from .robots.paper_study import PAPER_RMS
 
+    Parameters
+    ----------
+    directory : path
+        Existing directory holding the figures; the report is ``directory / "report.html"``.
+    runs : mapping of str to TrackingRun
+        ``ellipse`` and/or ``eight`` from the exact initial states.
+    rounded : mapping of str to TrackingRun
+        The same from the rounded initial conditions of Tables 2–3 (may be empty).
+    paper : mapping
+        The printed reference values, ``paper[name]["x_rms" | "y_rms"]`` (m), e.g.
+        :data:`ukdyn.robots.paper_study.PAPER_RMS`.
+    settings : mapping
+        The run's settings, listed at the end of the page.
+
+    Returns
+    -------
+    Path
+    """
     d = Path(directory)
     captions = {"time_law": "time law γ(t)", "controls": "control actions v₁, v₂ (Eq. (85)) and wheel torques "
                 "u₁, u₂ (Eq. (87))", "configuration": "x, y, θ and the planar path, desired drawn over simulated",
@@ -347,7 +419,7 @@ def write_paper_report(directory: str | os.PathLike, runs: Mapping[str, Tracking
     first = next(iter(runs.values())).result
     full = {"integrator": first.method, "steps N": int(first.t.size - 1), "trajectories": ", ".join(runs),
             **settings}
-    return write_html_report(d, "ukdyn paper: Figs. 2–7 and Tables 4–5", figs, paper_tables(runs, rounded, PAPER_RMS),
+    return write_html_report(d, "ukdyn paper: Figs. 2–7 and Tables 4–5", figs, paper_tables(runs, rounded, paper),
                              full, intro=intro)
 
 
