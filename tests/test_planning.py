@@ -1,5 +1,6 @@
 """Motion planning, Section 3.4: derivatives, continuous heading, Eq. (57), ICs of Tables 2-3."""
 
+import dataclasses
 import math
 
 import numpy as np
@@ -8,7 +9,7 @@ import sympy as sp
 from scipy.special import ellipe
 
 import ukdyn
-from ukdyn.planning import GAMMA, T, Path, Plan, TimeLaw
+from ukdyn.planning import GAMMA, T, Path, Plan, PlanSignals, TimeLaw
 
 
 def eq57(x1, y1, x2, y2, x3, y3, gd, gdd):
@@ -120,3 +121,37 @@ def test_undefined_path_is_not_called_a_cusp():
 def test_plan_rejects_free_symbols():
     with pytest.raises(ukdyn.PlanningError, match=r"xi may depend on gamma only, found \['a'\]"):
         Path(sp.Symbol("a") * sp.cos(GAMMA), sp.sin(GAMMA))
+
+
+def test_plan_is_frozen():
+    plan = ukdyn.paper_ellipse()
+    for name, value in (("t0", 1.0), ("name", "other"), ("phidot", sp.Integer(0)), ("new_attribute", 1)):
+        with pytest.raises(dataclasses.FrozenInstanceError, match="immutable"):
+            setattr(plan, name, value)
+    with pytest.raises(dataclasses.FrozenInstanceError, match="immutable"):
+        del plan.name
+    assert plan.t0 == 0.0 and plan.name == "ellipse" and not hasattr(plan, "new_attribute")
+    plan.heading(np.linspace(0.0, 9.0, 5))  # the heading memo still grows past the first horizon
+    assert plan.heading(9.0) == pytest.approx(plan.evaluate(9.0)["phi"], abs=0)
+
+
+def test_plan_quantities_are_named_and_match_the_closed_forms():
+    """evaluate's named quantities (from PlanSignals) against the paper's formulas evaluated independently:
+    Eqs. (53)-(55) on the ellipse ξ = 1.5 cos γ, η = 0.5 sin γ with γ = 2t (Eqs. (96)-(97))."""
+    plan = ukdyn.paper_ellipse()
+    assert PlanSignals._fields == ("xi", "xi_d", "xi_dd", "eta", "eta_d", "eta_dd", "phi_d", "phi_dd", "psi",
+                                   "speed_gamma", "gamma", "gamma_d", "gamma_dd")
+    t = np.array([0.3, 1.1, 2.9])
+    g = 2 * t
+    expected = dict(xi=1.5 * np.cos(g), xi_d=-3.0 * np.sin(g), xi_dd=-6.0 * np.cos(g), eta=0.5 * np.sin(g),
+                    eta_d=np.cos(g), eta_dd=-2.0 * np.sin(g),
+                    phi_d=2.0 * 0.75 / (2.25 * np.sin(g) ** 2 + 0.25 * np.cos(g) ** 2),  # Eq. (56)
+                    speed_gamma=np.hypot(1.5 * np.sin(g), 0.5 * np.cos(g)), gamma=g, gamma_d=2.0 + 0 * t,
+                    gamma_dd=0 * t)
+    v = plan.evaluate(t)
+    assert set(v) == set(PlanSignals._fields) - {"psi"} | {"phi"}
+    for name, ref in expected.items():
+        np.testing.assert_allclose(v[name], ref, rtol=1e-14, atol=1e-14, err_msg=name)
+    # the heading is the tangent angle on the branch of Table 2 (theta0 = -pi/2), Eq. (55)
+    np.testing.assert_allclose(np.cos(v["phi"]) * v["eta_d"] - np.sin(v["phi"]) * v["xi_d"], 0.0, atol=1e-14)
+    assert isinstance(plan.evaluate(0.3)["xi"], float)

@@ -50,6 +50,8 @@ from .planning import (
 )
 from .simulate import SimulationResult, simulate
 from .symbolic import SymbolicUK, symbolic_udwadia_kalaba
+from .tracking_derivation import TrackingDerivation
+from .tracking_numeric import NumericTrackingLaw, TrackingController
 from .udwadia_kalaba import UKResult, udwadia_kalaba
 from .underactuation import (
     InputRecovery,
@@ -68,10 +70,12 @@ __all__ = [
     "DivergenceError",
     "ExpressionError", "HolonomicConstraint", "InconsistentConstraintsError", "IndexOneForm",
     "InputRecovery", "Linearization", "LinearizationError", "MassMatrixError", "MechanicalSystem", "ModelError",
-    "NonFiniteError", "NotLinearInAccelerationError", "NumericSystem", "OutputExistsError", "OutputPathError",
+    "NonFiniteError", "NotLinearInAccelerationError", "NumericSystem", "NumericTrackingLaw", "OutputExistsError",
+    "OutputPathError",
     "ParameterError", "Path", "Plan",
     "PlanningError", "RK4", "ShapeError", "SimulationResult", "SingularConfigurationError",
-    "SymbolicUK", "SystemTerms", "TextNotAllowedError", "TimeLaw", "TrackingLaw", "UKResult", "UkdynError",
+    "SymbolicUK", "SystemTerms", "TextNotAllowedError", "TimeLaw", "TrackingController", "TrackingDerivation",
+    "TrackingLaw", "UKResult", "UkdynError",
     "UnrealizableTrajectoryError", "VelocityConstraint", "coordinates", "eight_path",
     "ellipse_path", "forward_dynamics", "index_one_form", "input_null_space",
     "input_null_space_numeric", "integrate_fixed_step", "linear_time_law", "linearize", "paper_eight",

@@ -11,8 +11,8 @@ default, heads along ṙ; the paper's plans give θ0 of Tables 2–3 explicitly)
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-from typing import Any, Literal
+from dataclasses import FrozenInstanceError, dataclass
+from typing import Any, Literal, NamedTuple
 
 import numpy as np
 import sympy as sp
@@ -25,6 +25,7 @@ __all__ = [
     "Path",
     "TimeLaw",
     "Plan",
+    "PlanSignals",
     "ellipse_path",
     "eight_path",
     "linear_time_law",
@@ -169,6 +170,44 @@ def quadratic_time_law(alpha: float = -0.15, beta: float = -0.01, delta: float =
 HeadingChoice = Literal["arctan", "forward", "backward"]
 
 
+class PlanSignals(NamedTuple):
+    """The planned quantities at t, by name (floats for a scalar t, else arrays shaped like t).
+
+    The fields follow the order of the expressions that :class:`Plan` compiles.
+
+    Attributes
+    ----------
+    xi, xi_d, xi_dd : float or ndarray
+        Position ξ(γ(t)) (m), Eq. (53), velocity ξ' γ̇ and acceleration
+        ξ'' γ̇² + ξ' γ̈, Eq. (54).
+    eta, eta_d, eta_dd : float or ndarray
+        The same for η (m, m/s, m/s²).
+    phi_d, phi_dd : float or ndarray
+        Heading rate φ̇, Eq. (56) (rad/s), and acceleration φ̈, Eq. (57) (rad/s²).
+    psi : float or ndarray
+        Tangent angle ψ = atan2(η', ξ') in (-π, π] (rad): the heading of
+        Eq. (55) before unwrapping and the branch offset.
+    speed_gamma : float or ndarray
+        ||r'(γ)|| (m), the integrand of the arc length, Eq. (52).
+    gamma, gamma_d, gamma_dd : float or ndarray
+        The time law γ(t) and its first two time derivatives, Eqs. (97), (99).
+    """
+
+    xi: Any
+    xi_d: Any
+    xi_dd: Any
+    eta: Any
+    eta_d: Any
+    eta_dd: Any
+    phi_d: Any
+    phi_dd: Any
+    psi: Any
+    speed_gamma: Any
+    gamma: Any
+    gamma_d: Any
+    gamma_dd: Any
+
+
 @refuses_text(text=("heading", "name"))
 class Plan:
     """A path with a time law: reference signals for tracking (Eqs. (52)–(57)).
@@ -188,7 +227,9 @@ class Plan:
 
     Notes
     -----
-    All derivatives are derived symbolically from the given expressions.
+    All derivatives are derived symbolically from the given expressions.  A
+    plan is immutable: assigning or deleting an attribute raises
+    :class:`dataclasses.FrozenInstanceError` (build a new plan instead).
     """
 
     def __init__(self, path: Path, law: TimeLaw, *, heading: HeadingChoice | float = "forward",
@@ -229,21 +270,30 @@ class Plan:
         self._arctan_ratio = sp.lambdify(t, ratio, modules="numpy")
         self._table: tuple[np.ndarray, np.ndarray] | None = None
         self._offset = self._branch_offset(heading)
+        self._frozen = True
+
+    def __setattr__(self, name: str, value: object) -> None:
+        if getattr(self, "_frozen", False):
+            raise FrozenInstanceError(f"cannot assign to {name!r}: a Plan is immutable; build a new Plan instead")
+        object.__setattr__(self, name, value)
+
+    def __delattr__(self, name: str) -> None:
+        raise FrozenInstanceError(f"cannot delete {name!r}: a Plan is immutable")
 
     # ---------------------------------------------------------------- helpers
-    def _raw(self, t: np.ndarray | float) -> list[Any]:  # floats for a scalar t, else arrays shaped like t
+    def _signals(self, t: np.ndarray | float) -> PlanSignals:  # floats for a scalar t, else arrays shaped like t
         if isinstance(t, (float, int)):
             with np.errstate(divide="ignore", invalid="ignore"):
-                return [float(v) for v in self._fn(float(t))]
+                return PlanSignals._make(float(v) for v in self._fn(float(t)))
         tt = np.asarray(t, dtype=float)
         with np.errstate(divide="ignore", invalid="ignore"):
             vals = self._fn(tt)
-        return [np.broadcast_to(np.asarray(v, dtype=float), tt.shape).copy() for v in vals]
+        return PlanSignals._make(np.broadcast_to(np.asarray(v, dtype=float), tt.shape).copy() for v in vals)
 
     def _check_regular(self, t: np.ndarray) -> None:
-        raw = self._raw(t)
-        speed = np.atleast_1d(raw[9])
-        gam = np.atleast_1d(raw[10])
+        sig = self._signals(t)
+        speed = np.atleast_1d(sig.speed_gamma)
+        gam = np.atleast_1d(sig.gamma)
         tt = np.atleast_1d(t)
         nonfinite = ~np.isfinite(speed) | ~np.isfinite(gam)
         if np.any(nonfinite):
@@ -263,7 +313,7 @@ class Plan:
             )
 
     def _psi(self, t: float) -> float:
-        return float(self._raw(float(t))[8])
+        return float(self._signals(float(t)).psi)
 
     def _localize_jump(self, a: float, b: float) -> None:
         """Bisect a heading jump between grid points a < b; raise at a cusp.
@@ -285,14 +335,14 @@ class Plan:
             tc = 0.5 * (a + b)
             raise PlanningError(
                 f"{self.name}: the tangent r'(γ) reverses (a cusp, r' = 0) at t = {tc:.6g}, "
-                f"γ = {float(self._raw(tc)[10]):.6g}; the heading of Eq. (55) jumps by π there. "
+                f"γ = {float(self._signals(tc).gamma):.6g}; the heading of Eq. (55) jumps by π there. "
                 "Change the path or the interval so that it avoids the cusp"
             )
 
     def _branch_offset(self, heading: HeadingChoice | float) -> float:
         t0 = self.t0
         self._check_regular(np.array([t0]))
-        psi0 = float(self._raw(t0)[8])
+        psi0 = float(self._signals(t0).psi)
         if isinstance(heading, (int, float)) and not isinstance(heading, bool):
             target = float(heading)
         elif heading == "arctan":
@@ -305,11 +355,11 @@ class Plan:
                 raise PlanningError(f"{self.name}: the arctan heading branch is undefined at t0 = {t0:g} "
                                     "(r'(γ) = 0 there); choose heading 'forward', 'backward' or an angle")
         elif heading in ("forward", "backward"):
-            raw = self._raw(t0)
-            vx, vy = float(raw[1]), float(raw[4])
+            sig = self._signals(t0)
+            vx, vy = float(sig.xi_d), float(sig.eta_d)
             if math.hypot(vx, vy) == 0.0:
-                raw = self._raw(t0 + 1e-9)
-                vx, vy = float(raw[1]), float(raw[4])
+                sig = self._signals(t0 + 1e-9)
+                vx, vy = float(sig.xi_d), float(sig.eta_d)
             target = math.remainder(math.atan2(vy, vx) + (math.pi if heading == "backward" else 0.0), 2 * math.pi)
         else:
             raise PlanningError(f"heading must be 'arctan', 'forward', 'backward' or an angle, got {heading!r}")
@@ -317,14 +367,15 @@ class Plan:
         return k * math.pi
 
     def _unwrapped(self, t_max: float) -> tuple[np.ndarray, np.ndarray]:
-        if self._table is None or self._table[0][-1] < t_max:
+        table = self._table
+        if table is None or table[0][-1] < t_max:
             span = max(t_max - self.t0, 1.0)
-            horizon = self.t0 + (span if self._table is None else 2 * span)
+            horizon = self.t0 + (span if table is None else 2 * span)
             n = 2001
             while True:
                 grid = np.linspace(self.t0, horizon, n)
                 self._check_regular(grid)
-                psi_u = np.unwrap(self._raw(grid)[8])
+                psi_u = np.unwrap(self._signals(grid).psi)
                 jumps = np.abs(np.diff(psi_u))
                 if np.max(jumps) < 0.5:
                     break
@@ -336,8 +387,9 @@ class Plan:
                         f"and {grid[i + 1]:.6g} s even on a {n}-point grid; the path is too sharp to plan"
                     )
                 n = 2 * n - 1
-            self._table = (grid, psi_u)
-        return self._table
+            table = (grid, psi_u)
+            object.__setattr__(self, "_table", table)  # memo of the unwrapped heading, a pure function of the plan
+        return table
 
     # ---------------------------------------------------------------- public
     def heading(self, t: np.ndarray | float) -> np.ndarray:
@@ -347,7 +399,7 @@ class Plan:
             if tf < self.t0:
                 raise PlanningError(f"{self.name}: heading asked before t0 = {self.t0}")
             grid, psi_u = self._unwrapped(tf)
-            psi_s = self._raw(tf)[8]
+            psi_s = self._signals(tf).psi
             k_s = round((float(np.interp(tf, grid, psi_u)) - psi_s) / (2 * np.pi))
             return psi_s + 2 * np.pi * k_s + self._offset
         tt = np.asarray(t, dtype=float)
@@ -355,7 +407,7 @@ class Plan:
             raise PlanningError(f"{self.name}: heading asked before t0 = {self.t0}")
         grid, psi_u = self._unwrapped(float(tt.max()))
         approx = np.interp(tt, grid, psi_u)
-        psi = self._raw(tt)[8]
+        psi = self._signals(tt).psi
         k = np.round((approx - psi) / (2 * np.pi))
         return psi + 2 * np.pi * k + self._offset
 
@@ -366,10 +418,7 @@ class Plan:
         ``phi, phi_d, phi_dd`` (Eqs. (55)–(57)), ``gamma, gamma_d, gamma_dd``,
         ``speed_gamma`` = ||r'||.
         """
-        raw = self._raw(float(t) if np.ndim(t) == 0 else t)
-        keys = ["xi", "xi_d", "xi_dd", "eta", "eta_d", "eta_dd", "phi_d", "phi_dd", "psi",
-                "speed_gamma", "gamma", "gamma_d", "gamma_dd"]
-        out = dict(zip(keys, raw))
+        out = self._signals(float(t) if np.ndim(t) == 0 else t)._asdict()
         out["phi"] = self.heading(t)
         del out["psi"]
         if not np.all(np.isfinite(out["phi_dd"])):
@@ -405,7 +454,7 @@ class Plan:
         from scipy.integrate import quad
 
         tt = np.atleast_1d(np.asarray(t, dtype=float))
-        gam = self._raw(tt)[10]
+        gam = self._signals(tt).gamma
         out = np.array([quad(lambda x: float(self._speed(x)), 0.0, float(gk), limit=200)[0] for gk in gam])
         return out if np.ndim(t) else out[0]
 

@@ -210,6 +210,7 @@ class NumericTrackingLaw:
         return res.Qc, rec.u
 
 
+@refuses_text()
 @dataclass(frozen=True, eq=False)
 class TrackingController:
     """A tracking law bound to its reference: the controller ``u = law(t, q, qd)`` of Eq. (84).
@@ -224,8 +225,9 @@ class TrackingController:
 
     Raises
     ------
-    TypeError
-        When ``reference`` is neither callable nor has a callable ``reference``.
+    ArgumentError
+        When ``reference`` is neither callable nor has a callable ``reference``
+        (a ``TypeError``).
     """
 
     law: NumericTrackingLaw
@@ -237,7 +239,7 @@ class TrackingController:
         if not callable(reference) and callable(provider):
             reference = provider
         if not callable(reference):
-            raise TypeError(f"reference must be callable t -> {{name: [value, d/dt, d2/dt2]}} or a Plan, "
+            raise ArgumentError(f"reference must be callable t -> {{name: [value, d/dt, d2/dt2]}} or a Plan, "
                             f"got {type(reference).__name__}")
         object.__setattr__(self, "reference", reference)
 
