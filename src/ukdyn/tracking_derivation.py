@@ -8,10 +8,12 @@ form, every piece of the tracking law of Sections 2.3 and 3.5 of the paper:
   Q_b = Q_σ + Q_r (Eq. (69));
 * N_u = ker(B_uᵀ) (Eqs. (29)–(32), (72)) and the underactuation constraint
   h_t = N_uᵀ (M q'' - Q_b) = 0 of the UEP (Eqs. (33)–(39), (75));
-* the index-one form A_t q'' = b_t of the UEP rows stacked on the virtual
-  constraints (Eqs. (22)–(24), (78)–(80));
-* the control force Q_t = A_tᵀ K⁺ (b_t - A_t M⁻¹ Q_b), K = A_t M⁻¹ A_tᵀ
-  (Eqs. (25)–(27), (81)), and the inputs u_t with B_u u_t = Q_t (Eqs. (84), (87));
+* the standard form A_t q'' = b_t (Eqs. (17)–(19)) of the UEP rows stacked on
+  the virtual constraints (Eqs. (76)–(80));
+* the control force of the central equations (Eqs. (22)–(27)),
+  Q_t = A_tᵀ K⁺ (b_t - A_t M⁻¹ Q_b) with K = A_t M⁻¹ A_tᵀ (Eq. (81); for the
+  unicycle Eqs. (82)–(83)), and the inputs u_t with B_u u_t = Q_t (the
+  unicycle's Eqs. (84)–(88));
 * the reference signals (prescribed functions of t and their derivative
   orders) that a numeric law must be given.
 
@@ -198,8 +200,8 @@ class TrackingDerivation:
 
     @cached_property
     def index_one(self) -> IndexOneForm:
-        """A_t q'' = b_t: UEP rows then trajectory rows, Eqs. (22)–(24), (78)–(80)
-        (physical rows first in the augmented formulation)."""
+        """A_t q'' = b_t in the standard form of Eqs. (17)–(18): UEP rows then trajectory rows,
+        Eqs. (78)–(80) (physical rows first in the augmented formulation)."""
         c = self.system.coords
         forms = [self.system.index_one] if self.formulation == "augmented" else []
         forms += ([self.underactuation.index_one(c)] if self.underactuation is not None else [])
@@ -208,13 +210,14 @@ class TrackingDerivation:
 
     @cached_property
     def _constraint_force(self) -> sp.Matrix:
-        """Q_c = A_tᵀ K⁺ (b_t - A_t M⁻¹ Q_b), Eqs. (25)–(27): B_ext w in the augmented formulation."""
+        """Q_c = A_tᵀ K⁺ (b_t - A_t M⁻¹ Q_b), Eqs. (25)–(26): B_ext w in the augmented formulation."""
         form = self.index_one
         return symbolic_udwadia_kalaba(self.system.mass_matrix, self.total_force, form.A, form.b).Qc
 
     @cached_property
     def inputs(self) -> sp.Matrix:
-        """Closed-form inputs u_t with B_u u_t = Q_t (least squares), Eqs. (84), (87)."""
+        """Closed-form inputs u_t with B_u u_t = Q_t (least squares): for the unicycle the wheel
+        torques of Eqs. (87)–(88), from the transformed inputs v_t of Eqs. (84)–(86)."""
         B = self.extended_input_matrix
         try:
             BtB_inv = (B.T * B).inv()
@@ -230,7 +233,7 @@ class TrackingDerivation:
 
     @cached_property
     def control_force(self) -> sp.Matrix:
-        """Closed-form Q_t = A_tᵀ K⁺ (b_t - A_t M⁻¹ Q_b), Eqs. (27), (81) (B_u u_t when augmented)."""
+        """Closed-form Q_t = A_tᵀ K⁺ (b_t - A_t M⁻¹ Q_b), Eqs. (26), (81)–(83) (B_u u_t when augmented)."""
         if self.formulation == "augmented":
             return simplify_matrix(self.system.input_matrix * self.inputs)
         return self._constraint_force
