@@ -21,6 +21,7 @@ import sympy as sp
 from .coordinates import Coordinates
 from .errors import ParameterError
 from .expressions import as_expr, as_matrix
+from .signals import replace_signals
 
 __all__ = ["Kernel", "compile_kernel", "reference_signals", "resolve_parameters"]
 
@@ -54,16 +55,9 @@ def _signal_symbol(name: str, k: int) -> sp.Symbol:
 
 
 def _replace_signals(e: sp.Basic, t: sp.Symbol, signals: Sequence[tuple[str, int]]) -> sp.Basic:
-    if not signals:
+    if not signals or not isinstance(e, sp.Basic):
         return e
-    reps = {}
-    for name, k in signals:
-        f = sp.Function(name)(t)
-        reps[f.diff(t, k) if k else f] = _signal_symbol(name, k)
-    # replace highest derivatives first so xi(t) inside Derivative is not touched early
-    for key in sorted(reps, key=lambda d: -(d.derivative_count if isinstance(d, sp.Derivative) else 0)):
-        e = e.xreplace({key: reps[key]}) if isinstance(e, sp.Basic) else e
-    return e
+    return replace_signals(e, t, {(name, k): _signal_symbol(name, k) for name, k in signals})
 
 
 def resolve_parameters(
