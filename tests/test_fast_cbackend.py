@@ -12,6 +12,7 @@ import ukdyn
 from ukdyn import fast
 from ukdyn.errors import DivergenceError
 from ukdyn.fast import cbackend
+from ukdyn.fast.printers import c as cprint
 from ukdyn.fast.cache import CacheWarning
 from ukdyn.systems.pendulum import simple_pendulum, simple_pendulum_state
 
@@ -131,13 +132,13 @@ def test_printer_refuses_unknown_constructs():
     import ast
 
     with pytest.raises(ValueError):
-        cbackend._expr(ast.parse("x @ y", mode="eval").body)
-    assert cbackend._expr(ast.parse("x ** 3", mode="eval").body) == "_ukd_ipow(x, 3)"
-    assert cbackend._expr(ast.parse("x ** 1.5", mode="eval").body) == "pow(x, 1.5)"
-    assert cbackend._expr(ast.parse("math.pi * x", mode="eval").body) == "(3.141592653589793 * x)"
+        cprint._expr(ast.parse("x @ y", mode="eval").body)
+    assert cprint._expr(ast.parse("x ** 3", mode="eval").body) == "_ukd_ipow(x, 3)"
+    assert cprint._expr(ast.parse("x ** 1.5", mode="eval").body) == "pow(x, 1.5)"
+    assert cprint._expr(ast.parse("math.pi * x", mode="eval").body) == "(3.141592653589793 * x)"
     with pytest.raises(ValueError):
-        cbackend._expr(ast.parse("math.gamma(x)", mode="eval").body)
-    assert cbackend._expr(ast.parse("(1/2) * a if not b > 0.0 else abs(c)", mode="eval").body) == \
+        cprint._expr(ast.parse("math.gamma(x)", mode="eval").body)
+    assert cprint._expr(ast.parse("(1/2) * a if not b > 0.0 else abs(c)", mode="eval").body) == \
         "((!(b > 0.0)) ? ((1.0 / 2.0) * a) : fabs(c))"
 
 
@@ -194,5 +195,5 @@ def test_printer_flattens_row_tuples_of_a_large_fallback():
     import ast
 
     f = ast.parse("def f(t):\n    _w1, _w2, = _pinv2(((a, b,), (c, d,),), (e, g,), 1e-12)\n    return 0, _w1, _w2\n").body[0]
-    body = "\n".join(cbackend._Func(f, "code_tuple", 2).body)
+    body = "\n".join(cprint._Func(f, "code_tuple", 2).body)
     assert "double K1[4] = {a, b, c, d};" in body and "_ukd_pinv(2, K1, v1, 1e-12, x1);" in body

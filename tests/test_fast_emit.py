@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 
 from ukdyn.fast import _emit as E
-from ukdyn.fast import codegen
+from ukdyn.fast import codegen, jacobi
+from ukdyn.fast.printers.closed_loop import pinv_helper
 
 
 def _module(tmp_path, m, sqrt_free, rtol):
@@ -20,8 +21,8 @@ def _module(tmp_path, m, sqrt_free, rtol):
     v = [f"v{i}" for i in range(m)]
     w, fb = E.psd_solve(em, K, v, rtol, sqrt_free=sqrt_free)
     head = [f"    k{i}_{j} = K[{i}, {j}]" for i in range(m) for j in range(m)] + [f"    v{i} = v[{i}]" for i in range(m)]
-    src = ("import math\nimport numpy as np\n" + codegen._HEADERS["python"] + codegen._PINV + "\n\n"
-           + codegen._pinv_helper(m) + "\n\ndef solve(K, v):\n" + "\n".join(head + em.lines)
+    src = ("import math\nimport numpy as np\n" + codegen.header("python") + jacobi.source() + "\n\n"
+           + pinv_helper(m) + "\n\ndef solve(K, v):\n" + "\n".join(head + em.lines)
            + f"\n    return {fb}, np.array([{', '.join(w)}])\n")
     path = tmp_path / f"psd_{m}_{int(sqrt_free)}.py"
     path.write_text(src)
@@ -84,8 +85,8 @@ def _band_module(tmp_path, m, band, rtol):
     cert = E.selected_trace(em, L, r)
     head = [f"    k{i}_{j} = K[{i}, {j}]" for i in range(m) for j in range(m) if abs(i - j) <= band]
     head += [f"    v{i} = v[{i}]" for i in range(m)] + ["    _unused = True"]
-    src = ("import math\nimport numpy as np\n" + codegen._HEADERS["python"] + codegen._PINV + "\n\n"
-           + codegen._pinv_helper(m) + "\n\ndef solve(K, v):\n" + "\n".join(head + em.lines)
+    src = ("import math\nimport numpy as np\n" + codegen.header("python") + jacobi.source() + "\n\n"
+           + pinv_helper(m) + "\n\ndef solve(K, v):\n" + "\n".join(head + em.lines)
            + f"\n    return {fb}, np.array([{', '.join(w)}]), {cert}\n")
     path = tmp_path / f"band_{m}_{band}.py"
     path.write_text(src)

@@ -15,7 +15,7 @@ import sympy as sp
 
 import ukdyn
 from ukdyn import fast
-from ukdyn.fast.codegen import VW
+from ukdyn.fast.layout import VW
 
 numba = pytest.importorskip("numba")
 

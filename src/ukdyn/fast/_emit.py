@@ -237,13 +237,6 @@ def matvec(em: Emitter, A: list[list[Val]], x: Sequence[Val]) -> list[Val]:
     return [em.assign(total([mul(A[i][j], x[j]) for j in range(len(x))])) for i in range(len(A))]
 
 
-def rmatvec(em: Emitter, A: list[list[Val]], x: Sequence[Val]) -> list[Val]:
-    """Aᵀ x."""
-    m = len(A)
-    n = len(A[0]) if m else 0
-    return [em.assign(total([mul(A[i][j], x[i]) for i in range(m)])) for j in range(n)]
-
-
 def gram(em: Emitter, G: list[list[Val]]) -> list[list[Val]]:
     """K = G Gᵀ (symmetric, both triangles filled)."""
     m = len(G)

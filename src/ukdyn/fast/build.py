@@ -1,4 +1,4 @@
-"""From ukdyn's symbolic objects to a :class:`~ukdyn.fast.codegen.ClosedLoopSpec` and its cache key.
+"""From ukdyn's symbolic objects to a :class:`~ukdyn.fast.spec.ClosedLoopSpec` and its cache key.
 
 Hooks used (public attributes only): ``MechanicalSystem.{coords, mass_matrix,
 forces, constraints, input_matrix, parameters, index_one}``,
@@ -22,14 +22,11 @@ from ..integrators import RK4, ButcherTableau
 from ..inverse import TrackingLaw
 from ..model import MechanicalSystem
 from ..planning import Plan
+from ..signals import replace_signals
 from .cache import source_fingerprint
-from .codegen import (
-    CODEGEN_VERSION,
-    ClosedLoopSpec,
-    replace_signals,
-    signal_expressions,
-    used_signals,
-)
+from .codegen import CODEGEN_VERSION
+from .reference import signal_expressions, used_signals
+from .spec import ClosedLoopSpec
 
 __all__ = ["cache_key", "build_spec", "parameter_table", "angle_state"]
 
@@ -86,7 +83,7 @@ def _reference_fingerprint(reference: object) -> list[str]:
         return ["plan", _sr(reference.path.xi), _sr(reference.path.eta), _sr(reference.path.gamma),
                 _sr(reference.law.gamma), _sr(reference.law.t), repr(reference.t0)]
     if not isinstance(reference, Mapping):
-        # documented: a Plan or a mapping (the message of codegen.signal_expressions, which refuses it too)
+        # documented: a Plan or a mapping (the message of reference.signal_expressions, which refuses it too)
         raise TypeError(f"reference must be a Plan or a mapping of name to SymPy expression of t, "
                         f"got {type(reference).__name__}")
     return ["map", *(f"{k}:{_sr(as_expr(v, 'reference'))}" for k, v in sorted(dict(reference).items()))]

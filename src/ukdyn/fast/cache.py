@@ -59,8 +59,9 @@ __all__ = ["CacheWarning", "cache_dir", "clear_cache", "private_cache_dir", "che
            "source_fingerprint", "load_module", "write_module"]
 
 _CORE = ("compile.py", "constraints.py", "inverse.py", "model.py", "symbolic.py", "underactuation.py",
-         "planning.py", "integrators.py", "fast/codegen.py", "fast/_emit.py", "fast/build.py",
-         "fast/_numba_cache.py", "fast/cbackend.py")
+         "planning.py", "integrators.py", "signals.py")
+"""Core modules whose change changes the derived closed forms; with every module of ``fast/`` (the
+generator, its printers and the backends), see :func:`source_fingerprint`."""
 
 _SECRET = ".secret"
 _SECRET_BYTES = 32
@@ -165,8 +166,9 @@ def source_fingerprint() -> str:
     global _FINGERPRINT
     if _FINGERPRINT is None:
         root = Path(__file__).resolve().parent.parent
+        fast = sorted(p.relative_to(root).as_posix() for p in (root / "fast").rglob("*.py"))
         h = hashlib.sha256()
-        for rel in _CORE:
+        for rel in (*_CORE, *fast):
             p = root / rel
             h.update(rel.encode())
             h.update(p.read_bytes() if p.exists() else b"-")
