@@ -61,7 +61,7 @@ __all__ = ["CacheWarning", "cache_dir", "clear_cache", "private_cache_dir", "che
 _CORE = ("compile.py", "constraints.py", "inverse.py", "model.py", "symbolic.py", "underactuation.py",
          "planning.py", "integrators.py", "signals.py")
 """Core modules whose change changes the derived closed forms; with every module of ``fast/`` (the
-generator, its printers and the backends), see :func:`source_fingerprint`."""
+generator, its printers and the backends, ``*.py`` and the C prelude), see :func:`source_fingerprint`."""
 
 _SECRET = ".secret"
 _SECRET_BYTES = 32
@@ -166,7 +166,7 @@ def source_fingerprint() -> str:
     global _FINGERPRINT
     if _FINGERPRINT is None:
         root = Path(__file__).resolve().parent.parent
-        fast = sorted(p.relative_to(root).as_posix() for p in (root / "fast").rglob("*.py"))
+        fast = sorted(p.relative_to(root).as_posix() for p in (root / "fast").rglob("*") if p.suffix in (".py", ".c"))
         h = hashlib.sha256()
         for rel in (*_CORE, *fast):
             p = root / rel
