@@ -6,6 +6,7 @@ the functions that the printers generate into the same module (``_run``, ``_runv
 ``NU``, ``NY``, numba's ``_jit`` and ``_nthreads``); the stand-ins below only name them here.
 """
 
+import functools
 import inspect
 import re
 
@@ -102,6 +103,7 @@ def rollout_batch_all(Z0, P, S0, t0, dt, nsteps, Zf, acc, status, fail_step):
 _FUNCTIONS = (rollout, _batch, _batch_all, _parallel, rollout_batch, rollout_batch_all)
 
 
+@functools.lru_cache(maxsize=None)
 def source(lanes: int = VW) -> str:
     """The text of the drivers for the generated module, ``VW`` replaced by ``lanes``."""
     texts = [re.sub(r"\bVW\b", str(lanes), inspect.getsource(f)) for f in _FUNCTIONS]

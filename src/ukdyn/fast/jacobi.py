@@ -7,6 +7,7 @@ It is written here as ordinary Python, so that it is linted and can be run and t
 ``_jit`` there, the identity here).  The C printer mirrors it operation for operation.
 """
 
+import functools
 import inspect
 import math
 
@@ -80,6 +81,7 @@ def _sym_pinv_apply(a, v, rtol):
     return x
 
 
+@functools.lru_cache(maxsize=None)
 def source() -> str:
     """The text of :func:`_sym_pinv_apply` for the generated module (with its ``@_jit`` decorator)."""
     return "\n" + inspect.getsource(_sym_pinv_apply)
