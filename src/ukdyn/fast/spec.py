@@ -16,7 +16,7 @@ class ClosedLoopSpec:
     """Everything the generator needs, already in plain symbols.
 
     All expressions use ``_t``, ``_q{i}``, ``_v{i}`` (q'), ``_p{j}`` and
-    ``_a{k}`` (unwrapped angle signals).
+    ``_ang_{name}`` (unwrapped angle signals, whose raw expressions of ``_t`` are in ``angles``).
     """
 
     n: int
