@@ -21,7 +21,6 @@ import sympy as sp
 from .coordinates import Coordinates
 from .errors import ParameterError
 from .expressions import as_expr, as_matrix
-from .signals import replace_signals
 
 __all__ = ["Kernel", "compile_kernel", "reference_signals", "resolve_parameters"]
 
@@ -55,6 +54,8 @@ def _signal_symbol(name: str, k: int) -> sp.Symbol:
 
 
 def _replace_signals(e: sp.Basic, t: sp.Symbol, signals: Sequence[tuple[str, int]]) -> sp.Basic:
+    from .signals import replace_signals
+
     if not signals or not isinstance(e, sp.Basic):
         return e
     return replace_signals(e, t, {(name, k): _signal_symbol(name, k) for name, k in signals})
