@@ -364,8 +364,8 @@ def c_source(spec: ClosedLoopSpec, py_source: str) -> str:
         "double *s, double *out)"))
     rhs = _Func(fs["_rhs"], "code_tuple", nr)
     # inlined into the stages when small (no call, as numba's forceinline); a large closed loop is
-    # called (five inlined copies of the bicycle's multiply gcc's time by ~2.5 and the rollout's
-    # time by ~3.5 through instruction-cache misses: 6.1 s / 9.4 ms against 2.4 s / 2.7 ms)
+    # called (five inlined copies of the bicycle's multiply gcc's compile time and slow the
+    # rollout down through instruction-cache misses)
     inline = "inline __attribute__((always_inline))" if len(rhs.body) <= INLINE_MAX_LINES else "__attribute__((noinline))"
     parts.append(rhs.text(
         f"static {inline} int rhs_(double t, const double *T, const double *z, const double *p, const double *pp, double *out)"))
