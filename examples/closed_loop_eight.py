@@ -43,8 +43,8 @@ for name, ctl in controllers.items():
     ro = rollout(plant, ctl, q0, qd0, t_final=T, dt=dt, true_parameters=plant.parameters(scale={"m": 1.1, "I_zz": 1.1}),
                  estimator=ekf, zhat0=np.r_[qr0, qdr0], P0=P0, sensor_noise=noise)
     m = tracking_metrics(plan, ro, window=(2.0, 5.0))
-    print(f"{name:32s} position RMS over [2, 5] s {m['pos_rms']:.3e} m, final error {m['final_error']:.3e} m, "
-          f"peak torque {m['peak_torque']:.3g} N m" + ("" if ro.status == 0 else f"  ({ro.message})"))
+    print(f"{name:32s} position RMS over [2, 5] s {m.pos_rms:.3e} m, final error {m.final_error:.3e} m, "
+          f"peak torque {m.peak_torque:.3g} N m" + ("" if ro.status == 0 else f"  ({ro.message})"))
     ok = np.isfinite(ro.z[:, 0]) & (np.abs(ro.z[:, 0]) < 10) & (np.abs(ro.z[:, 1]) < 10)
     ax.plot(ro.z[ok, 0], ro.z[ok, 1], lw=1.2, label=name)
 ax.set_xlabel("x (m)")

@@ -1,6 +1,8 @@
-"""No silent wrong answer (issue 10): a diverged run ends with a failure status, in simulate and compiled.
+"""No silent wrong answer: a diverged run ends with a failure status, in simulate and compiled.
 
-The 1 m pendulum with dt = 100 s used to report status 0 with its bob 10¹³ m away.
+The 1 m pendulum with dt = 100 s used to report status 0 with its bob 10¹³ m away.  A blow-up is
+Status.BLOWUP (7) and constraint drift Status.DRIFT (8) everywhere: simulate (which said -2 for
+both before the one status enum), the compiled rollout (which raised) and the compiled batch.
 """
 
 import numpy as np
@@ -9,7 +11,7 @@ import sympy as sp
 
 import ukdyn
 from ukdyn import fast
-from ukdyn.divergence import DIVERGED
+from ukdyn.status import Status
 from ukdyn.errors import DivergenceError, NonFiniteError
 from ukdyn.systems.pendulum import simple_pendulum, simple_pendulum_state
 
@@ -24,7 +26,7 @@ def pend():
 def test_large_step_blows_up_with_status(pend):
     s, q0, qd0 = pend
     r = ukdyn.simulate(s, q0, qd0, t_final=100, dt=100)
-    assert r.status == DIVERGED == -2 and not r.success
+    assert r.status is Status.BLOWUP and r.status == 7 and not r.success
     assert "t = 100" in r.message and "||z||" in r.message and "smaller dt" in r.message
     d = r.info["divergence"]
     assert d["t"] == 100.0 and d["value"] > 1e13 and d["limit"] == pytest.approx(1e8)
@@ -39,7 +41,7 @@ def test_large_step_blows_up_with_status(pend):
 def test_drift_ends_run_with_time_and_quantity(pend):
     s, q0, qd0 = pend
     r = ukdyn.simulate(s, q0, qd0, t_final=20, dt=0.1)
-    assert r.status == DIVERGED
+    assert r.status is Status.DRIFT
     d = r.info["divergence"]
     assert d["quantity"].startswith(("|f|", "|g|")) and d["value"] > d["limit"] == pytest.approx(1e-2)
     assert r.t[-1] == pytest.approx(d["t"]) and r.t[-1] < 20
@@ -67,7 +69,7 @@ def test_scipy_method_checked_too(pend):
     s, q0, qd0 = pend
     r = ukdyn.simulate(s, q0, qd0, t_final=4, dt=0.5, method="RK23", ode_rtol=0.5, ode_atol=0.5,
                        drift_tol=1e-4)
-    assert r.status == DIVERGED and r.t[-1] <= 4
+    assert r.status is Status.DRIFT and r.t[-1] <= 4
 
 
 def test_violated_start_on_purpose_is_not_drift(pend):
@@ -84,7 +86,7 @@ def test_unconstrained_blowup():
     s = ukdyn.MechanicalSystem(coords=c, mass_matrix=sp.Matrix([[1]]), forces=sp.Matrix([-k * x]),
                                parameters={"k": 100.0})
     r = ukdyn.simulate(s, [1.0], [0.0], t_final=50, dt=0.5)  # ω dt = 5: RK4 unstable
-    assert r.status == DIVERGED and "||z||" in r.info["divergence"]["quantity"]
+    assert r.status is Status.BLOWUP and "||z||" in r.info["divergence"]["quantity"]
     assert r.t[-1] < 50
 
 
@@ -105,9 +107,16 @@ def compiled(pend, tmp_path_factory):
 
 def test_compiled_rollout_blowup_fails(pend, compiled):
     _, q0, qd0 = pend
+    r = compiled.rollout(q0, qd0, t_final=300, dt=100)
+    assert r.status is Status.BLOWUP and not r.success
+    assert r.message.startswith("at t = 100: the state blew up") and "smaller dt" in r.message
+    # the result ends at the blown-up grid point, which simulate reports too (same state, same step)
+    ref = ukdyn.simulate(pend[0], q0, qd0, t_final=300, dt=100)
+    assert r.t.tolist() == ref.t.tolist() == [0.0, 100.0]
+    np.testing.assert_allclose(r.z, ref.z, rtol=1e-12)
     with pytest.raises(DivergenceError, match=r"at t = 100: the state blew up") as ei:
-        compiled.rollout(q0, qd0, t_final=100, dt=100)
-    assert isinstance(ei.value, NonFiniteError) and "smaller dt" in str(ei.value)
+        r.raise_for_status()
+    assert isinstance(ei.value, NonFiniteError)
     b = compiled.rollout_batch(np.tile(q0, (3, 1)), qd0, t_final=300, dt=100)
     assert b.status.tolist() == [7, 7, 7] and b.fail_time.tolist() == [100.0] * 3
     assert "blew up" in b.messages[7] and np.isnan(b.z_final).all()
@@ -118,10 +127,10 @@ def test_compiled_drift_fails_like_simulate(pend, compiled):
     s, q0, qd0 = pend
     ref = ukdyn.simulate(s, q0, qd0, t_final=20, dt=0.1)
     d = ref.info["divergence"]
-    assert ref.status == DIVERGED and d["quantity"].startswith("|f|")
-    with pytest.raises(DivergenceError, match=rf"at t = {d['t']:.6g}: constraint drift") as ei:
-        compiled.rollout(q0, qd0, t_final=20, dt=0.1)
-    assert "smaller dt" in str(ei.value)
+    assert ref.status is Status.DRIFT and d["quantity"].startswith("|f|")
+    r = compiled.rollout(q0, qd0, t_final=20, dt=0.1)
+    assert r.status is Status.DRIFT and r.message.startswith(f"at t = {d['t']:.6g}: constraint drift")
+    assert "smaller dt" in r.message and r.t[-1] == d["t"] and np.isnan(list(r.rms.values())).all()
     b = compiled.rollout_batch(np.tile(q0, (2, 1)), qd0, t_final=20, dt=0.1)
     assert b.status.tolist() == [8, 8] and b.fail_time.tolist() == [d["t"]] * 2
 
@@ -139,8 +148,8 @@ def test_compiled_numba_blowup_fails(pend):
     pytest.importorskip("numba")
     s, q0, qd0 = pend
     cs = fast.compile_system(s, backend="numba", cache=False)
-    with pytest.raises(DivergenceError, match="at t = 100"):
-        cs.rollout(q0, qd0, t_final=100, dt=100)
+    r = cs.rollout(q0, qd0, t_final=100, dt=100)
+    assert r.status is Status.BLOWUP and r.message.startswith("at t = 100")
     # the SIMD batch flags the lane and the scalar rerun names code 7; a good lane is unaffected
     Q0 = np.array([q0] * 9)
     QD0 = np.array([qd0] * 9)
@@ -161,8 +170,10 @@ def test_compiled_non_finite_keeps_its_code():
     s = ukdyn.MechanicalSystem(coords=c, mass_matrix=sp.Matrix([[1]]), forces=sp.Matrix([-k * x]),
                                parameters={"k": 1.0})
     cs = fast.compile_system(s, backend="python", cache=False)
+    r = cs.rollout([1.0], [0.0], t_final=1.0, dt=0.1, params={"k": float("inf")})
+    assert r.status is Status.NON_FINITE and "NaN/inf" in r.message
     with pytest.raises(NonFiniteError, match="NaN/inf") as ei:
-        cs.rollout([1.0], [0.0], t_final=1.0, dt=0.1, params={"k": float("inf")})
+        r.raise_for_status()
     assert not isinstance(ei.value, DivergenceError)
     b = cs.rollout_batch([[1.0], [1.0]], [0.0], t_final=1.0, dt=0.1, params={"k": np.array([1.0, np.inf])})
     assert b.status.tolist() == [0, 6]

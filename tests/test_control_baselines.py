@@ -48,11 +48,11 @@ def test_baselines_are_exact_on_the_plan_and_converge(plant, cls):
         np.testing.assert_allclose(law(t, q, qd), ff.feedforward(t), rtol=1e-7, atol=1e-9)
     q0, qd0 = plan.initial_state()
     ro = rollout(plant, law, q0, qd0, t_final=0.3, dt=5e-3)
-    assert tracking_metrics(plan, ro)["max_error"] < 1e-7  # RK4's error, amplified at the stages by the gains
+    assert tracking_metrics(plan, ro).max_error < 1e-7  # RK4's error, amplified at the stages by the gains
     q0, qd0 = perturbed_initial_state(plan, Disturbances(lateral=0.1, heading=0.2))
     ro = rollout(plant, law, q0, qd0, t_final=1.0, dt=5e-3)
     m = tracking_metrics(plan, ro)
-    assert m["failed"] == 0.0 and m["final_error"] < 0.01 * m["max_error"]
+    assert not m.failed and m.final_error < 0.01 * m.max_error
 
 
 def test_baseline_gains_checked(plant):
@@ -108,14 +108,14 @@ def test_metrics_divergence_effort_settling():
     u = np.tile([1.0, -2.0], (t.size, 1))
     ro = Rollout(t=t, z=z, zhat=z, u=u, u_demand=u, saturated=np.zeros(t.size, bool), status=0, message="")
     m = tracking_metrics(plan, ro, divergence_error=1.0)
-    assert m["failed"] == 0.0 and m["diverged"] == 0.0
-    assert m["effort"] == pytest.approx(5.0 * 1.0, rel=1e-12)  # ‖u‖² T
-    assert m["settling_time"] == pytest.approx(0.5, abs=1e-12)
-    assert m["max_error"] == pytest.approx(0.05)
+    assert not m.failed and not m.diverged
+    assert m.effort == pytest.approx(5.0 * 1.0, rel=1e-12)  # ‖u‖² T
+    assert m.settling_time == pytest.approx(0.5, abs=1e-12)
+    assert m.max_error == pytest.approx(0.05)
     z[:, 0] += 10.8
     m = tracking_metrics(plan, ro, divergence_error=1.0)
-    assert m["failed"] == 1.0 and m["diverged"] == 1.0 and m["pos_rms"] == math.inf
-    assert m["max_error"] == pytest.approx(10.85)
+    assert m.failed and m.diverged and m.pos_rms == math.inf
+    assert m.max_error == pytest.approx(10.85)
 
 
 def test_disturbances_new_fields_checked():

@@ -85,7 +85,7 @@ def test_lqr_tracking_corrects_offset(plant):
                       R=np.eye(2), t_final=1.0)
     q0, qd0 = perturbed_initial_state(plan, Disturbances(lateral=0.02))
     m = tracking_metrics(plan, rollout(plant, ctl, q0, qd0, t_final=1.0, dt=5e-3))
-    assert m["final_error"] < 2e-3
+    assert m.final_error < 2e-3
 
 
 def test_zoh_discretize_double_integrator_and_dlqr():
@@ -122,11 +122,11 @@ def test_sampled_discrete_lqr_ideal_case_eight(plant):
     design = dict(plant=plant, feedforward=ff, plan=plan, Q=LQR_Q, R=np.eye(2), t_final=5.0)
     sampled = SampledFeedback(LQRTracking(**design, sample_time=5e-3), plan.state)
     m = tracking_metrics(plan, rollout(plant, sampled, q0, qd0, t_final=5.0, dt=5e-3))
-    assert m["x_rms"] < 1e-8 and m["y_rms"] < 1e-8, m
+    assert m.x_rms < 1e-8 and m.y_rms < 1e-8, m
     design["Q"] = np.diag([1e4, 1e4, 1e3, 10.0, 10.0, 10.0])
     held_continuous = SampledFeedback(LQRTracking(**design), plan.state)
     m_c = tracking_metrics(plan, rollout(plant, held_continuous, q0, qd0, t_final=5.0, dt=5e-3))
-    assert m_c["failed"] == 1.0 or m_c["y_rms"] > 1e-3
+    assert m_c.failed or m_c.y_rms > 1e-3
     held_discrete = SampledFeedback(LQRTracking(**design, sample_time=5e-3), plan.state)
     m_d = tracking_metrics(plan, rollout(plant, held_discrete, q0, qd0, t_final=5.0, dt=5e-3))
-    assert m_d["failed"] == 0.0 and m_d["y_rms"] < 1e-7
+    assert not m_d.failed and m_d.y_rms < 1e-7

@@ -35,9 +35,9 @@ def test_saturation_reported():
     law = FastLaw(regular_law(direction=travel_direction(plan)), plan.reference)
     ro = rollout(plant, law, q0, qd0, t_final=0.2, dt=5e-3, torque_limit=0.1)
     m = tracking_metrics(plan, ro)
-    assert m["saturated_fraction"] > 0
+    assert m.saturated_fraction > 0
     assert np.nanmax(np.abs(ro.u)) <= 0.1 + 1e-15
-    assert m["peak_torque"] > 0.1
+    assert m.peak_torque > 0.1
 
 
 def _small(seed, workers=None):

@@ -78,9 +78,9 @@ def test_ideal_case_full_run(plant, name):
     m_s = tracking_metrics(plan, rollout(plant, sf, q0, qd0, t_final=5.0, dt=5e-3))
     m_c = tracking_metrics(plan, rollout(plant, law, q0, qd0, t_final=5.0, dt=5e-3))
     bound = 1e-8 if name == "ellipse" else 3e-8
-    assert m_s["x_rms"] < bound and m_s["y_rms"] < bound, m_s
-    assert 4 * max(m_s["x_rms"], m_s["y_rms"]) < max(m_c["x_rms"], m_c["y_rms"])
-    assert math.isfinite(m_s["peak_torque"]) and m_s["peak_torque"] < 10.0
+    assert m_s.x_rms < bound and m_s.y_rms < bound, m_s
+    assert 4 * max(m_s.x_rms, m_s.y_rms) < max(m_c.x_rms, m_c.y_rms)
+    assert math.isfinite(m_s.peak_torque) and m_s.peak_torque < 10.0
 
 
 def test_sampled_law_converges_to_the_continuous_law_as_the_period_shrinks(plant):
@@ -105,7 +105,7 @@ def test_sampled_law_corrects_offsets(plant):
     q0, qd0 = perturbed_initial_state(plan, Disturbances(lateral=0.05, heading=0.05))
     sf, _ = _sampled(plan)
     m = tracking_metrics(plan, rollout(plant, sf, q0, qd0, t_final=5.0, dt=5e-3))
-    assert m["final_error"] < 2e-3 and m["failed"] == 0.0
+    assert m.final_error < 2e-3 and not m.failed
 
 
 def test_core_simulate_samples_the_controller_like_rollout(plant):
@@ -173,8 +173,8 @@ def test_review_edges(plant):
     res = ukdyn.simulate(model, q0, qd0, t_final=0.5, dt=5e-3, controller=sf)
     m_sim = tracking_metrics(plan, res)
     m_ro = tracking_metrics(plan, rollout(plant, sf, q0, qd0, t_final=0.5, dt=5e-3))
-    assert m_sim["failed"] == 0.0 and abs(m_sim["y_rms"] - m_ro["y_rms"]) <= 1e-12
-    assert m_sim["peak_torque"] == pytest.approx(m_ro["peak_torque"], rel=1e-9)
+    assert not m_sim.failed and abs(m_sim.y_rms - m_ro.y_rms) <= 1e-12
+    assert m_sim.peak_torque == pytest.approx(m_ro.peak_torque, rel=1e-9)
     with pytest.raises(GainDesignError, match="number"):
         regular_law(omega="40")
     with pytest.raises(GainDesignError, match="finite"):

@@ -55,8 +55,8 @@ def test_declared_delay_is_compensated_on_the_plan(plant):
     q0, qd0 = plan.initial_state()
     aware = make_controller("regular-bounded", plan, plant=plant, delay_steps=1)
     unaware = make_controller("regular-bounded", plan, plant=plant)
-    ea = tracking_metrics(plan, rollout(plant, aware, q0, qd0, t_final=0.15, dt=5e-3, delay_steps=1))["max_error"]
-    eu = tracking_metrics(plan, rollout(plant, unaware, q0, qd0, t_final=0.15, dt=5e-3, delay_steps=1))["max_error"]
+    ea = tracking_metrics(plan, rollout(plant, aware, q0, qd0, t_final=0.15, dt=5e-3, delay_steps=1)).max_error
+    eu = tracking_metrics(plan, rollout(plant, unaware, q0, qd0, t_final=0.15, dt=5e-3, delay_steps=1)).max_error
     assert ea < 1e-9
     assert eu > 100 * ea
 
@@ -71,8 +71,8 @@ def test_declared_torque_limit_no_demand_beyond_it(plant):
     unaware = make_controller("lqr", plan, plant=plant, t_final=0.5)
     ma = tracking_metrics(plan, rollout(plant, aware, q0, qd0, **kw))
     mu = tracking_metrics(plan, rollout(plant, unaware, q0, qd0, **kw))
-    assert ma["peak_torque"] <= 2.0 and ma["saturation_time"] == 0.0
-    assert mu["peak_torque"] > 10.0 and mu["saturation_time"] > 0.0
+    assert ma.peak_torque <= 2.0 and ma.saturation_time == 0.0
+    assert mu.peak_torque > 10.0 and mu.saturation_time > 0.0
 
 
 @pytest.mark.slow
@@ -81,8 +81,8 @@ def test_bounded_start_asks_less_torque_than_kanayama_and_settles_as_fast(plant)
         q0, qd0 = perturbed_initial_state(plan, Disturbances(lateral=0.2, heading=0.3))
         m = {c: tracking_metrics(plan, rollout(plant, make_controller(c, plan, plant=plant, t_final=1.5), q0, qd0,
                                                t_final=1.5, dt=5e-3)) for c in ("regular-bounded", "kanayama")}
-        assert m["regular-bounded"]["peak_torque"] <= m["kanayama"]["peak_torque"]
-        assert m["regular-bounded"]["settling_time"] <= m["kanayama"]["settling_time"]
+        assert m["regular-bounded"].peak_torque <= m["kanayama"].peak_torque
+        assert m["regular-bounded"].settling_time <= m["kanayama"].settling_time
 
 
 def test_default_caps_are_public_and_used(plant):
@@ -126,4 +126,4 @@ def test_bounded_keeps_the_ideal_accuracy_on_the_paper_plans(plant):
         q0, qd0 = plan.initial_state()
         m = tracking_metrics(plan, rollout(plant, make_controller("regular-bounded", plan, plant=plant), q0, qd0,
                                            t_final=5.0, dt=5e-3))
-        assert m["x_rms"] <= tol and m["y_rms"] <= tol
+        assert m.x_rms <= tol and m.y_rms <= tol

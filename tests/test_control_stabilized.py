@@ -66,8 +66,8 @@ def test_regular_law_corrects_lateral_offset_paper_does_not(plant):
     pap = FastLaw(paper_law(), plan.reference)
     m_reg = tracking_metrics(plan, rollout(plant, reg, q0, qd0, t_final=1.0, dt=5e-3))
     m_pap = tracking_metrics(plan, rollout(plant, pap, q0, qd0, t_final=1.0, dt=5e-3))
-    assert m_reg["final_error"] < 1e-3
-    assert not m_pap["final_error"] < 5e-3
+    assert m_reg.final_error < 1e-3
+    assert not m_pap.final_error < 5e-3
 
 
 def test_ideal_case_regular_law_stays_on_reference(plant):
@@ -76,8 +76,8 @@ def test_ideal_case_regular_law_stays_on_reference(plant):
     q0, qd0 = plan.initial_state()
     reg = FastLaw(regular_law(direction=travel_direction(plan)), plan.reference)
     m = tracking_metrics(plan, rollout(plant, reg, q0, qd0, t_final=1.0, dt=5e-3))
-    assert m["x_rms"] < 1e-6 and m["y_rms"] < 1e-6
-    assert math.isfinite(m["peak_torque"])
+    assert m.x_rms < 1e-6 and m.y_rms < 1e-6
+    assert math.isfinite(m.peak_torque)
 
 
 def test_adaptive_integration_passes_cos_theta_zero():

@@ -7,6 +7,7 @@ import pytest
 
 import ukdyn
 from ukdyn import NonFiniteError, NumericSystem, ShapeError, forward_dynamics, state_function
+from ukdyn.status import Status
 
 
 def _system():
@@ -93,8 +94,13 @@ def test_errors_during_simulation_name_the_time():
         return np.eye(1) * (1.0 if t < 0.25 else -1.0)  # becomes indefinite
 
     s = NumericSystem(n=1, mass_matrix=M, forces=lambda t, q, qd: np.zeros(1))
-    with pytest.raises(ukdyn.MassMatrixError, match=r"^at t = 0\.25"):
-        ukdyn.simulate(s, np.zeros(1), np.zeros(1), t_final=1.0, dt=0.25)
+    res = ukdyn.simulate(s, np.zeros(1), np.zeros(1), t_final=1.0, dt=0.25)
+    # a failure during the run ends it with its status (ukdyn.status): the grid point t = 0.25,
+    # where M is indefinite, cannot be evaluated, so the result ends at t = 0
+    assert res.status is Status.MASS_MATRIX and res.t.tolist() == [0.0] and np.isfinite(res.qdd).all()
+    assert "at t = 0.25" in res.message and res.message.startswith("the run failed (MassMatrixError)")
+    with pytest.raises(ukdyn.MassMatrixError, match=r"^the run failed \(MassMatrixError\): at t = 0\.25"):
+        res.raise_for_status()
 
 
 def test_initial_state_off_the_constraints_is_refused():

@@ -162,14 +162,14 @@ def test_a_mapping_keeps_each_runs_status_not_the_firsts(tmp_path, pendulum_resu
     p = ukdyn.MechanicalSystem(coords=c, mass_matrix=sp.eye(2), forces=sp.Matrix([0, -9.81]),
                                constraints=[ukdyn.HolonomicConstraint(x**2 + y**2 - 1, name="rod")])
     bad = ukdyn.simulate(p, [1.0, 0.0], [0.0, 0.0], t_final=400.0, dt=100.0)
-    assert bad.status == -2
+    assert bad.status == 7  # Status.BLOWUP (simulate said -2 for any divergence before the one status enum)
     runs = {"ok": pendulum_result, "bad": bad}
     export_mat(runs, tmp_path / "two.mat", metadata={"seed": 3})
     d = loadmat(tmp_path / "two.mat", squeeze_me=True, simplify_cells=True)
     assert "status" not in d["metadata"] and d["metadata"]["seed"] == 3 and d["metadata"]["results"] == "ok, bad"
-    assert d["ok"]["metadata"]["status"] == pendulum_result.status and d["bad"]["metadata"]["status"] == -2
+    assert d["ok"]["metadata"]["status"] == pendulum_result.status and d["bad"]["metadata"]["status"] == 7
     assert d["bad"]["metadata"]["dt"] == 100.0 and "diverged" in d["bad"]["metadata"]["message"]
     export_hdf5(runs, tmp_path / "two.h5")
     with h5py.File(tmp_path / "two.h5") as f:
         assert "status" not in f.attrs and "version_ukdyn" in f.attrs
-        assert f["bad"].attrs["status"] == -2 and f["ok"].attrs["status"] == pendulum_result.status
+        assert f["bad"].attrs["status"] == 7 and f["ok"].attrs["status"] == pendulum_result.status

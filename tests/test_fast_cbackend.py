@@ -13,6 +13,7 @@ from ukdyn import fast
 from ukdyn.errors import DivergenceError
 from ukdyn.fast import cbackend
 from ukdyn.fast.cache import CacheWarning
+from ukdyn.status import Status
 from ukdyn.systems.pendulum import simple_pendulum, simple_pendulum_state
 
 needs_cc = pytest.mark.skipif(cbackend.c_compiler() is None, reason="no C compiler")
@@ -80,11 +81,14 @@ def test_c_integer_powers_and_parameters(cache):
 def test_c_error_codes(cache, pend):
     s, q0, qd0 = pend
     c = fast.compile_system(s, backend="c")
+    r = c.rollout(q0, qd0, t_final=100, dt=100)
+    assert r.status == Status.BLOWUP and r.message.startswith("at t = 100: the state blew up")
     with pytest.raises(DivergenceError, match=r"at t = 100: the state blew up"):
-        c.rollout(q0, qd0, t_final=100, dt=100)
+        r.raise_for_status()
     ref = ukdyn.simulate(s, q0, qd0, t_final=20, dt=0.1)
-    with pytest.raises(DivergenceError, match=rf"at t = {ref.info['divergence']['t']:.6g}: constraint drift"):
-        c.rollout(q0, qd0, t_final=20, dt=0.1)
+    r = c.rollout(q0, qd0, t_final=20, dt=0.1)
+    assert r.status == ref.status == Status.DRIFT
+    assert r.message.startswith(f"at t = {ref.info['divergence']['t']:.6g}: constraint drift")
 
 
 @needs_cc

@@ -23,14 +23,14 @@ from test_fast_closed_loop import _pendulum, paper  # noqa: F401 (shared models;
 
 
 def _assert_batch_is_singles(cs, batch, q0, qd0, P, **grid):
-    """Every rollout of ``batch`` has the bits (or the error code and time) of ``cs.rollout``."""
+    """Every rollout of ``batch`` has the bits (or the status code and time) of ``cs.rollout``."""
     for b in range(P.shape[0]):
         q = q0[b] if np.ndim(q0) == 2 else q0
-        try:
-            single = cs.rollout(q, qd0, params=P[b], **grid)
-        except ukdyn.UkdynError as exc:
-            assert batch.status[b] != 0, (b, exc)
-            assert f"at t = {batch.fail_time[b]:.6g}:" in str(exc)
+        single = cs.rollout(q, qd0, params=P[b], **grid)
+        if not single.success:
+            assert batch.status[b] == single.status != 0, (b, single.message)
+            assert single.message.startswith(f"at t = {batch.fail_time[b]:.6g}:")
+            assert single.t[-1] == batch.fail_time[b]
             assert np.isnan(batch.z_final[b]).all()
             continue
         assert batch.status[b] == 0, b

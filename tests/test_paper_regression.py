@@ -10,6 +10,7 @@ import pytest
 import ukdyn
 from ukdyn.robots import unicycle_tracking
 from ukdyn.robots.paper_study import PAPER_RMS, paper_plans, rounded_initial_state, run_tracking
+from ukdyn.status import Status
 
 # RK4, dt = 5e-3 s, T = 5 s, exact initial conditions (theta0 = -pi/2, v0 = -0.04 pi, w0 = -0.02 pi).
 # Values measured with this code (numpy 2.x); the paper's to 3 significant digits.
@@ -175,14 +176,18 @@ def test_cli_simulate_custom_path(tmp_path, capsys):
 
 def test_paper_law_under_adaptive_integration_stops_with_a_clear_error(tracking):
     """RK45 probes states just off the reference next to cos θ = 0, where the paper's
-    law (Eq. 79) needs an unbounded force: it must stop with SingularConfigurationError
+    law (Eq. 79) needs an unbounded force: it must stop with status SINGULAR_CONFIGURATION
     at the first crossing (t = π/2 on the ellipse), never with NaN or a wrong force."""
     plan = paper_plans()["ellipse"]
     plant = tracking.system.eliminate_constraints(on_manifold=True)
     q0, qd0 = plan.initial_state()
+    res = ukdyn.simulate(plant, q0, qd0, t_final=2.0, dt=5e-3, method="RK45", ode_rtol=1e-10, ode_atol=1e-12,
+                         controller=tracking.controller(plan))
+    # a run-time failure is a status, not an exception (ukdyn.status); the adaptive method keeps no
+    # partial solution, so the result is the initial point
+    assert res.status is Status.SINGULAR_CONFIGURATION and res.t.tolist() == [0.0]
     with pytest.raises(ukdyn.SingularConfigurationError, match=r"at t = 1\.570"):
-        ukdyn.simulate(plant, q0, qd0, t_final=2.0, dt=5e-3, method="RK45", ode_rtol=1e-10, ode_atol=1e-12,
-                       controller=tracking.controller(plan))
+        res.raise_for_status()
 
 
 @pytest.mark.parametrize("argv, msg", [

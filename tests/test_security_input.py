@@ -80,7 +80,7 @@ TEXT_PARAMETERS: dict[tuple[str, str], str] = {
 # Plain result records: they store what they are given and convert nothing; they are built
 # with every field set to the payload and must run nothing (no error is required).
 RECORDS = {"SimulationResult", "SymbolicUK", "SystemTerms", "UKResult", "InputRecovery", "Rollout",
-           "StudyResult", "BatchResult", "FastResult", "UKSolution", "Linearization"}
+           "StudyResult", "BatchResult", "FastResult", "UKSolution", "Linearization", "TrackingMetrics"}
 
 
 class Fixtures:

@@ -1,4 +1,4 @@
-"""Drift and blow-up monitor of a simulation: a diverged run ends with a failure status, never status 0.
+"""Drift and blow-up monitor of a simulation: a diverged run ends with status BLOWUP or DRIFT, never 0.
 
 The index-one form (Eqs. (13)–(17)) only keeps f'' = 0 and g' = 0, so the
 integration error makes f and g drift; with too large a step an explicit
@@ -25,11 +25,9 @@ import numpy as np
 
 from .errors import NonFiniteError
 from .model import NumericSystem
+from .status import Status
 
-__all__ = ["DIVERGED", "DEFAULT_DRIFT_TOL", "DEFAULT_BLOWUP", "Divergence", "DivergenceMonitor"]
-
-DIVERGED = -2
-"""``SimulationResult.status`` of a run ended by drift or blow-up."""
+__all__ = ["DEFAULT_DRIFT_TOL", "DEFAULT_BLOWUP", "Divergence", "DivergenceMonitor"]
 DEFAULT_DRIFT_TOL = 1e-2
 DEFAULT_BLOWUP = 1e8
 
@@ -43,6 +41,11 @@ class Divergence:
     quantity: str
     value: float
     limit: float
+
+    @property
+    def status(self) -> Status:
+        """:attr:`Status.BLOWUP` for the state norm, :attr:`Status.DRIFT` for a constraint residual."""
+        return Status.BLOWUP if self.quantity.startswith("||z||") else Status.DRIFT
 
 
 def _positive(name: str, value: float | None) -> float | None:

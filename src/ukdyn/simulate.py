@@ -8,12 +8,14 @@ from typing import Callable, cast
 
 import numpy as np
 
-from .divergence import DEFAULT_BLOWUP, DEFAULT_DRIFT_TOL, DIVERGED, Divergence, DivergenceMonitor
+from .divergence import DEFAULT_BLOWUP, DEFAULT_DRIFT_TOL, Divergence, DivergenceMonitor
 from .dynamics import (Controller, SampledController, _state, call_controller, forward_dynamics, is_sampled,
                        state_function, uncallable_law_hint)
 from .errors import ArgumentError, ConstraintError, NonFiniteError, UkdynError
 from .integrators import RK4, ButcherTableau, integrate_fixed_step
 from .model import MechanicalSystem, NumericSystem, as_numeric
+from .results import TimeHistory
+from .status import Status, status_of_exception
 from .validation import as_bool, as_float, as_positive_float, as_tolerance, refuses_text, time_steps
 
 __all__ = ["SimulationResult", "simulate", "time_grid"]
@@ -21,8 +23,8 @@ __all__ = ["SimulationResult", "simulate", "time_grid"]
 _SCIPY_METHODS = ("RK45", "RK23", "DOP853", "Radau", "BDF", "LSODA")
 
 
-@dataclass(frozen=True, eq=False)
-class SimulationResult:
+@dataclass(frozen=True, eq=False, kw_only=True)
+class SimulationResult(TimeHistory):
     """Time histories of one simulation (time-major arrays).
 
     Attributes
@@ -41,12 +43,14 @@ class SimulationResult:
         Velocity-level residuals (f_q q' + f_t and g(q, q', t)).
     residual_acc : ndarray, shape (N+1,)
         ||A q'' - b|| at each grid point.
-    status : int
-        0 on success, negative on failure: -1 an adaptive scipy method stopped,
-        -2 (:data:`ukdyn.divergence.DIVERGED`) the run diverged (constraint
-        drift or state blow-up beyond the tolerance of :func:`simulate`); the
-        arrays then end at the grid point where it was detected, and
-        ``info["divergence"]`` holds its time, quantity, value and limit.
+    status : Status
+        :class:`ukdyn.status.Status` (an IntEnum): 0 on success; on failure the arrays end at
+        the last grid point that could be evaluated.  ``BLOWUP`` (7) / ``DRIFT`` (8): the run
+        diverged (state blow-up or constraint drift beyond the tolerances of :func:`simulate`),
+        the arrays end at the grid point where it was detected and ``info["divergence"]`` holds
+        its time, quantity, value and limit; ``FAILED`` (-1) an adaptive scipy method stopped;
+        the members of the run-time errors (``SINGULAR_CONFIGURATION``, ``MASS_MATRIX``,
+        ``NON_FINITE``, ...) a failure of the dynamics during the run.
     message : str
         What happened and, on failure, what to try.
     method : str
@@ -56,10 +60,10 @@ class SimulationResult:
     input_names : tuple of str
         Names of the inputs u, in column order.
     info : dict
-        Further diagnostics of the run (``"divergence"`` when it diverged).
+        Further diagnostics of the run (``"divergence"`` when it diverged; the Lie-group
+        integrator of :mod:`ukdyn.multibody` stores ``nq``, ``nv`` and the configuration names).
     """
 
-    t: np.ndarray
     q: np.ndarray
     qd: np.ndarray
     qdd: np.ndarray
@@ -69,16 +73,10 @@ class SimulationResult:
     residual_f: np.ndarray | None
     residual_g: np.ndarray | None
     residual_acc: np.ndarray
-    status: int
-    message: str
     method: str
     coordinate_names: tuple[str, ...] = ()
     input_names: tuple[str, ...] = ()
     info: dict = field(default_factory=dict)
-
-    @property
-    def success(self) -> bool:
-        return self.status == 0
 
     @property
     def z(self) -> np.ndarray:
@@ -151,26 +149,35 @@ def simulate(
         constraint stays violated for the whole run.
     initial_atol : float
     drift_tol : float or None
-        Constraint drift that ends the run with status -2: at every grid
+        Constraint drift that ends the run with status ``DRIFT`` (8): at every grid
         point, max |f(q, t) - f(q0, t0)| must not exceed
         ``drift_tol * max(1, ||q0||)`` and max |g(q, q', t) - g(q0, q'0, t0)|
         (velocity level, f_q q' + f_t included) not ``drift_tol * max(1, ||q'0||)``
         (the scales of ``initial_atol``).  Default 1e-2: an RK4 run that
         resolves its dynamics drifts by 1e-8 or less.  None switches it off.
     blowup : float or None
-        The run also ends with status -2 when ||z|| exceeds
+        The run ends with status ``BLOWUP`` (7) when ||z|| exceeds
         ``blowup * max(1, ||z0||)`` (default 1e8), an unstable step.  Must be
         greater than 1; None switches it off.
 
     Returns
     -------
     SimulationResult
+        A failure during the run does not raise (the policy of :mod:`ukdyn.status`, shared with
+        :func:`ukdyn.control.rollout` and :meth:`ukdyn.fast.CompiledSystem.rollout`): divergence,
+        a singular configuration, an indefinite mass matrix, NaN/inf, ... end the run with the
+        :class:`~ukdyn.status.Status` of the failure and a message with its time and what to try;
+        the arrays end at the last grid point that could be evaluated (the initial point alone,
+        with NaN accelerations, when not even it could; with an adaptive scipy method, which
+        keeps no partial solution, at t0).  ``result.raise_for_status()`` raises instead.
 
     Raises
     ------
     ukdyn.errors.UkdynError
-        Any model, constraint or controller error, with the time it occurred.
-        A NaN/inf state raises :class:`~ukdyn.errors.NonFiniteError`.
+        Bad input, before the run: arguments, shapes, an initial state off the constraints;
+        also a controller that returns the wrong shape or text during the run (the errors of
+        :data:`ukdyn.status.INPUT_ERRORS`).  Exceptions that ukdyn did not raise (a bug in a
+        controller) propagate, with a note of the time.
     """
     sysn = as_numeric(system)
     q0, qd0 = _state(sysn, q0, qd0)
@@ -206,9 +213,10 @@ def simulate(
                 raise
             raise type(exc)(f"at t = {t:.6g}: {exc}") from exc
     z0 = np.concatenate([q0, qd0])
-    status, message = 0, "integration finished"
+    status, message = Status.SUCCESS, "integration finished"
     monitor = DivergenceMonitor(sysn, t0, q0, qd0, drift_tol=drift_tol, blowup=blowup)
     div: Divergence | None = None
+    failure: BaseException | None = None  # a run-time error that ended the run (ukdyn.status)
     fixed = isinstance(method, ButcherTableau) or (isinstance(method, str) and method.lower() == "rk4")
     if sampled and not fixed:
         raise ValueError(f"the controller is sampled (it has sample() and apply()), which needs a fixed-step "
@@ -223,57 +231,82 @@ def simulate(
     if fixed:
         tab = method if isinstance(method, ButcherTableau) else RK4
         method_name = tab.name
-        rows: list[np.ndarray] = []  # the grid states, to end the run where it diverges
+        rows: list[np.ndarray] = []  # the grid states, to end the run where it diverges or fails
         found: list[Divergence] = []
 
         def watch(tt: float, zz: np.ndarray) -> None:
             rows.append(zz.copy())
-            d = monitor.check(len(rows) - 1, tt, zz)
-            if d is not None:
-                found.append(d)
-                raise _Diverged
+            if monitor.active:
+                d = monitor.check(len(rows) - 1, tt, zz)
+                if d is not None:
+                    found.append(d)
+                    raise _Diverged
             if sampled:
                 step_hook(tt, zz)
 
-        hook = watch if monitor.active else (step_hook if sampled else None)
         try:
             t, Z = integrate_fixed_step(f, z0, t0=t0, dt=dt, n_steps=n_steps, tableau=tab, progress=progress,
-                                        before_step=hook)
+                                        before_step=watch)
         except _Diverged:
             div = found[0]
             Z = np.array(rows)
             t = t0 + dt * np.arange(Z.shape[0])
+        except Exception as exc:  # noqa: BLE001 - sorted by status_of_exception: run-time failures end the run
+            if status_of_exception(exc) is None:
+                raise
+            failure = exc
+            Z = np.array(rows)
+            t = t0 + dt * np.arange(Z.shape[0])
         else:
             if monitor.active:
-                div = monitor.check(n_steps, float(t[-1]), Z[-1])
+                try:
+                    div = monitor.check(n_steps, float(t[-1]), Z[-1])
+                except NonFiniteError as exc:
+                    failure = exc
     elif isinstance(method, str) and method in _SCIPY_METHODS:
         from scipy.integrate import solve_ivp
 
         method_name = method
         grid = t0 + dt * np.arange(n_steps + 1)
         grid[-1] = min(grid[-1], t_final)
-        sol = solve_ivp(f, (t0, grid[-1]), z0, method=method, t_eval=grid, rtol=ode_rtol, atol=ode_atol)
-        t, Z = sol.t, sol.y.T
-        if monitor.active:
-            for i in range(t.shape[0]):
-                div = monitor.check(i, float(t[i]), Z[i])
-                if div is not None:
-                    t, Z = t[: i + 1], Z[: i + 1]
-                    break
-        if not sol.success:
-            status = -1
-            message = (f"{method} stopped at t = {t[-1] if t.size else t0:.6g}: {sol.message}. "
-                       "The dynamics may be singular there (check the controller near that time), "
-                       "or try method='rk4' with a smaller dt, or method='Radau' for stiff problems")
+        try:
+            sol = solve_ivp(f, (t0, grid[-1]), z0, method=method, t_eval=grid, rtol=ode_rtol, atol=ode_atol)
+        except Exception as exc:  # noqa: BLE001 - as in the fixed-step branch
+            if status_of_exception(exc) is None:
+                raise
+            failure = exc
+            t, Z = grid[:1], z0[None, :]  # an adaptive method keeps no partial solution
+        else:
+            t, Z = sol.t, sol.y.T
+            if monitor.active:
+                for i in range(t.shape[0]):
+                    try:
+                        div = monitor.check(i, float(t[i]), Z[i])
+                    except NonFiniteError as exc:
+                        failure = exc
+                        break
+                    if div is not None:
+                        t, Z = t[: i + 1], Z[: i + 1]
+                        break
+            if not sol.success:
+                status = Status.FAILED
+                message = (f"{method} stopped at t = {t[-1] if t.size else t0:.6g}: {sol.message}. "
+                           "The dynamics may be singular there (check the controller near that time), "
+                           "or try method='rk4' with a smaller dt, or method='Radau' for stiff problems")
     else:
         raise ValueError(f"unknown method {method!r}; use 'rk4', a ButcherTableau, or one of {_SCIPY_METHODS}")
-    if not np.all(np.isfinite(Z)):
-        bad = int(np.argmax(~np.all(np.isfinite(Z), axis=1)))
-        raise NonFiniteError(f"state became NaN/inf at t = {t[bad]:.6g}; try a smaller dt")
+    finite = np.all(np.isfinite(Z), axis=1)
+    if not np.all(finite):
+        bad = int(np.argmax(~finite))
+        if failure is None:
+            failure = NonFiniteError(f"state became NaN/inf at t = {t[bad]:.6g}; try a smaller dt")
+        t, Z = t[:bad], Z[:bad]
     record_hook: Callable[[int], None] | None = None
     if sampled:
         def record_hook(i: int) -> None:
             step_hook(t[i], Z[i])
+    if failure is not None:
+        return _record_failed(sysn, t, Z, controller, rtol, monitor, failure, method_name, record_hook, t0, z0)
     if div is not None:
         return _record_diverged(sysn, t, Z, controller, rtol, monitor, div, dt, method_name, record_hook)
     rf, rg = monitor.residuals(t.shape[0])
@@ -291,14 +324,51 @@ def _record_diverged(sysn: NumericSystem, t: np.ndarray, Z: np.ndarray, controll
     message = monitor.message(div, dt=dt, method=method)
     try:
         rf, rg = monitor.residuals(t.shape[0])
-        res = _record(sysn, t, Z, controller, rtol, DIVERGED, message, method, before=before, rf=rf, rg=rg)
+        res = _record(sysn, t, Z, controller, rtol, div.status, message, method, before=before, rf=rf, rg=rg)
     except UkdynError as exc:
         rf, rg = monitor.residuals(t.shape[0] - 1)
         message += f" (the diverged state itself cannot be evaluated: {exc})"
-        res = _record(sysn, t[:-1], Z[:-1], controller, rtol, DIVERGED, message, method, before=before,
+        res = _record(sysn, t[:-1], Z[:-1], controller, rtol, div.status, message, method, before=before,
                       rf=rf, rg=rg)
     info = {**res.info, "divergence": dataclasses.asdict(div)}
     return dataclasses.replace(res, info=info)
+
+
+def _record_failed(sysn: NumericSystem, t: np.ndarray, Z: np.ndarray, controller: Controller | None,
+                   rtol: float | None, monitor: DivergenceMonitor, exc: BaseException, method: str,
+                   before: Callable[[int], None] | None, t0: float, z0: np.ndarray) -> SimulationResult:
+    """The result of a run ended by a run-time error: the grid points that can be evaluated.
+
+    A grid state at which the dynamics fail (the failing step started there) is dropped; when
+    none is left, the initial point alone with NaN accelerations and forces.
+    """
+    st = status_of_exception(exc) or Status.FAILED
+    for rows in (t.shape[0], t.shape[0] - 1):
+        if rows < 1:
+            break
+        try:
+            rf, rg = monitor.residuals(rows)
+            res = _record(sysn, t[:rows], Z[:rows], controller, rtol, st, "", method, before=before, rf=rf, rg=rg)
+        except Exception as again:  # noqa: BLE001 - the failing state itself: drop it
+            if status_of_exception(again) is None:
+                raise
+            continue
+        break
+    else:
+        rows = 0
+    end = float(res.t[-1]) if rows >= 1 else t0
+    message = (f"the run failed ({type(exc).__name__}): {exc}. The result ends at t = {end:.6g}, the last grid "
+               f"point that could be evaluated. {st.hint[:1].upper()}{st.hint[1:]}")
+    if rows >= 1:
+        return dataclasses.replace(res, message=message)
+    n = sysn.n
+    n_c = sum(int(k) for _, k in sysn.groups)
+    nan = np.full((1, n), np.nan)
+    rf0, rg0 = monitor.residuals(1)
+    return SimulationResult(
+        t=np.array([t0]), q=z0[None, :n].copy(), qd=z0[None, n:].copy(), qdd=nan, lam=np.full((1, n_c), np.nan),
+        Qc=nan.copy(), u=None, residual_f=rf0, residual_g=rg0, residual_acc=np.full(1, np.nan), status=st,
+        message=message, method=method, coordinate_names=sysn.coordinate_names, input_names=sysn.input_names)
 
 
 def _check_initial_state(sysn: NumericSystem, t0: float, q0: np.ndarray, qd0: np.ndarray, atol: float) -> None:
@@ -323,7 +393,7 @@ def _check_initial_state(sysn: NumericSystem, t0: float, q0: np.ndarray, qd0: np
 
 
 def _record(sysn: NumericSystem, t: np.ndarray, Z: np.ndarray, controller: Controller | None,
-            rtol: float | None, status: int, message: str, method: str,
+            rtol: float | None, status: Status, message: str, method: str,
             before: Callable[[int], None] | None = None, rf: np.ndarray | None = None,
             rg: np.ndarray | None = None) -> SimulationResult:
     n = sysn.n

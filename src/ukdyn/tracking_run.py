@@ -14,6 +14,7 @@ import numpy as np
 
 from .planning import Plan
 from .simulate import SimulationResult
+from .status import Status
 
 __all__ = ["TrackingRun", "rms_all_samples", "rms_deviation"]
 
@@ -34,6 +35,9 @@ class TrackingRun:
         v = B_vu u: longitudinal force v1 and moment v2 (Eqs. (61), (85)).
     x_rms, y_rms : float
         RMS deviations of Eq. (100).
+
+    The time-history properties of :class:`ukdyn.results.TimeHistory` (``t``, ``q``, ``qd``, ``z``,
+    ``status``, ``message``, ``success``, ``raise_for_status``) are those of ``result``.
     """
 
     name: str
@@ -43,6 +47,45 @@ class TrackingRun:
     v: np.ndarray
     x_rms: float
     y_rms: float
+
+    @property
+    def t(self) -> np.ndarray:
+        """Grid times t^i (s) of the simulation."""
+        return self.result.t
+
+    @property
+    def q(self) -> np.ndarray:
+        """Coordinates q, shape (N+1, n)."""
+        return self.result.q
+
+    @property
+    def qd(self) -> np.ndarray:
+        """Rates q', shape (N+1, n)."""
+        return self.result.qd
+
+    @property
+    def z(self) -> np.ndarray:
+        """State z = [q; q'] (Eq. (91)), shape (N+1, 2n)."""
+        return self.result.z
+
+    @property
+    def status(self) -> Status:
+        """The simulation's :class:`~ukdyn.status.Status`."""
+        return self.result.status
+
+    @property
+    def message(self) -> str:
+        """The simulation's message."""
+        return self.result.message
+
+    @property
+    def success(self) -> bool:
+        """True when the simulation finished."""
+        return self.result.success
+
+    def raise_for_status(self) -> None:
+        """Raise the exception of a failed simulation (:meth:`ukdyn.results.TimeHistory.raise_for_status`)."""
+        self.result.raise_for_status()
 
 
 def rms_deviation(actual: np.ndarray, desired: np.ndarray) -> float:

@@ -11,7 +11,7 @@
 * :class:`ExtendedKalmanFilter`, :func:`pose_sensor`, :func:`odometry_sensor`.
 * :class:`SampledFeedback` — UK/UEP feedforward on the plan plus a feedback
   correction sampled once per control period.
-* :class:`Disturbances`, :func:`rollout`, :func:`tracking_metrics`.
+* :class:`Disturbances`, :func:`rollout`, :func:`tracking_metrics` (:class:`TrackingMetrics`).
 * :func:`robustness_study`, :func:`write_study`, :func:`make_controller`.
 * :class:`KanayamaTracking`, :class:`DFLTracking` — classic baselines (:mod:`.baselines`).
 * :class:`CorrectionBound` — saturation-aware corrections (:mod:`.saturation`).
@@ -22,6 +22,7 @@ from typing import TYPE_CHECKING
 from .baselines import DFL_GAINS, INNER_GAINS, KANAYAMA_GAINS, DFLTracking, KanayamaTracking, computed_torque
 from .closed_loop import (DIVERGENCE_ERROR, SETTLING_ERROR, Disturbances, Rollout, make_ekf, perturbed_initial_state,
                           rollout, tracking_metrics)
+from .metrics import TrackingMetrics
 from .ekf import ExtendedKalmanFilter, Sensor, observability_matrix, odometry_sensor, pose_sensor
 from .errors import EstimatorError, GainDesignError, ObservabilityError
 from .linear import (LQRTracking, constraint_sensor, dlqr_gain, linearize, lqr_gain, manifold_basis, manifold_lqr,
@@ -39,7 +40,7 @@ if TYPE_CHECKING:  # pragma: no cover -- for type checkers only; at run time see
 __all__ = [
     "COMBINED", "Disturbances", "EstimatorError", "ExtendedKalmanFilter", "FastLaw", "GainDesignError",
     "LQRTracking", "ObservabilityError", "ParametricPlant", "Rollout", "SampledFeedback", "SamplingError", "Sensor",
-    "StudyResult", "baumgarte",
+    "StudyResult", "TrackingMetrics", "baumgarte",
     "check_second_order_gains", "dlqr_gain", "zoh_discretize", "linearize", "lqr_gain", "make_ekf", "manifold_basis",
     "manifold_lqr", "uk_ekf_step", "constraint_sensor", "observability_matrix",
     "odometry_sensor", "paper_law", "perturbed_initial_state", "place_gain", "pose_sensor", "regular_law",

@@ -19,26 +19,28 @@ from typing import Callable, Mapping, Sequence, cast
 
 import numpy as np
 
-from ..errors import ArgumentError, UkdynError
+from ..divergence import DEFAULT_BLOWUP
+from ..errors import ArgumentError
 from ..integrators import _rk4_classic
 from ..planning import Plan
+from ..results import TimeHistory, split_state
+from ..status import Status, status_of_exception
 from ..simulate import time_grid
 from ..dynamics import SampledController, uncallable_law_hint
 from ..validation import as_float_array, as_positive_float
 from .ekf import ExtendedKalmanFilter, Sensor, pose_sensor
 from .errors import EstimatorError
 from .plant import Controller, ParametricPlant
+from .metrics import SETTLING_ERROR, TrackingMetrics, tracking_metrics
 from .sampled import is_sampled
 from ..validation import refuses_text
 
 __all__ = ["Disturbances", "Rollout", "rollout", "perturbed_initial_state", "tracking_metrics", "make_ekf",
-           "DIVERGENCE_ERROR", "SETTLING_ERROR"]
+           "DIVERGENCE_ERROR", "SETTLING_ERROR", "TrackingMetrics"]
 
 
 DIVERGENCE_ERROR = 1.0
 """Default divergence threshold (m): a run whose position error ||p − r|| exceeds it counts as diverged."""
-SETTLING_ERROR = 0.01
-"""Settling band (m): the settling time is the last time ||p − r|| is outside it."""
 
 
 @refuses_text(keyed=("parameter_scale",))
@@ -84,10 +86,10 @@ class Disturbances:
         Actuator saturation |u_i| ≤ limit (N m).
     divergence_error : float
         A run whose position error exceeds this (m) counts as diverged and
-        stops (status −1); default :data:`DIVERGENCE_ERROR`.
+        stops (status ``DIVERGED``, −2); default :data:`DIVERGENCE_ERROR`.
     divergence_torque : float
         A demanded input above this (N m) marks the run as diverged and stops it
-        (status −1), before the numbers overflow.
+        (status ``DIVERGED``, −2), before the numbers overflow.
     """
 
     parameter_scale: Mapping[str, float] = field(default_factory=dict)
@@ -162,15 +164,15 @@ class Disturbances:
         return np.array([Fx, Fy, self.force_arm * (-math.sin(th) * Fx + math.cos(th) * Fy)])
 
 
-@dataclass(frozen=True, eq=False)
-class Rollout:
+@dataclass(frozen=True, eq=False, kw_only=True)
+class Rollout(TimeHistory):
     """Result of one closed-loop rollout (time-major arrays).
 
     Attributes
     ----------
     t : ndarray, shape (N+1,)
     z : ndarray, shape (N+1, 2n)
-        True plant state [q; q'].
+        True plant state [q; q'] (``q`` and ``qd`` are its halves).
     zhat : ndarray, shape (N+1, 2n)
         State used by the controller (estimate, or z without an estimator).
     u : ndarray, shape (N+1, n_u)
@@ -178,19 +180,37 @@ class Rollout:
     u_demand : ndarray, shape (N+1, n_u)
         Inputs the controller asked for.
     saturated : ndarray of bool, shape (N+1,)
-    status : int
-        0 success, -1 failure (arrays after the failure are NaN).
+    status : Status
+        :attr:`~ukdyn.status.Status.SUCCESS` (0), ``DIVERGED`` (-2: the run left the plan by
+        more than ``divergence_error`` or demanded more than ``divergence_torque``), ``BLOWUP``
+        (7), the member of a run-time error (``NON_FINITE``, ``SINGULAR_CONFIGURATION``, ...),
+        or ``FAILED`` (-1, e.g. a failed factorization); the arrays after the failure are NaN.
     message : str
     """
 
-    t: np.ndarray
     z: np.ndarray
     zhat: np.ndarray
     u: np.ndarray
     u_demand: np.ndarray
     saturated: np.ndarray
-    status: int
-    message: str
+
+    @property
+    def q(self) -> np.ndarray:
+        """Coordinates q, shape (N+1, n): the first half of ``z``."""
+        return split_state(self.z)[0]
+
+    @property
+    def qd(self) -> np.ndarray:
+        """Rates q', shape (N+1, n): the second half of ``z``."""
+        return split_state(self.z)[1]
+
+
+class _Stopped(Exception):
+    """Ends the loop of :func:`rollout` with a status (never leaves it)."""
+
+    def __init__(self, status: Status, text: str) -> None:
+        super().__init__(text)
+        self.status = status
 
 
 @refuses_text()
@@ -262,7 +282,8 @@ def rollout(plant: ParametricPlant, controller: Controller, q0: np.ndarray, qd0:
             process_force: np.ndarray | None = None, torque_limit: float | None = None,
             divergence_torque: float = 1e9, external_force: Callable | None = None,
             delay_steps: int = 0, measurement_bias: np.ndarray | None = None,
-            reference_path: np.ndarray | None = None, divergence_error: float | None = None) -> Rollout:
+            reference_path: np.ndarray | None = None, divergence_error: float | None = None,
+            blowup: float | None = DEFAULT_BLOWUP) -> Rollout:
     """Integrate the closed loop by RK4 (module docstring).
 
     Parameters
@@ -291,7 +312,7 @@ def rollout(plant: ParametricPlant, controller: Controller, q0: np.ndarray, qd0:
         (:meth:`ParametricPlant.constrained_force`).
     torque_limit : float, optional
     divergence_torque : float
-        A demanded input above this (N m) stops the run as diverged (status -1).
+        A demanded input above this (N m) stops the run as diverged (status ``DIVERGED``, -2).
     external_force : callable ``(t, z) -> ndarray (n,) or None``, optional
         Generalized force on the plant (e.g.
         :meth:`Disturbances.external_generalized_force`), applied through the
@@ -310,21 +331,30 @@ def rollout(plant: ParametricPlant, controller: Controller, q0: np.ndarray, qd0:
         Constant bias added to the stacked measurements of every sensor.
     reference_path : ndarray, shape (N+1, 2), optional
         Planned position at the steps; with ``divergence_error`` a run that
-        leaves the plan by more than it stops (status -1).
+        leaves the plan by more than it stops (status ``DIVERGED``, -2).
     divergence_error : float, optional
+    blowup : float or None
+        The run stops with status ``BLOWUP`` (7) when ||z|| exceeds
+        ``blowup * max(1, ||z0||)`` (default 1e8, as :func:`ukdyn.simulate`); None switches
+        the check off.
 
     Returns
     -------
     Rollout
-        ``status`` -1 with a ``message`` when the run diverged or met a
-        numerical failure (a ukdyn error such as a singular configuration,
-        a failed factorization, NaN/inf, overflow).
+        A failure during the run does not raise (the policy of :mod:`ukdyn.status`, shared
+        with :func:`ukdyn.simulate`): the run stops with the :class:`~ukdyn.status.Status` of
+        the failure (``DIVERGED``, ``BLOWUP``, ``NON_FINITE``, the member of a ukdyn error such
+        as a singular configuration, ``FAILED`` for a failed factorization or an overflow) and
+        a ``message`` with the time; the arrays after it are NaN.
 
     Raises
     ------
     TypeError
         For a controller that is not callable (a :class:`~ukdyn.TrackingLaw`
         must be wrapped: ``FastLaw(law, plan.reference)``).
+    UkdynError
+        Bad input: arguments and shapes before the run; a controller that returns the
+        wrong shape or text during it (:data:`ukdyn.status.INPUT_ERRORS`).
     Exception
         Any other exception from the controller (a programming error) is
         raised, not reported as a failed run.
@@ -344,6 +374,11 @@ def rollout(plant: ParametricPlant, controller: Controller, q0: np.ndarray, qd0:
     q0 = as_float_array(q0, "q0", (n,))
     qd0 = as_float_array(qd0, "qd0", (n,))
     divergence_torque = as_positive_float(divergence_torque, "divergence_torque")
+    if blowup is not None:
+        blowup = as_positive_float(blowup, "blowup")
+        if not blowup > 1.0:
+            raise ArgumentError(f"blowup is a growth factor of ||z|| and must be greater than 1 (or None), "
+                                f"got {blowup!r}")
     if torque_limit is not None:
         torque_limit = as_positive_float(torque_limit, "torque_limit")
     p_true = plant.nominal if true_parameters is None else as_float_array(
@@ -410,7 +445,8 @@ def rollout(plant: ParametricPlant, controller: Controller, q0: np.ndarray, qd0:
             f = w if f is None else f + w
         return None if f is None else plant.constrained_force(tt, zz, f, p_true)
 
-    status, message = 0, "closed loop finished"
+    status, message = Status.SUCCESS, "closed loop finished"
+    z_limit = None if blowup is None else blowup * max(1.0, float(np.linalg.norm(z)))
     err_state = np.seterr(all="ignore")  # a diverging run is reported by status, not by warnings
     try:
         for k in range(N + 1):
@@ -418,11 +454,11 @@ def rollout(plant: ParametricPlant, controller: Controller, q0: np.ndarray, qd0:
             if reference_path is not None and divergence_error is not None:
                 e_k = math.hypot(z[0] - reference_path[k, 0], z[1] - reference_path[k, 1])
                 if not e_k <= divergence_error:
-                    raise FloatingPointError(f"diverged: position error {e_k:.3g} m > {divergence_error:.3g} m "
+                    raise _Stopped(Status.DIVERGED, f"diverged: position error {e_k:.3g} m > {divergence_error:.3g} m "
                                              f"at t = {t[k]:.6g}")
             if sampled:
                 if not np.all(np.isfinite(zh)):
-                    raise FloatingPointError(f"state estimate became NaN/inf at t = {t[k]:.6g}")
+                    raise _Stopped(Status.NON_FINITE, f"state estimate became NaN/inf at t = {t[k]:.6g}")
                 if wants_pending:
                     held = sampler.sample(t[k], zh[:n], zh[n:], pending=tuple(helds))
                 else:
@@ -435,10 +471,14 @@ def rollout(plant: ParametricPlant, controller: Controller, q0: np.ndarray, qd0:
             u, s = actuate(ua)
             U[k], UD[k], sat[k] = u, ud, s
             if not (np.all(np.isfinite(z)) and np.all(np.isfinite(zh)) and np.all(np.isfinite(u))):
-                raise FloatingPointError(f"state or input became NaN/inf at t = {t[k]:.6g}")
+                raise _Stopped(Status.NON_FINITE, f"state or input became NaN/inf at t = {t[k]:.6g}")
             if np.max(np.abs(ud)) > divergence_torque:
-                raise FloatingPointError(f"diverged: demanded input {np.max(np.abs(ud)):.3g} N m "
-                                         f"> {divergence_torque:.1g} at t = {t[k]:.6g}")
+                raise _Stopped(Status.DIVERGED, f"diverged: demanded input {np.max(np.abs(ud)):.3g} N m "
+                                                f"> {divergence_torque:.1g} at t = {t[k]:.6g}")
+            if z_limit is not None and not float(np.linalg.norm(z)) <= z_limit:
+                raise _Stopped(Status.BLOWUP, f"the state blew up: ||z|| = {float(np.linalg.norm(z)):.3g} exceeds "
+                                              f"{z_limit:.3g} (blowup = {blowup:g} times max(1, ||z0||)) at "
+                                              f"t = {t[k]:.6g}; {Status.BLOWUP.hint}")
             if k == N:
                 break
             w = None if process_force is None else process_force[k]
@@ -470,87 +510,13 @@ def rollout(plant: ParametricPlant, controller: Controller, q0: np.ndarray, qd0:
                     bias = 0.0 if measurement_bias is None else measurement_bias[offs[i]:offs[i + 1]]
                     ys.append(y_true + noise + bias)
                 zh, P = estimator.update(t[k + 1], zh_pred, P, np.concatenate(ys) if ys else np.zeros(0), active)
-    except (UkdynError, np.linalg.LinAlgError, FloatingPointError, OverflowError) as exc:
-        status, message = -1, f"closed loop failed at t = {t[k]:.6g}: {exc}"
+    except _Stopped as stop:
+        status, message = stop.status, f"closed loop failed at t = {t[k]:.6g}: {stop}"
+    except Exception as exc:  # noqa: BLE001 - sorted by status_of_exception: run-time failures end the run
+        st = status_of_exception(exc)
+        if st is None:
+            raise
+        status, message = st, f"closed loop failed at t = {t[k]:.6g}: {exc}"
     finally:
         np.seterr(**err_state)
     return Rollout(t=t, z=Z, zhat=ZH, u=U, u_demand=UD, saturated=sat, status=status, message=message)
-
-
-@refuses_text()
-def tracking_metrics(plan: Plan, ro: Rollout, *, window: tuple[float, float] | None = None,
-                     divergence_error: float | None = None,
-                     settling_error: float = SETTLING_ERROR) -> dict[str, float]:
-    """Tracking errors and effort of a rollout (or a :class:`ukdyn.SimulationResult`) against the plan.
-
-    Parameters
-    ----------
-    plan : Plan
-    ro : Rollout or SimulationResult
-    window : (float, float), optional
-        Time window of ``pos_rms`` (default the whole run).
-    divergence_error : float, optional
-        A run whose position error exceeds this (m) counts as diverged
-        (e.g. :data:`DIVERGENCE_ERROR`); default: no threshold.
-    settling_error : float
-        Settling band (m) of ``settling_time``.
-
-    Returns
-    -------
-    dict
-        ``x_rms, y_rms`` (Eq. (100), n = 1..N), ``pos_rms`` (RMS of ||p − r||
-        over ``window``), ``final_error`` ||p − r|| at T,
-        ``max_heading_error`` max |θ − φ| (rad), ``peak_torque`` max |u| demanded
-        by the controller, ``saturated_fraction`` (fraction of steps with a
-        saturated input), ``failed`` (1.0 if the run failed or diverged).
-        Failed or diverged runs give inf errors.  Added: ``max_error``
-        max ||p − r|| (m, as measured, also for a diverged run), ``diverged``
-        (1.0 if ``max_error`` > ``divergence_error`` or the run stopped as
-        diverged), ``effort`` ∫‖u‖² dt of the applied inputs (N² m² s, the
-        inputs held over each step), ``peak_applied_torque`` max |u| applied,
-        ``saturation_time`` (s), ``settling_time`` (s after t0: the last
-        time ||p − r|| > ``settling_error``; 0 if never, inf if it ends outside).
-    """
-    z = ro.z  # a Rollout or a SimulationResult: both have z = [q, q']
-    u_dem = getattr(ro, "u_demand", None)
-    if u_dem is None:
-        u_dem = ro.u if ro.u is not None else np.zeros((ro.t.size, 0))
-    u_app = ro.u if getattr(ro, "u", None) is not None else np.zeros((ro.t.size, 0))
-    sat = getattr(ro, "saturated", np.zeros(ro.t.size, dtype=bool))
-    ev = plan.evaluate(ro.t)
-    ex = z[:, 0] - ev["xi"]
-    ey = z[:, 1] - ev["eta"]
-    eth = np.angle(np.exp(1j * (z[:, 2] - ev["phi"])))
-    e = np.hypot(ex, ey)
-    max_err = float(np.nanmax(e)) if np.any(np.isfinite(e)) else float("inf")
-    stopped_diverged = ro.status != 0 and "diverged" in str(getattr(ro, "message", ""))
-    diverged = stopped_diverged or (divergence_error is not None and not max_err <= divergence_error)
-    failed = ro.status != 0 or not np.all(np.isfinite(e)) or diverged
-    if window is None:
-        mask = np.ones_like(ro.t, dtype=bool)
-    else:
-        mask = (ro.t >= window[0] - 1e-12) & (ro.t <= window[1] + 1e-12)
-    inf = float("inf")
-    h = np.diff(ro.t)
-    if failed:
-        effort, settling = inf, inf
-    else:
-        effort = float(np.sum(np.sum(u_app[:-1] ** 2, axis=1) * h)) if u_app.size else 0.0
-        out = np.nonzero(e > settling_error)[0]
-        settling = 0.0 if out.size == 0 else (inf if out[-1] == e.size - 1 else float(ro.t[out[-1] + 1] - ro.t[0]))
-    return {
-        "x_rms": inf if failed else float(np.sqrt(np.mean(ex[1:] ** 2))),
-        "y_rms": inf if failed else float(np.sqrt(np.mean(ey[1:] ** 2))),
-        "pos_rms": inf if failed else float(np.sqrt(np.mean(e[mask] ** 2))),
-        "final_error": inf if failed else float(e[-1]),
-        "max_heading_error": inf if failed else float(np.max(np.abs(eth))),
-        "peak_torque": float(np.nanmax(np.abs(u_dem))) if np.any(np.isfinite(u_dem)) else inf,
-        "saturated_fraction": float(np.mean(sat)),
-        "failed": 1.0 if failed else 0.0,
-        "max_error": max_err,
-        "diverged": 1.0 if diverged else 0.0,
-        "effort": effort,
-        "peak_applied_torque": float(np.nanmax(np.abs(u_app))) if np.any(np.isfinite(u_app)) else inf,
-        "saturation_time": float(np.sum(sat[:-1] * h)) if sat.size > 1 else 0.0,
-        "settling_time": settling,
-    }

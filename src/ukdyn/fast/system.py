@@ -15,6 +15,8 @@ from .. import errors as _errors
 from ..integrators import RK4, ButcherTableau
 from ..inverse import TrackingLaw
 from ..model import MechanicalSystem
+from ..results import TimeHistory
+from ..status import Status
 from ..simulate import time_grid
 from ..validation import as_float, as_float_array
 from . import cache as _cache
@@ -70,39 +72,37 @@ def _resolve_backend(backend: str) -> str:
     return "python"
 
 
-@dataclass(frozen=True, eq=False)
-class FastResult:
+@dataclass(frozen=True, eq=False, kw_only=True)
+class FastResult(TimeHistory):
     """One compiled rollout (time-major arrays).
 
     Attributes
     ----------
     t : ndarray, shape (N+1,)
+        Grid times (s); a failed rollout ends at the grid point of its failure.
     q, qd : ndarray, shape (N+1, n)
     u : ndarray, shape (N+1, n_u) or None
-        Inputs of the tracking law at the grid points.
+        Inputs of the tracking law at the grid points (NaN at the last point of a failed rollout).
     rms : dict of str to float
-        RMS over t^1..t^N of each requested output (Eq. (100) for ``y - eta(t)``).
-    status : int
-        0 on success, else the error code of :data:`ukdyn.fast.codegen.ERRORS`.
+        RMS over t^1..t^N of each requested output (Eq. (100) for ``y - eta(t)``); NaN when
+        the rollout failed.
+    status : Status
+        :attr:`~ukdyn.status.Status.SUCCESS` (0), else the member of the kernel's error code
+        (:data:`ukdyn.fast.codegen.ERRORS`: e.g. ``BLOWUP`` 7, ``DRIFT`` 8).
     message : str
+        ``"integration finished"``, or the failure with its time, state and what to try.
     backend : str
     """
 
-    t: np.ndarray
     q: np.ndarray
     qd: np.ndarray
     u: np.ndarray | None
     rms: dict[str, float]
-    status: int
-    message: str
     backend: str
 
     @property
-    def success(self) -> bool:
-        return self.status == 0
-
-    @property
     def z(self) -> np.ndarray:
+        """State z = [q; q'] (Eq. (91)), shape (N+1, 2n)."""
         return np.hstack([self.q, self.qd])
 
 
@@ -123,7 +123,8 @@ class BatchResult:
         RMS over t^1..t^N of each requested output per rollout, in the output's units
         (Eq. (100) for ``y - eta(t)``); NaN where the rollout failed.
     status : ndarray of int, shape (B,)
-        0 on success, else the error code of :data:`ukdyn.fast.codegen.ERRORS` per rollout.
+        The :class:`~ukdyn.status.Status` code of each rollout: 0 on success, else the error
+        code of :data:`ukdyn.fast.codegen.ERRORS` (:meth:`statuses` gives the members).
     fail_time : ndarray, shape (B,)
         Time of the failed step in seconds (NaN for successful rollouts).
     params : ndarray, shape (B, n_p)
@@ -151,15 +152,22 @@ class BatchResult:
     def success(self) -> np.ndarray:
         return self.status == 0
 
+    def statuses(self) -> list[Status]:
+        """The :class:`~ukdyn.status.Status` member of every rollout, in batch order."""
+        return [Status(int(c)) for c in self.status]
+
 
 def _message(code: int) -> str:
     return "integration finished" if code == 0 else ERRORS[code][1]
 
 
+def _failure_text(code: int, t: float, z: np.ndarray) -> str:
+    return f"at t = {t:.6g}: {ERRORS[code][1]} (state z = {np.asarray(z).tolist()})"
+
+
 def _raise(code: int, t: float, z: np.ndarray) -> None:
-    cls_name, text = ERRORS[code]
-    cls = getattr(_errors, cls_name)
-    raise cls(f"at t = {t:.6g}: {text} (state z = {np.asarray(z).tolist()})")
+    cls = getattr(_errors, ERRORS[code][0])
+    raise cls(_failure_text(code, t, z))
 
 
 @refuses_text(text=("backend", "key", "source_path"), keyed=("defaults", "timings"))
@@ -345,10 +353,19 @@ class CompiledSystem:
         initial_atol : float
             Tolerance of that check, scaled by max(1, ||q0||).
 
+        Returns
+        -------
+        FastResult
+            A failure during the run does not raise (the policy of :mod:`ukdyn.status`, as
+            :func:`ukdyn.simulate`): the result ends at the grid point of the failure, with the
+            kernel's code as its :class:`~ukdyn.status.Status` and the message of
+            :data:`ukdyn.fast.codegen.ERRORS` with the time and the state;
+            ``result.raise_for_status()`` raises the domain error instead.
+
         Raises
         ------
         UkdynError
-            The same domain errors as :func:`ukdyn.simulate`, with the time.
+            Bad input, before the run: shapes, parameters, an initial state off the constraints.
         """
         nsteps = time_grid(t_final, dt, t0=t0)
         z0 = self._z0(q0, qd0)
@@ -363,10 +380,17 @@ class CompiledSystem:
         self.timings.setdefault("jit_rollout", time.perf_counter() - w0)
         t = t0 + dt * np.arange(nsteps + 1)
         if code:
-            _raise(int(code), float(t[step]), Z[step])
+            # the grid points up to the failure (Z holds them; step 0 when prepare() failed)
+            k = int(step)
+            Z[0] = z0
+            U[k:] = np.nan  # the inputs at the failing grid point were not (all) evaluated
+            return FastResult(t=t[: k + 1], q=Z[: k + 1, : self.n], qd=Z[: k + 1, self.n:],
+                              u=U[: k + 1] if self.n_inputs else None,
+                              rms={nm: float("nan") for nm in self.output_names}, status=Status(int(code)),
+                              message=_failure_text(int(code), float(t[k]), Z[k]), backend=self.backend)
         rms = {nm: float(np.sqrt(acc[i] / nsteps)) for i, nm in enumerate(self.output_names)}
         return FastResult(t=t, q=Z[:, : self.n], qd=Z[:, self.n:], u=U if self.n_inputs else None, rms=rms,
-                          status=0, message=_message(0), backend=self.backend)
+                          status=Status.SUCCESS, message=_message(0), backend=self.backend)
 
     def rollout_batch(self, q0: object, qd0: object, *, t_final: float, dt: float, t0: float = 0.0,
                       params: object = None, store: str = "final") -> BatchResult:

@@ -24,6 +24,7 @@ from ..dynamics import Controller
 from ..errors import NonFiniteError, ShapeError, UkdynError
 from ..integrators import RK4, ButcherTableau
 from ..simulate import SimulationResult, time_grid
+from ..status import Status
 from ..systems.stabilization import _weighted_correction
 from .constraints import ConstraintSet, FrameConstraint
 from .dynamics import Method, as_constraint_set, forward_dynamics
@@ -240,7 +241,7 @@ def _record(robot, cs, T, Q, V, tau_of, method, rtol, name, seconds, stabilizati
     return SimulationResult(
         t=T, q=Q, qd=V, qdd=qdd, lam=lam, Qc=Qc, u=np.array(U) if U else None,
         residual_f=rf if len(cs) else None, residual_g=rg if len(cs) else None, residual_acc=racc,
-        status=0, message="integration finished", method=f"Lie-group {name}",
+        status=Status.SUCCESS, message="integration finished", method=f"Lie-group {name}",
         coordinate_names=robot.velocity_names, input_names=robot.velocity_names if U else (),
         info={"nq": robot.nq, "nv": robot.nv, "configuration_names": robot.configuration_names,
               "seconds": seconds, "stabilization": stabilization,

@@ -332,7 +332,7 @@ def _run_case(case: tuple[int, int]) -> list[tuple]:
         for c, law in su.ctrls.items():
             ro = ctx.rollout_fn(plant, law, q_ref0, qd_ref0, t_final=T, dt=ctx.dt,
                                 **({"t0": t0} if t0 else {}), **ideal)
-            out.append((c, tracking_metrics(plan, ro, window=window, divergence_error=dist.divergence_error),
+            out.append((c, tracking_metrics(plan, ro, window=window, divergence_error=dist.divergence_error).as_dict(),
                         None, None, None))
         return out
     n, ekf, N = plant.n, su.ekf, su.N
@@ -352,7 +352,7 @@ def _run_case(case: tuple[int, int]) -> list[tuple]:
                             process_force=force, torque_limit=dist.torque_limit,
                             **({"t0": t0} if t0 else {}), **opts)
         e = np.hypot(ro.z[:, 0] - su.ev["xi"], ro.z[:, 1] - su.ev["eta"])
-        out.append((c, tracking_metrics(plan, ro, window=window, divergence_error=dist.divergence_error), e,
+        out.append((c, tracking_metrics(plan, ro, window=window, divergence_error=dist.divergence_error).as_dict(), e,
                     ro.z[:, :2].copy() if i == 0 else None, ro.t))
     return out
 

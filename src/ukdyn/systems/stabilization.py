@@ -35,6 +35,7 @@ from ..errors import ConstraintError, ModelError, NonFiniteError, UkdynError
 from ..integrators import RK4, rk_step
 from ..model import MechanicalSystem, NumericSystem
 from ..simulate import SimulationResult, time_grid
+from ..status import Status
 
 __all__ = ["ConstraintFunctions", "constraint_functions", "baumgarte", "project",
            "simulate_projected", "drift"]
@@ -302,6 +303,6 @@ def simulate_projected(system: MechanicalSystem, q0: np.ndarray, qd0: np.ndarray
         lam=np.array([r.lam for r, _ in rows]).reshape(n_steps + 1, -1),
         Qc=np.array([r.Qc for r, _ in rows]), u=np.array(us) if us else None,
         residual_f=rf, residual_g=rg, residual_acc=np.array([r.residual for r, _ in rows]),
-        status=0, message="integration finished (projected onto the constraint manifold every step)",
+        status=Status.SUCCESS, message="integration finished (projected onto the constraint manifold every step)",
         method="classical RK4 + projection", coordinate_names=num.coordinate_names,
         input_names=num.input_names)

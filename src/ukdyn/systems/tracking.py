@@ -20,6 +20,7 @@ import numpy as np
 from ..errors import ShapeError, UnrealizableTrajectoryError
 from ..inverse import Reference, TrackingLaw
 from ..simulate import SimulationResult, simulate
+from ..status import Status
 from ..udwadia_kalaba import udwadia_kalaba
 
 __all__ = ["FeasibilityReport", "tracking_residual", "check_feasibility", "prescribed_motion_report",
@@ -58,6 +59,17 @@ class FeasibilityReport:
     @property
     def feasible(self) -> bool:
         return bool(np.all(self.relative_residual <= self.rtol))
+
+    @property
+    def status(self) -> Status:
+        """:attr:`~ukdyn.status.Status.SUCCESS` when realizable, else ``UNREALIZABLE`` (the status of
+        the same failure during a run, :mod:`ukdyn.status`)."""
+        return Status.SUCCESS if self.feasible else Status.UNREALIZABLE
+
+    @property
+    def success(self) -> bool:
+        """Same as :attr:`feasible` (the name every result uses)."""
+        return self.feasible
 
     @property
     def worst(self) -> int:
