@@ -183,9 +183,11 @@ def test_paper_law_under_adaptive_integration_stops_with_a_clear_error(tracking)
     q0, qd0 = plan.initial_state()
     res = ukdyn.simulate(plant, q0, qd0, t_final=2.0, dt=5e-3, method="RK45", ode_rtol=1e-10, ode_atol=1e-12,
                          controller=tracking.controller(plan))
-    # a run-time failure is a status, not an exception (ukdyn.status); the adaptive method keeps no
-    # partial solution, so the result is the initial point
-    assert res.status is Status.SINGULAR_CONFIGURATION and res.t.tolist() == [0.0]
+    # a run-time failure is a status, not an exception (ukdyn.status); the adaptive method is rerun
+    # up to the last grid point before the failure, which still tracks the plan
+    assert res.status is Status.SINGULAR_CONFIGURATION and res.t[-1] == pytest.approx(1.57)
+    ev = plan.evaluate(res.t)
+    assert np.max(np.hypot(res.q[:, 0] - ev["xi"], res.q[:, 1] - ev["eta"])) < 1e-6
     with pytest.raises(ukdyn.SingularConfigurationError, match=r"at t = 1\.570"):
         res.raise_for_status()
 

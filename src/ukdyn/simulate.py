@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, field
-from typing import Callable, cast
+from typing import Any, Callable, cast
 
 import numpy as np
 
@@ -168,8 +168,8 @@ def simulate(
         a singular configuration, an indefinite mass matrix, NaN/inf, ... end the run with the
         :class:`~ukdyn.status.Status` of the failure and a message with its time and what to try;
         the arrays end at the last grid point that could be evaluated (the initial point alone,
-        with NaN accelerations, when not even it could; with an adaptive scipy method, which
-        keeps no partial solution, at t0).  ``result.raise_for_status()`` raises instead.
+        with NaN accelerations, when not even it could; an adaptive scipy method, which keeps no
+        partial solution, is rerun up to the last grid point before the failure).  ``result.raise_for_status()`` raises instead.
 
     Raises
     ------
@@ -205,7 +205,10 @@ def simulate(
         controller = lambda tt, qq, qqd: ctl.apply(tt, held[0])  # noqa: E731
     f_raw = state_function(sysn, controller=controller, rtol=rtol)
 
+    last_t = [t0]  # the time of the latest evaluation: where an adaptive run failed
+
     def f(t: float, z: np.ndarray) -> np.ndarray:
+        last_t[0] = t
         try:
             return f_raw(t, z)
         except UkdynError as exc:
@@ -269,25 +272,45 @@ def simulate(
         method_name = method
         grid = t0 + dt * np.arange(n_steps + 1)
         grid[-1] = min(grid[-1], t_final)
+
+        def run_ivp(t_eval: np.ndarray) -> Any:
+            return solve_ivp(f, (t0, float(t_eval[-1])), z0, method=method, t_eval=t_eval, rtol=ode_rtol,
+                             atol=ode_atol)
+
         try:
-            sol = solve_ivp(f, (t0, grid[-1]), z0, method=method, t_eval=grid, rtol=ode_rtol, atol=ode_atol)
+            sol = run_ivp(grid)
         except Exception as exc:  # noqa: BLE001 - as in the fixed-step branch
             if status_of_exception(exc) is None:
                 raise
             failure = exc
-            t, Z = grid[:1], z0[None, :]  # an adaptive method keeps no partial solution
+            # an adaptive method keeps no partial solution: recompute up to the last grid point
+            # before the failure (the same steps, the last one shortened); t0 alone if that fails too
+            keep = grid[grid < last_t[0]]
+            sol = None
+            if keep.size >= 2:
+                try:
+                    sol = run_ivp(keep)
+                except Exception as again:  # noqa: BLE001
+                    if status_of_exception(again) is None:
+                        raise
+            if sol is None or not sol.success:
+                sol = None
+        if sol is None:
+            t, Z = grid[:1], z0[None, :]
         else:
             t, Z = sol.t, sol.y.T
-            if monitor.active:
-                for i in range(t.shape[0]):
-                    try:
-                        div = monitor.check(i, float(t[i]), Z[i])
-                    except NonFiniteError as exc:
-                        failure = exc
-                        break
-                    if div is not None:
-                        t, Z = t[: i + 1], Z[: i + 1]
-                        break
+        if monitor.active:
+            for i in range(t.shape[0]):
+                try:
+                    div = monitor.check(i, float(t[i]), Z[i])
+                except NonFiniteError as exc:
+                    failure = failure or exc
+                    break
+                if div is not None:
+                    t, Z = t[: i + 1], Z[: i + 1]
+                    failure = None  # the divergence came first
+                    break
+        if sol is not None and failure is None:
             if not sol.success:
                 status = Status.FAILED
                 message = (f"{method} stopped at t = {t[-1] if t.size else t0:.6g}: {sol.message}. "

@@ -128,9 +128,10 @@ def _tracking_run(plan: Plan, res: SimulationResult, name: str | None) -> Tracki
     ref = plan.evaluate(res.t)
     u = res.u if res.u is not None else np.zeros((res.t.size, 2))
     v = np.column_stack([u[:, 0] + u[:, 1], u[:, 0] - u[:, 1]])  # Eq. (61)
+    measured = res.t.size >= 2  # a run that failed at its first step has no deviation (NaN)
     return TrackingRun(name=name or plan.name, plan=plan, result=res, reference=ref, v=v,
-                       x_rms=rms_deviation(res.q[:, 0], ref["xi"]),
-                       y_rms=rms_deviation(res.q[:, 1], ref["eta"]))
+                       x_rms=rms_deviation(res.q[:, 0], ref["xi"]) if measured else float("nan"),
+                       y_rms=rms_deviation(res.q[:, 1], ref["eta"]) if measured else float("nan"))
 
 
 @dataclass(frozen=True)
