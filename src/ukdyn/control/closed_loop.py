@@ -20,7 +20,7 @@ from typing import Callable, Mapping, Sequence, cast
 import numpy as np
 
 from ..divergence import DEFAULT_BLOWUP
-from ..errors import ArgumentError, UkdynError
+from ..errors import ArgumentError
 from ..integrators import rk4_step
 from ..planning import Plan
 from ..results import TimeHistory, split_state
