@@ -590,10 +590,15 @@ def linearize(
 def _check_complex_step(fun: Callable[[np.ndarray, int], np.ndarray], z: np.ndarray, R: np.ndarray,
                         name: str) -> None:
     """User callables may drop the imaginary part (np.asarray(..., float)): compare the complex-step
-    Jacobian along one random direction with a central difference (two real evaluations)."""
+    Jacobian along one random direction with a Richardson-extrapolated central difference (four real
+    evaluations)."""
     d = np.random.default_rng(1).standard_normal(z.size)
     h = _FD_STEP * max(1.0, float(np.max(np.abs(z))))
-    fd = (fun(z + h * d, -1) - fun(z - h * d, -1)) / (2.0 * h)
+
+    def D(hh: float) -> np.ndarray:
+        return (fun(z + hh * d, -1) - fun(z - hh * d, -1)) / (2.0 * hh)
+
+    fd = (4.0 * D(0.5 * h) - D(h)) / 3.0  # Richardson, O(h⁴): one central difference is off by 1e-4 at speed
     cs = R @ d
     err = float(np.max(np.abs(cs - fd)))
     scale = max(float(np.max(np.abs(fd))), float(np.max(np.abs(cs))), 1e-300)
