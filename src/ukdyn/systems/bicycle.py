@@ -40,7 +40,7 @@ M q̈ + v C1 q̇ + (g K0 + v² K2) q = f, q = (φ, δ), f = (T_φ, T_δ).
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from functools import lru_cache
 from typing import Callable, cast
@@ -95,18 +95,18 @@ COORDINATES = ("x", "y", "psi", "phi", "theta_R", "pitch", "delta", "theta_F")
 
 
 @lru_cache(maxsize=4)
-def _derive(values: tuple[tuple[str, float], ...]) -> tuple:
+def _derive(values: tuple[tuple[str, float], ...], symbolic: tuple[str, ...] = ()) -> tuple:
     """M, Q_b, B_u and the constraints for the given parameter values.
 
-    The geometric and inertial values enter as numbers from the start (only g stays a
-    symbol): the expressions are then several times smaller, and deriving and compiling
-    them takes seconds instead of a minute.
+    The geometric and inertial values enter as numbers from the start (only g and the
+    names in ``symbolic`` stay symbols): the expressions are then several times smaller,
+    and deriving and compiling them takes seconds instead of a minute.
     """
     import sympy.physics.mechanics as me
 
     qs = me.dynamicsymbols(" ".join(COORDINATES))
     x, y, psi, phi, thR, pitch, delta, thF = qs
-    P = {k: (sp.Symbol(k, real=True) if k == "g" else sp.Float(v)) for k, v in values}
+    P = {k: (sp.Symbol(k, real=True) if k == "g" or k in symbolic else sp.Float(v)) for k, v in values}
     w, c, lam, g = P["w"], P["c"], P["lam"], P["g"]
     rR, rF = P["r_R"], P["r_F"]
     tphi, tdelta = sp.symbols("T_phi T_delta", real=True)
@@ -213,7 +213,8 @@ def _check_parameters(p: Mapping[str, float]) -> None:
         raise ParameterError("invalid bicycle parameters: " + "; ".join(bad))
 
 
-def bicycle(parameters: Mapping[str, float] | None = None, *, inputs: bool = True) -> MechanicalSystem:
+def bicycle(parameters: Mapping[str, float] | None = None, *, inputs: bool = True,
+            symbolic: Sequence[str] = ()) -> MechanicalSystem:
     """The nonlinear Whipple bicycle (module docstring).
 
     Parameters
@@ -223,6 +224,11 @@ def bicycle(parameters: Mapping[str, float] | None = None, *, inputs: bool = Tru
         overrides single values.
     inputs : bool
         Include the lean and steer torques (T_phi, T_delta) as inputs B_u.
+    symbolic : sequence of str
+        Parameters kept as symbols (with their values in ``parameters`` of the model)
+        besides g, e.g. the rider's mass and inertia, so that they can be changed
+        without a new derivation (:class:`ukdyn.control.ConstrainedPlant`).  Every
+        symbol makes the expressions larger.
 
     Returns
     -------
@@ -242,11 +248,16 @@ def bicycle(parameters: Mapping[str, float] | None = None, *, inputs: bool = Tru
         if unknown:
             raise ParameterError(f"unknown bicycle parameters {unknown}; known: {sorted(BENCHMARK)}")
         p.update({k: float(v) for k, v in parameters.items()})
+    if isinstance(symbolic, str) or not set(symbolic) <= set(BENCHMARK):
+        raise ParameterError(f"symbolic must be a sequence of parameter names from {sorted(BENCHMARK)}, "
+                             f"got {symbolic!r}")
     _check_parameters(p)
-    co, Mm, Qb, Bu, f_row, g_rows = _derive(tuple(sorted(p.items())))
+    sym = tuple(sorted(set(symbolic) - {"g"}))
+    co, Mm, Qb, Bu, f_row, g_rows = _derive(tuple(sorted(p.items())), sym)
     cons = (HolonomicConstraint([f_row], name="front_contact"),
             VelocityConstraint(g_rows, name="rolling"))
-    return MechanicalSystem(coords=co, mass_matrix=Mm, forces=Qb, parameters={"g": p["g"]}, constraints=cons,
+    return MechanicalSystem(coords=co, mass_matrix=Mm, forces=Qb, parameters={"g": p["g"], **{k: p[k] for k in sym}},
+                            constraints=cons,
                             input_matrix=Bu if inputs else None,
                             input_names=("T_phi", "T_delta") if inputs else (), name="Whipple bicycle")
 
