@@ -75,6 +75,8 @@ TEXT_PARAMETERS: dict[tuple[str, str], str] = {
     ("is_sampled", "controller"): "a predicate on any object; text is simply not a sampled controller",
     ("linearize", "independent_coordinates"): "names (or indices) of coordinates, matched against the model's",
     ("linearize", "independent_speeds"): "names (or indices) of coordinates, matched against the model's",
+    ("consistent_state", "independent_coordinates"): "names (or indices) of coordinates, matched against the model's",
+    ("consistent_state", "independent_speeds"): "names (or indices) of coordinates, matched against the model's",
 }
 
 # Plain result records: they store what they are given and convert nothing; they are built
@@ -220,6 +222,8 @@ BASELINE = {
     "ukdyn.control.LQRTracking": lambda F: dict(plant=F.plant, feedforward=F.controller, plan=F.plan, Q=np.eye(6), R=np.eye(2),
                                   t_final=0.1),
     "ukdyn.control.ParametricPlant": lambda F: dict(system=F.unicycle.eliminate_constraints(on_manifold=True)),
+    "ukdyn.control.ConstrainedPlant": lambda F: dict(system=F.unicycle),
+    "ukdyn.control.consistent_state": lambda F: dict(system=F.pendulum, q=[0.0, -1.0], qd=[0.0, 0.0]),
     "ukdyn.control.SampledFeedback": lambda F: dict(law=F.controller, reference_state=F.plan.state),
     "ukdyn.control.Sensor": lambda F: dict(name="s", h=F.sensor.h, sigma=np.ones(3)),
     "ukdyn.control.baumgarte": lambda F: dict(constraint=F.holonomic, coords=F.coords, omega=1.0),

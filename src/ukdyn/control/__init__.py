@@ -12,6 +12,9 @@
 * :class:`SampledFeedback` — UK/UEP feedforward on the plan plus a feedback
   correction sampled once per control period.
 * :class:`Disturbances`, :func:`rollout`, :func:`tracking_metrics`.
+* :class:`ConstrainedPlant` — a plant that keeps its constraints (numeric UK solve,
+  Jacobians by :func:`ukdyn.linearize`), for :func:`rollout` and :func:`make_ekf` on models
+  that cannot be eliminated; :func:`consistent_state`; :class:`Plant`, what both plants provide.
 * :func:`robustness_study`, :func:`write_study`, :func:`make_controller`.
 * :class:`KanayamaTracking`, :class:`DFLTracking` — classic baselines (:mod:`.baselines`).
 * :class:`CorrectionBound` — saturation-aware corrections (:mod:`.saturation`).
@@ -26,7 +29,9 @@ from .ekf import ExtendedKalmanFilter, Sensor, observability_matrix, odometry_se
 from .errors import EstimatorError, GainDesignError, ObservabilityError
 from .linear import (LQRTracking, constraint_sensor, dlqr_gain, linearize, lqr_gain, manifold_basis, manifold_lqr,
                      place_gain, uk_ekf_step, zoh_discretize)
+from .constrained_plant import ConstrainedPlant, consistent_state
 from .plant import FastLaw, ParametricPlant
+from .plant_protocol import Plant as Plant  # a typing.Protocol: importable, not in __all__ (no constructor)
 from .sampled import SampledFeedback, SamplingDesignError, SamplingError, is_sampled
 from .saturation import UNICYCLE_CORRECTION_CAPS, CorrectionBound, unicycle_channels
 from .stabilized import baumgarte, check_second_order_gains
@@ -37,7 +42,8 @@ if TYPE_CHECKING:  # pragma: no cover -- for type checkers only; at run time see
                                               StudyResult, make_controller, robustness_study, write_study)
 
 __all__ = [
-    "COMBINED", "Disturbances", "EstimatorError", "ExtendedKalmanFilter", "FastLaw", "GainDesignError",
+    "COMBINED", "ConstrainedPlant", "consistent_state",
+    "Disturbances", "EstimatorError", "ExtendedKalmanFilter", "FastLaw", "GainDesignError",
     "LQRTracking", "ObservabilityError", "ParametricPlant", "Rollout", "SampledFeedback", "SamplingError", "Sensor",
     "StudyResult", "baumgarte",
     "check_second_order_gains", "dlqr_gain", "zoh_discretize", "linearize", "lqr_gain", "make_ekf", "manifold_basis",

@@ -27,7 +27,8 @@ from ..dynamics import SampledController, uncallable_law_hint
 from ..validation import as_float_array, as_positive_float
 from .ekf import ExtendedKalmanFilter, Sensor, pose_sensor
 from .errors import EstimatorError
-from .plant import Controller, ParametricPlant
+from .plant import Controller
+from .plant_protocol import Plant
 from .sampled import is_sampled
 from ..validation import refuses_text
 
@@ -217,13 +218,13 @@ def perturbed_initial_state(plan: Plan, dist: Disturbances) -> tuple[np.ndarray,
 
 
 @refuses_text()
-def make_ekf(plant: ParametricPlant, dt: float, dist: Disturbances, *, accel_std: float = 20.0,
+def make_ekf(plant: Plant, dt: float, dist: Disturbances, *, accel_std: float = 20.0,
              sensors: Sequence[Sensor] | None = None) -> ExtendedKalmanFilter:
     """EKF on the nominal model, pose sensor from ``dist`` unless ``sensors`` are given.
 
     Parameters
     ----------
-    plant : ParametricPlant
+    plant : ParametricPlant or ConstrainedPlant
         The model the filter predicts with (its nominal parameters).
     dt : float
         Prediction step (s), the integration step of the loop.
@@ -255,7 +256,7 @@ def make_ekf(plant: ParametricPlant, dt: float, dist: Disturbances, *, accel_std
 
 
 @refuses_text()
-def rollout(plant: ParametricPlant, controller: Controller, q0: np.ndarray, qd0: np.ndarray, *,
+def rollout(plant: Plant, controller: Controller, q0: np.ndarray, qd0: np.ndarray, *,
             t_final: float, dt: float, t0: float = 0.0, true_parameters: np.ndarray | None = None,
             estimator: ExtendedKalmanFilter | None = None, zhat0: np.ndarray | None = None,
             P0: np.ndarray | None = None, sensor_noise: np.ndarray | None = None,
@@ -267,7 +268,7 @@ def rollout(plant: ParametricPlant, controller: Controller, q0: np.ndarray, qd0:
 
     Parameters
     ----------
-    plant : ParametricPlant
+    plant : ParametricPlant or ConstrainedPlant
     controller : callable ``(t, q, qd) -> u``
         Evaluated at every RK stage (on ẑ with an estimator).  A sampled
         controller (:class:`~ukdyn.control.SampledFeedback`) is sampled once at
@@ -333,8 +334,8 @@ def rollout(plant: ParametricPlant, controller: Controller, q0: np.ndarray, qd0:
         hint = uncallable_law_hint(controller)
         raise ArgumentError(f"controller must be callable (t, q, qd) -> u or a sampled controller, "
                             f"got {type(controller).__name__}{hint}")
-    if not isinstance(plant, ParametricPlant):
-        raise ArgumentError(f"plant must be a ParametricPlant, got {type(plant).__name__}")
+    if not isinstance(plant, Plant):  # ParametricPlant, ConstrainedPlant
+        raise ArgumentError(f"plant must be a ParametricPlant or ConstrainedPlant, got {type(plant).__name__}")
     if isinstance(delay_steps, bool) or not isinstance(delay_steps, (int, np.integer)) or delay_steps < 0:
         raise ArgumentError(f"delay_steps must be an integer >= 0, got {delay_steps!r}")
     d = int(delay_steps)
