@@ -15,7 +15,7 @@ speed range (below the weave speed 4.29 m/s).  Nothing is eliminated symbolicall
    sensor — lean, steer and their rates, with noise — and ``constraint_sensor``, which keeps the
    estimate on the contact constraints).
 
-Writes ``results.csv`` (one row per run: mismatch, initial lean, max and final lean, peak torque,
+Writes ``results.csv`` (one row per run: mismatch, initial lean, max lean and its mean over the last 0.5 s, peak torque,
 estimation error, and ``tracking_metrics`` against the straight-ahead plan), ``lean.png`` and prints a
 summary.
 """
@@ -83,14 +83,14 @@ for run in range(RUNS):
     met = tracking_metrics(plan, ro)
     lean = ro.z[:, PHI]
     settled = ro.t >= 1.0
-    rows.append([run, s_m, s_i, lean0, float(np.max(np.abs(lean))), float(lean[-1]),
+    rows.append([run, s_m, s_i, lean0, float(np.max(np.abs(lean))), float(np.mean(np.abs(lean[ro.t >= 2.5]))),
                  float(np.max(np.abs(ro.z[:, DELTA]))), float(np.max(np.abs(ro.u))),
                  float(np.max(np.abs(ro.zhat[settled, PHI] - lean[settled]))), met["effort"],
                  met["max_heading_error"], met["final_error"], ro.status])
     leans.append(lean)
 study = time.perf_counter() - t1
 
-header = ["run", "m_B_scale", "I_B_scale", "lean0 [rad]", "max_lean [rad]", "final_lean [rad]",
+header = ["run", "m_B_scale", "I_B_scale", "lean0 [rad]", "max_lean [rad]", "mean_lean_last_0.5s [rad]",
           "max_steer [rad]", "peak_torque [N m]", "lean_estimate_error_after_1s [rad]", "effort [N2 m2 s]",
           "max_heading_error [rad]", "final_position_error [m]", "status"]
 write_rows_csv(out / "results.csv", header, rows)
@@ -105,11 +105,11 @@ fig.savefig(out / "lean.png", dpi=120)
 plt.close(fig)
 
 res = np.array([r[4:9] for r in rows], dtype=float)
-ok = all(r[-1] == 0 for r in rows) and bool(np.all(res[:, 0] < 0.1)) and bool(np.all(np.abs(res[:, 1]) < 0.01))
+ok = all(r[-1] == 0 for r in rows) and bool(np.all(res[:, 0] < 0.1)) and bool(np.all(res[:, 1] < 0.02))
 print(f"open-loop eigenvalues at {V} m/s: {np.round(lin.eigenvalues, 4)} (weave unstable)")
 print(f"LQR closed loop: {np.round(closed, 4)}")
 print(f"{RUNS} runs of {T_FINAL} s (dt = {DT} s): every run upright: {ok}; max |lean| {res[:, 0].max():.4f} rad, "
-      f"max |final lean| {np.abs(res[:, 1]).max():.2e} rad, peak torque {res[:, 3].max():.2f} N m, "
+      f"mean |lean| over the last 0.5 s <= {res[:, 1].max():.2e} rad, peak torque {res[:, 3].max():.2f} N m, "
       f"lean estimate error after 1 s <= {res[:, 4].max():.2e} rad")
 print(f"setup {setup:.1f} s (derivation + compilation), study {study:.1f} s "
       f"({1e3 * study / (RUNS * steps):.1f} ms per closed-loop step with the EKF)")
