@@ -106,7 +106,7 @@ def test_bicycle_rhs_matches_its_linearization_to_first_order(bike):
     plant, q, qd = bike
     z0 = np.concatenate([q, qd])
     rng = np.random.default_rng(7)
-    for p in (plant.nominal, plant.parameters(scale={"g": 1.05})):
+    for p in (plant.parameters(scale={"g": 1.05}), plant.parameters(scale={"g": 0.95})):
         u0 = np.zeros(2)
         A, B = plant.jacobians(0.0, z0, u0, p)
         lin = ukdyn.linearize(plant.model(p), q, qd)
@@ -190,6 +190,11 @@ def test_bicycle_monte_carlo_with_rider_mismatch_and_ekf():
                constraint_sensor(s, sigma=1e-6)]
     ekf = make_ekf(plant, dt, Disturbances(), sensors=sensors, accel_std=1.0)
     plan = ukdyn.Plan(ukdyn.Path(xi=ukdyn.planning.GAMMA, eta=0 * ukdyn.planning.GAMMA), ukdyn.linear_time_law(beta=3.0))
+    z0 = np.concatenate([q0, qd0])
+    # at the nominal parameters the Jacobians use the model's own kernels (sparse complex step)
+    Ja, Ba = plant.jacobians(0.0, z0, np.ones(2), plant.nominal)
+    lb = ukdyn.linearize(plant.model(plant.nominal), q0, qd0, u=np.ones(2), method="complex-step")
+    assert np.max(np.abs(Ja - lb.A)) <= 1e-12 * np.max(np.abs(lb.A)) and np.max(np.abs(Ba - lb.B)) <= 1e-12
     rng = np.random.default_rng(0)
     for s_m, s_i, lean0 in ((1.15, 0.85, 0.05), (0.85, 1.15, -0.05)):
         p_true = plant.parameters(scale={"m_B": s_m, **dict.fromkeys(RIDER_INERTIA, s_i)})
