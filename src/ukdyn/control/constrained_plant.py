@@ -27,32 +27,22 @@ from typing import Any, Callable, Literal, Mapping, Sequence, cast
 import numpy as np
 import sympy as sp
 
-from ..errors import ArgumentError, ConstraintError, ModelError, ParameterError, ShapeError
-from ..integrators import _rk4_classic
+from ..compile import compile_kernel
 from ..constraints import jacobian
+from ..errors import ArgumentError, ConstraintError, ModelError, ParameterError, ShapeError
 from ..linearization import _NONANALYTIC, constraint_jacobian, linearize
 from ..model import MechanicalSystem, NumericSystem, SystemTerms
 from ..udwadia_kalaba import udwadia_kalaba
 from ..validation import refuses_text
 
+try:  # the closed loops' shared RK4 step (integrators.rk4_step once the compile layer is merged)
+    from ..integrators import rk4_step as _rk4
+except ImportError:  # pragma: no cover - the name before that merge
+    from ..integrators import _rk4_classic as _rk4
+
 __all__ = ["ConstrainedPlant", "consistent_state"]
 
 _CACHE = 16  # parameter vectors whose numeric model is kept (true plant and nominal model of a run, ...)
-
-
-def _lambdify(args: Sequence[sp.Symbol], expr: sp.Matrix) -> Callable[..., np.ndarray]:
-    """NumPy kernel of ``expr`` that keeps complex arguments complex (for complex-step derivatives)."""
-    shape = expr.shape
-    if shape[0] * shape[1] == 0:
-        def empty(*a: Any) -> np.ndarray:
-            return np.zeros(shape, dtype=complex if any(isinstance(x, complex) for x in a) else float)
-        return empty
-    fn = sp.lambdify(args, expr, modules="numpy", cse=True)
-
-    def call(*a: Any) -> np.ndarray:
-        return np.asarray(fn(*a)).reshape(shape)
-
-    return call
 
 
 def _parameter_vector(names: tuple[str, ...], nominal: np.ndarray, overrides: Mapping[str, float] | None,
@@ -363,7 +353,7 @@ class ConstrainedPlant:
         Phi : ndarray, shape (2n, 2n) or None
         """
         h = float(dt)
-        z_next, (_, z2, z3, z4) = _rk4_classic(lambda _s, tt, zz: self.rhs(tt, zz, u, p), t, z, h)
+        z_next, (_, z2, z3, z4) = _rk4(lambda _s, tt, zz: self.rhs(tt, zz, u, p), t, z, h)
         if not jacobian:
             return z_next, None
         I = np.eye(z.size)
@@ -375,31 +365,47 @@ class ConstrainedPlant:
 
 
 def _compile(s: MechanicalSystem, names: tuple[str, ...]) -> dict[str, Callable[..., np.ndarray]]:
-    """Kernels of M, Q_b, B_u, A, b, f, ḟ, g with the parameters as trailing arguments."""
+    """Kernels ``(t, *q[, *qd], *p)`` of M, Q_b, B_u, A, b, f, ḟ, g, the parameters p trailing.
+
+    The parameters enter :func:`ukdyn.compile.compile_kernel` as constant signals (its trailing
+    arguments), substituted only after every time derivative was taken; the raw printed function
+    is kept, so complex arguments stay complex (complex-step derivatives).
+    """
     c = s.coords
     psyms = [s.symbol(nm) for nm in names]
-    aq = [c.t, *c.q, *psyms]
-    az = [c.t, *c.q, *c.qd, *psyms]
+    as_signal = {p: sp.Function(p.name)(c.t) for p in psyms}
+    signals = [(p.name, 0) for p in psyms]
     form = s.index_one
-    exprs: dict[str, tuple[sp.Matrix, list[sp.Symbol]]] = {
-        "M": (s.mass_matrix, aq), "Q": (s.forces, az), "B": (cast(sp.Matrix, s.input_matrix), aq),
-        "A": (form.A, az), "b": (form.b, az)}
+    exprs: dict[str, tuple[sp.Matrix, bool]] = {
+        "M": (s.mass_matrix, False), "Q": (s.forces, True), "B": (cast(sp.Matrix, s.input_matrix), False),
+        "A": (form.A, True), "b": (form.b, True)}
     allc = (*s.constraints, *s.monitored)
     hol = [e for con in allc if con.kind == "holonomic" for e in con.exprs]
     vel = [e for con in allc if con.kind == "velocity" for e in con.exprs]
     if hol:
         fm = sp.Matrix(hol)
-        exprs["f"] = (fm, aq)
-        exprs["fdot"] = (jacobian(fm, c.q_vec) * c.qd_vec + fm.diff(c.t), az)
+        exprs["f"] = (fm, False)
+        exprs["fdot"] = (jacobian(fm, c.q_vec) * c.qd_vec + fm.diff(c.t), True)
     if vel:
-        exprs["g"] = (sp.Matrix(vel), az)
-    allowed = set(aq) | set(c.qd)
-    for nm, (e, _) in exprs.items():
-        extra = {x for x in sp.Matrix(e).free_symbols if x not in allowed}
-        if extra or sp.Matrix(e).atoms(sp.core.function.AppliedUndef):
+        exprs["g"] = (sp.Matrix(vel), True)
+    allowed = {c.t, *c.q, *c.qd, *psyms}
+    out: dict[str, Callable[..., np.ndarray]] = {}
+    for nm, (e, velocities) in exprs.items():
+        e = sp.Matrix(e)
+        extra = {x for x in e.free_symbols if x not in allowed}
+        if extra or e.atoms(sp.core.function.AppliedUndef):
             raise ModelError(f"model {s.name!r}: {nm} contains {sorted(map(str, extra)) or 'functions of time'} "
                              "besides the coordinates and parameters; a plant cannot evaluate it")
-    return {nm: _lambdify(args, sp.Matrix(e)) for nm, (e, args) in exprs.items()}
+        k = compile_kernel(e.xreplace(as_signal), c, {}, velocities=velocities, signals=signals)
+        out[nm] = _shaped(k.func, k.shape)
+    return out
+
+
+def _shaped(fn: Callable[..., object], shape: tuple[int, ...]) -> Callable[..., np.ndarray]:
+    def call(*a: Any) -> np.ndarray:
+        return np.asarray(fn(*a)).reshape(shape)
+
+    return call
 
 
 def _bind(s: MechanicalSystem, k: dict[str, Callable[..., np.ndarray]], p: np.ndarray) -> NumericSystem:
