@@ -27,6 +27,7 @@ from typing import Any, Callable, Literal, Mapping, Sequence, cast
 import numpy as np
 import sympy as sp
 
+from .. import integrators as _integrators
 from ..compile import compile_kernel
 from ..constraints import jacobian
 from ..errors import ArgumentError, ConstraintError, ModelError, ParameterError, ShapeError
@@ -35,10 +36,9 @@ from ..model import MechanicalSystem, NumericSystem, SystemTerms
 from ..udwadia_kalaba import udwadia_kalaba
 from ..validation import refuses_text
 
-try:  # the closed loops' shared RK4 step (integrators.rk4_step once the compile layer is merged)
-    from ..integrators import rk4_step as _rk4
-except ImportError:  # pragma: no cover - the name before that merge
-    from ..integrators import _rk4_classic as _rk4
+# the closed loops' shared RK4 step: integrators.rk4_step once the compile layer is merged, _rk4_classic before
+_rk4: Callable[..., tuple[np.ndarray, tuple[np.ndarray, ...]]] = (
+    getattr(_integrators, "rk4_step", None) or getattr(_integrators, "_rk4_classic", None))
 
 __all__ = ["ConstrainedPlant", "consistent_state"]
 
