@@ -12,12 +12,12 @@
 * :class:`SampledFeedback` — UK/UEP feedforward on the plan plus a feedback
   correction sampled once per control period.
 * :class:`Disturbances`, :func:`rollout`, :func:`tracking_metrics`.
-* :class:`ConstrainedPlant` — a plant that keeps its constraints (numeric UK solve,
-  Jacobians by :func:`ukdyn.linearize`), for :func:`rollout` and :func:`make_ekf` on models
-  that cannot be eliminated; :func:`consistent_state`; :class:`Plant`, what both plants provide.
 * :func:`robustness_study`, :func:`write_study`, :func:`make_controller`.
 * :class:`KanayamaTracking`, :class:`DFLTracking` — classic baselines (:mod:`.baselines`).
 * :class:`CorrectionBound` — saturation-aware corrections (:mod:`.saturation`).
+* :class:`ConstrainedPlant` — a plant that keeps its constraints (numeric UK solve,
+  Jacobians by :func:`ukdyn.linearize`), for :func:`rollout` and :func:`make_ekf` on models
+  that cannot be eliminated; :func:`consistent_state`; :class:`Plant`, what both plants provide.
 """
 
 from typing import TYPE_CHECKING

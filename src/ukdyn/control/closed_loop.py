@@ -27,9 +27,9 @@ from ..dynamics import SampledController, uncallable_law_hint
 from ..validation import as_float_array, as_positive_float
 from .ekf import ExtendedKalmanFilter, Sensor, pose_sensor
 from .errors import EstimatorError
-from .plant import Controller
-from .plant_protocol import Plant
+from .plant import Controller, ParametricPlant
 from .sampled import is_sampled
+from .plant_protocol import Plant
 from ..validation import refuses_text
 
 __all__ = ["Disturbances", "Rollout", "rollout", "perturbed_initial_state", "tracking_metrics", "make_ekf",
@@ -218,7 +218,7 @@ def perturbed_initial_state(plan: Plan, dist: Disturbances) -> tuple[np.ndarray,
 
 
 @refuses_text()
-def make_ekf(plant: Plant, dt: float, dist: Disturbances, *, accel_std: float = 20.0,
+def make_ekf(plant: ParametricPlant | Plant, dt: float, dist: Disturbances, *, accel_std: float = 20.0,
              sensors: Sequence[Sensor] | None = None) -> ExtendedKalmanFilter:
     """EKF on the nominal model, pose sensor from ``dist`` unless ``sensors`` are given.
 
@@ -256,7 +256,7 @@ def make_ekf(plant: Plant, dt: float, dist: Disturbances, *, accel_std: float = 
 
 
 @refuses_text()
-def rollout(plant: Plant, controller: Controller, q0: np.ndarray, qd0: np.ndarray, *,
+def rollout(plant: ParametricPlant | Plant, controller: Controller, q0: np.ndarray, qd0: np.ndarray, *,
             t_final: float, dt: float, t0: float = 0.0, true_parameters: np.ndarray | None = None,
             estimator: ExtendedKalmanFilter | None = None, zhat0: np.ndarray | None = None,
             P0: np.ndarray | None = None, sensor_noise: np.ndarray | None = None,

@@ -37,8 +37,8 @@ from ..udwadia_kalaba import udwadia_kalaba
 from ..validation import refuses_text
 
 # the closed loops' shared RK4 step: integrators.rk4_step once the compile layer is merged, _rk4_classic before
-_rk4: Callable[..., tuple[np.ndarray, tuple[np.ndarray, ...]]] = (
-    getattr(_integrators, "rk4_step", None) or getattr(_integrators, "_rk4_classic", None))
+_rk4 = cast(Callable[..., tuple[np.ndarray, tuple[np.ndarray, ...]]],
+            getattr(_integrators, "rk4_step", None) or getattr(_integrators, "_rk4_classic", None))
 
 __all__ = ["ConstrainedPlant", "consistent_state"]
 
