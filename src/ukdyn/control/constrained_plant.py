@@ -27,18 +27,14 @@ from typing import Any, Callable, Literal, Mapping, Sequence, cast
 import numpy as np
 import sympy as sp
 
-from .. import integrators as _integrators
 from ..compile import compile_kernel
 from ..constraints import jacobian
+from ..integrators import rk4_step as _rk4
 from ..errors import ArgumentError, ConstraintError, ModelError, ParameterError, ShapeError
 from ..linearization import _NONANALYTIC, constraint_jacobian, linearize
 from ..model import MechanicalSystem, NumericSystem, SystemTerms
 from ..udwadia_kalaba import udwadia_kalaba
 from ..validation import refuses_text
-
-# the closed loops' shared RK4 step: integrators.rk4_step once the compile layer is merged, _rk4_classic before
-_rk4 = cast(Callable[..., tuple[np.ndarray, tuple[np.ndarray, ...]]],
-            getattr(_integrators, "rk4_step", None) or getattr(_integrators, "_rk4_classic", None))
 
 __all__ = ["ConstrainedPlant", "consistent_state"]
 
