@@ -71,6 +71,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="bound of the lateral heading correction in rad (default: atan, bounded by π/2)")
     parser.add_argument("--workers", type=bounded_int(1, 1024), default=None,
                         help="worker processes for the Monte-Carlo runs (default: one per CPU; 1 = in this process)")
+    parser.add_argument("--scheduler", metavar="ADDRESS", default=None,
+                        help="run the rollouts on an existing Dask cluster (tcp://host:8786) instead of this machine; "
+                             "needs the sweep extra")
     add_output_options(parser, default=default_out("robustness"))
     parser.add_argument("--no-figures", action="store_true", help="write the tables only")
     add_progress_option(parser)
@@ -142,7 +145,7 @@ def _pair(flag: str, value: float | tuple[float, float] | None) -> tuple[float, 
 
 
 def run(args: argparse.Namespace) -> int:
-    """Run the study and write the table and figures."""
+    """Build the study's scenario from the options, run it through the sweep runner, write the table and figures."""
     from ..io import check_output_dir
     from ..simulate import time_grid
 
@@ -150,7 +153,7 @@ def run(args: argparse.Namespace) -> int:
     check_output_dir(args.out, overwrite=args.overwrite)  # before minutes of computing
     talk = not args.no_progress
     from ..control.closed_loop import Disturbances
-    from ..robots.unicycle_robustness import robustness_study, write_study
+    from ..sweep.robustness import robustness_scenario, run_robustness
 
     scale = {"m": 1 + args.mass_error, "I_zz": 1 + args.inertia_error, "sigma": 1 + args.sigma_error,
              "R": 1 + args.radius_error, "L": 1 + args.track_error}
@@ -166,25 +169,28 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--xi/--eta/--gamma-law describe a custom plan; they cannot be combined with "
                          f"--trajectory {args.trajectory} (use --trajectory custom)")
     if args.trajectory == "custom" or args.xi or args.eta or args.gamma_law:
-        from .simulate import _heading, build_plan
+        from .simulate import _heading
 
-        heading = None if args.plan_heading is None else _heading(args.plan_heading)
-        ns = argparse.Namespace(trajectory="custom", xi=args.xi, eta=args.eta, gamma_law=args.gamma_law,
-                                heading=heading, **{k: None for k in ("a", "b", "C", "D", "alpha", "beta", "delta")})
-        trajs: tuple = (build_plan(ns),)
+        if not (args.xi and args.eta and args.gamma_law):
+            raise ValueError("--trajectory custom needs --xi, --eta and --gamma-law")
+        custom = {"name": "custom", "xi": args.xi, "eta": args.eta, "time_law": args.gamma_law}
+        if args.plan_heading is not None:
+            custom["heading"] = _heading(args.plan_heading)
+        trajs: tuple = (custom,)
     else:
         trajs = ("ellipse", "eight") if args.trajectory == "both" else (args.trajectory,)
+    sc = robustness_scenario(trajectories=trajs, runs=args.runs, seed=args.seed, disturbances=dist,
+                             controllers=args.controllers, t_final=args.t_final, dt=args.dt, omega=args.omega,
+                             zeta=args.zeta, kappa=args.kappa, max_heading_correction=args.max_heading_correction,
+                             window=_window(args.window))
     n_cases = len(trajs) * (args.runs + 1)
     phase("ukdyn robustness", f"deriving the unicycle model, then {n_cases} cases (ideal + {args.runs} perturbed "
                               f"per trajectory) x {len(args.controllers)} controller(s) ...", enabled=talk)
-    res = robustness_study(trajectories=trajs, runs=args.runs, seed=args.seed, disturbances=dist,
-                           controllers=args.controllers,
-                           t_final=args.t_final, dt=args.dt, omega=args.omega, zeta=args.zeta, kappa=args.kappa,
-                           progress=talk, workers=args.workers,
-                           max_heading_correction=args.max_heading_correction,
-                           window=_window(args.window))
-    phase("ukdyn robustness", f"writing {args.out} ...", enabled=talk)
-    out = write_study(res, args.out, figures=not args.no_figures, overwrite=args.overwrite)
+    import os
+
+    workers = args.workers or os.cpu_count() or 1  # as robustness_study: one per CPU
+    res, out = run_robustness(sc, args.out, workers=workers, scheduler=args.scheduler, progress=talk,
+                              figures=not args.no_figures, overwrite=args.overwrite)
     summ = res.summary()
     print(f"{'trajectory/controller':28s} {'ideal x_rms':>11s} {'ideal y_rms':>11s} {'med rms':>9s} "
           f"{'worst rms':>9s} {'med final':>9s} {'worst fin':>9s} {'peak u':>9s} {'diverged':>9s}")

@@ -14,7 +14,7 @@ import os
 import warnings
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Mapping, Sequence, cast
+from typing import Any, Callable, Mapping, NamedTuple, Sequence, cast
 
 import numpy as np
 
@@ -36,7 +36,8 @@ from ..validation import refuses_text
 from .unicycle import unicycle
 from .unicycle_laws import paper_law, regular_law, travel_direction
 
-__all__ = ["StudyResult", "robustness_study", "write_study", "make_controller", "default_plant", "TRAJECTORIES",
+__all__ = ["StudyResult", "StudySetup", "StudyContext", "CaseRun", "build_study_context", "run_case", "study_settings",
+           "study_references", "robustness_study", "write_study", "make_controller", "default_plant", "TRAJECTORIES",
            "CONTROLLERS", "BASELINES", "ALL_CONTROLLERS", "COMBINED", "LQR_Q", "LQR_R", "REGULAR_GAINS", "METRICS",
            "BOUNDED_LATERAL_RATE"]
 
@@ -267,7 +268,31 @@ class _PlainProgress:
 
 
 @dataclass(frozen=True, eq=False)
-class _Setup:
+class StudySetup:
+    """One trajectory of a robustness study, ready to run (built by :func:`build_study_context`).
+
+    Attributes
+    ----------
+    name : str
+        Trajectory name (``Plan.name``), the ``trajectory`` column of the rows.
+    plan : Plan
+        Reference r(t) = (ξ, η) and heading φ of Eqs. (96)–(99) or a custom plan.
+    q0, qd0 : ndarray, shape (3,)
+        Perturbed initial state of the Monte-Carlo runs (offsets of the disturbances).
+    ekf : object or None
+        Pose estimator of the runs (None without measurement noise).
+    N : int
+        Integration steps, T / Δt.
+    ctrls : dict of str to controller
+        The study's controllers (:func:`make_controller`), by name.
+    ev : dict
+        The plan evaluated on the N + 1 steps (``xi``, ``eta``, ...).
+    t_final : float, optional
+        Final time T (s) of this trajectory (default the context's).
+    window : (float, float), optional
+        Window of ``pos_rms`` (s) of this trajectory (default the context's).
+    """
+
     name: str
     plan: Plan
     q0: np.ndarray
@@ -281,7 +306,30 @@ class _Setup:
 
 
 @dataclass(frozen=True, eq=False)
-class _Context:
+class StudyContext:
+    """Everything a case of a robustness study needs (built by :func:`build_study_context`).
+
+    Attributes
+    ----------
+    plant : ParametricPlant
+        The controllers' model, the unicycle of Table 1 (Sect. 3.3).
+    p_true : ndarray
+        Parameters of the perturbed plant (model values × ``parameter_scale``).
+    setups : list of StudySetup
+        One per trajectory, in order (index j of a case).
+    seed : int
+        Case (j, i) draws from ``numpy.random.default_rng([seed, j, i])``.
+    disturbances : Disturbances
+    t_final, dt : float
+        Default final time and the step (s).
+    window : (float, float)
+        Window of ``pos_rms`` of the first trajectory (s).
+    rollout_fn : callable
+        :func:`ukdyn.control.rollout` or a drop-in replacement.
+    options : dict
+        Controller names and gains, for :func:`study_settings`.
+    """
+
     plant: ParametricPlant
     p_true: np.ndarray
     setups: list
@@ -291,12 +339,26 @@ class _Context:
     dt: float
     window: tuple[float, float]
     rollout_fn: Callable
+    options: dict = field(default_factory=dict)
 
 
-_CASE_CONTEXT: _Context | None = None  # read by forked workers (set only while a study runs)
+class CaseRun(NamedTuple):
+    """One controller on one case (:func:`run_case`)."""
+
+    controller: str
+    metrics: dict
+    error: np.ndarray | None
+    """Position error ||p − r|| at the N + 1 steps (None for the ideal case)."""
+    path: np.ndarray | None
+    """(x, y) at the steps, shape (N + 1, 2), for Monte-Carlo run 0 only (else None)."""
+    t: np.ndarray | None
+    """Time grid (s) of the run (None for the ideal case)."""
 
 
-def _rollout_options(ctx: _Context, su: _Setup) -> dict:
+_CASE_CONTEXT: StudyContext | None = None  # read by forked workers (set only while a study runs)
+
+
+def _rollout_options(ctx: StudyContext, su: StudySetup) -> dict:
     """Keyword arguments of the new perturbations, passed only where they are used (a drop-in
     ``rollout_fn`` written for the earlier signature keeps working on the earlier cases)."""
     dist = ctx.disturbances
@@ -313,11 +375,28 @@ def _rollout_options(ctx: _Context, su: _Setup) -> dict:
     return opts
 
 
-def _run_case(case: tuple[int, int]) -> list[tuple]:
-    """All controllers on case i (-1: the ideal case) of trajectory j: (name, metrics, error, path, t)."""
-    ctx = _CASE_CONTEXT
-    if ctx is None:
-        raise RuntimeError("_run_case called outside robustness_study")
+@refuses_text()
+def run_case(context: StudyContext, case: tuple[int, int]) -> list[CaseRun]:
+    """Every controller of the study on one case.
+
+    Parameters
+    ----------
+    context : StudyContext
+        From :func:`build_study_context`.
+    case : (int, int)
+        (j, i): trajectory j, Monte-Carlo run i ≥ 0, or i = −1 for the ideal
+        case (exact plant and initial state, no estimator).  The random numbers
+        (sensor noise, process force) come from ``default_rng([seed, j, i])``,
+        so a case gives the same rows wherever and whenever it runs.
+
+    Returns
+    -------
+    list of CaseRun
+        One per controller, in the order of ``context.setups[j].ctrls``.
+    """
+    if not isinstance(context, StudyContext):
+        raise TypeError(f"context must be a StudyContext (build_study_context), got {type(context).__name__}")
+    ctx = context
     j, i = case
     su = ctx.setups[j]
     plan, plant, dist = su.plan, ctx.plant, ctx.disturbances
@@ -332,8 +411,8 @@ def _run_case(case: tuple[int, int]) -> list[tuple]:
         for c, law in su.ctrls.items():
             ro = ctx.rollout_fn(plant, law, q_ref0, qd_ref0, t_final=T, dt=ctx.dt,
                                 **({"t0": t0} if t0 else {}), **ideal)
-            out.append((c, tracking_metrics(plan, ro, window=window, divergence_error=dist.divergence_error),
-                        None, None, None))
+            out.append(CaseRun(c, tracking_metrics(plan, ro, window=window, divergence_error=dist.divergence_error),
+                               None, None, None))
         return out
     n, ekf, N = plant.n, su.ekf, su.N
     q_ref0, qd_ref0 = plan.initial_state()
@@ -352,9 +431,16 @@ def _run_case(case: tuple[int, int]) -> list[tuple]:
                             process_force=force, torque_limit=dist.torque_limit,
                             **({"t0": t0} if t0 else {}), **opts)
         e = np.hypot(ro.z[:, 0] - su.ev["xi"], ro.z[:, 1] - su.ev["eta"])
-        out.append((c, tracking_metrics(plan, ro, window=window, divergence_error=dist.divergence_error), e,
-                    ro.z[:, :2].copy() if i == 0 else None, ro.t))
+        out.append(CaseRun(c, tracking_metrics(plan, ro, window=window, divergence_error=dist.divergence_error), e,
+                           ro.z[:, :2].copy() if i == 0 else None, ro.t))
     return out
+
+
+def _run_case(case: tuple[int, int]) -> list[CaseRun]:
+    """:func:`run_case` on the study that is running (module-level, for the forked workers)."""
+    if _CASE_CONTEXT is None:
+        raise RuntimeError("_run_case called outside robustness_study")
+    return run_case(_CASE_CONTEXT, case)
 
 
 def _say(progress: bool, text: str) -> None:
@@ -472,43 +558,16 @@ def robustness_study(*, trajectories: Sequence = ("ellipse", "eight"), runs: int
         raise ArgumentError(f"runs must be an integer from 1 to {MAX_RUNS} (every run's error history is kept in "
                             f"memory, ~50 kB each), got {runs!r:.40}; for larger studies use ukdyn sweep, which "
                             "streams its results to disk")
-    if isinstance(trajectories, str) or isinstance(controllers, str):
-        raise ArgumentError("trajectories and controllers must be sequences of names, e.g. ('ellipse',), "
-                            "not a single string")
-    trajs = _resolve_trajectories(trajectories, t_final)
-    for c in controllers:
-        if not isinstance(c, str) or c not in ALL_CONTROLLERS:
-            raise ArgumentError(f"unknown controller {c!r:.60}; choose from {ALL_CONTROLLERS}")
-    windows = {}
-    for nm, plan, T in trajs:
-        w = (plan.t0 + 0.4 * T, plan.t0 + T) if window is None else (float(window[0]), float(window[1]))
-        if not (w[0] <= w[1] and w[0] <= plan.t0 + T and w[1] > plan.t0):
-            raise ArgumentError(f"window {w} must satisfy start <= end and overlap the run ({plan.t0}, {plan.t0 + T}] s "
-                                f"of {nm!r}; pass window=(start, end) or leave the default (the last 60 % of the run)")
-        windows[nm] = w
     resolve_workers(workers, 1)  # refuse a bad value before any work
-    plant = default_plant()
-    p_true = plant.parameters(scale=disturbances.parameter_scale)
-    total = len(trajs) * len(controllers) * (runs + int(include_ideal))
-    declared: dict[str, Any] = {"torque_limit": disturbances.torque_limit if declare_torque_limit else None,
-                "delay_steps": disturbances.delay_steps if declare_delay else 0}
-    setups = []
-    for nm, plan, T in trajs:
-        _say(progress, f"{nm}: deriving and building the controllers {', '.join(controllers)} ...")
-        q0, qd0 = perturbed_initial_state(plan, disturbances)
-        ekf = make_ekf(plant, dt, disturbances, accel_std=accel_std) if disturbances.estimated else None
-        N = round(T / dt)
-        setups.append(_Setup(name=nm, plan=plan, q0=q0, qd0=qd0, ekf=ekf, N=N,
-                             ctrls={c: make_controller(c, plan, omega=omega, zeta=zeta, kappa=kappa,
-                                                       max_heading_correction=max_heading_correction,
-                                                       plant=plant, dt=dt, t_final=plan.t0 + T,
-                                                       correction_caps=correction_caps, **declared)
-                                    for c in controllers},
-                             ev=plan.evaluate(plan.t0 + dt * np.arange(N + 1)), t_final=T, window=windows[nm]))
+    ctx = build_study_context(trajectories=trajectories, seed=seed, disturbances=disturbances, controllers=controllers,
+                              t_final=t_final, dt=dt, window=window, omega=omega, zeta=zeta, kappa=kappa,
+                              accel_std=accel_std, rollout_fn=rollout_fn, max_heading_correction=max_heading_correction,
+                              declare_torque_limit=declare_torque_limit, declare_delay=declare_delay,
+                              correction_caps=correction_caps, progress=progress)
+    setups = ctx.setups
     global _CASE_CONTEXT
-    first_window = windows[trajs[0][0]]
-    _CASE_CONTEXT = _Context(plant=plant, p_true=p_true, setups=setups, seed=seed, disturbances=disturbances,
-                             t_final=t_final, dt=dt, window=first_window, rollout_fn=rollout_fn)
+    _CASE_CONTEXT = ctx
+    total = len(setups) * len(controllers) * (runs + int(include_ideal))
     cases = [(j, i) for j in range(len(setups)) for i in ([-1] if include_ideal else []) + list(range(runs))]
     bar = _progress_bar(total) if progress else None  # after the set-up, so that it starts moving at once
     rows: list[dict] = []
@@ -524,7 +583,7 @@ def robustness_study(*, trajectories: Sequence = ("ellipse", "eight"), runs: int
         for j in range(len(setups)):
             c0 = next(c for c in cases if c[0] == j)
             _say(progress, f"{setups[j].name}: first case here (it completes the derivation the workers inherit) ...")
-            here[c0] = _run_case(c0)
+            here[c0] = run_case(ctx, c0)
             if bar is not None:
                 bar.update(len(here[c0]))
         rest = fork_map(_run_case, [c for c in cases if c not in here], workers)
@@ -545,24 +604,141 @@ def robustness_study(*, trajectories: Sequence = ("ellipse", "eight"), runs: int
         _CASE_CONTEXT = None
         if bar is not None:
             bar.close()
-    refs = {su.name: np.column_stack([su.ev["xi"], su.ev["eta"]]) for su in setups}
-    same_window = len({windows[nm] for nm, _, _ in trajs}) == 1
-    settings = {"trajectories": [nm for nm, _, _ in trajs], "runs": runs, "seed": seed, "controllers": list(controllers),
-                "t_final": t_final, "dt": dt, "window": list(first_window),
-                "omega": list(omega) if isinstance(omega, (tuple, list)) else omega,
-                "zeta": list(zeta) if isinstance(zeta, (tuple, list)) else zeta,
-                "kappa": kappa, "max_heading_correction": max_heading_correction, "accel_std": accel_std,
-                "disturbances": {k: (dict(v) if isinstance(v, Mapping) else (list(v) if isinstance(v, tuple) else v))
-                                 for k, v in asdict(disturbances).items()},
-                "declared": declared}
-    if not same_window or any(T != t_final for _, _, T in trajs):
-        settings["per_trajectory"] = {nm: {"t_final": T, "window": list(windows[nm]),
-                                           "path": [str(plan.path.xi), str(plan.path.eta)],
-                                           "gamma(t)": str(plan.law.gamma)} for nm, plan, T in trajs}
     # t_grid: the time grid of the first run
     return StudyResult(rows=rows, t=cast(np.ndarray, t_grid), errors={k: np.array(v) for k, v in errors.items()},
-                       paths=paths,
-                       references=refs, settings=settings, times=times)
+                       paths=paths, references=study_references(ctx), settings=study_settings(ctx, runs),
+                       times=times)
+
+
+@refuses_text(text=("trajectories", "controllers"))
+def build_study_context(*, trajectories: Sequence = ("ellipse", "eight"), seed: int = 0,
+                        disturbances: Disturbances = COMBINED, controllers: Sequence[str] = CONTROLLERS,
+                        t_final: float = 5.0, dt: float = 5e-3, window: tuple[float, float] | None = None,
+                        omega: float | tuple[float, float] = 40.0, zeta: float | tuple[float, float] = 1.0,
+                        kappa: float = 8.0, accel_std: float = 20.0, rollout_fn: Callable = rollout,
+                        max_heading_correction: float | None = None, declare_torque_limit: bool = True,
+                        declare_delay: bool = True, correction_caps: tuple[float, float] | None = None,
+                        progress: bool = False) -> StudyContext:
+    """Validate the options of a robustness study and build its plant, estimators and controllers.
+
+    The arguments are those of :func:`robustness_study` (without the number
+    of runs and the execution options); its cases are then run one by one
+    with :func:`run_case`, anywhere (this process, a forked worker, a Dask
+    worker of :mod:`ukdyn.sweep`), with the same numbers.
+
+    Parameters
+    ----------
+    trajectories : sequence of {"ellipse", "eight"}, Plan, or (name or Plan, T)
+        As :func:`robustness_study`.
+    seed : int
+    disturbances : Disturbances
+    controllers : sequence of str
+        Names of :data:`ALL_CONTROLLERS`.
+    t_final, dt : float
+        Final time of the trajectories without their own T, and the step (s).
+    window : (float, float), optional
+        Window of ``pos_rms`` (default the last 60 % of each run).
+    omega, zeta : float or (float, float)
+        Gains of the stabilized laws.
+    kappa, max_heading_correction : float
+        Lateral gain and heading-correction bound of :func:`regular_law`.
+    accel_std : float
+        EKF process-noise level (m/s²).
+    rollout_fn : callable
+        Drop-in replacement of :func:`ukdyn.control.rollout`.
+    declare_torque_limit, declare_delay : bool
+        Tell the sampled designs the torque limit and the delay.
+    correction_caps : (float, float), optional
+        Caps of the ``-bounded`` designs.
+    progress : bool
+        Phase messages on stderr.
+
+    Returns
+    -------
+    StudyContext
+
+    Raises
+    ------
+    ArgumentError
+        An unknown trajectory or controller, repeated trajectory names, or a
+        window outside the run.
+    """
+    if isinstance(trajectories, str) or isinstance(controllers, str):
+        raise ArgumentError("trajectories and controllers must be sequences of names, e.g. ('ellipse',), "
+                            "not a single string")
+    trajs = _resolve_trajectories(trajectories, t_final)
+    for c in controllers:
+        if not isinstance(c, str) or c not in ALL_CONTROLLERS:
+            raise ArgumentError(f"unknown controller {c!r:.60}; choose from {ALL_CONTROLLERS}")
+    windows = {}
+    for nm, plan, T in trajs:
+        w = (plan.t0 + 0.4 * T, plan.t0 + T) if window is None else (float(window[0]), float(window[1]))
+        if not (w[0] <= w[1] and w[0] <= plan.t0 + T and w[1] > plan.t0):
+            raise ArgumentError(f"window {w} must satisfy start <= end and overlap the run ({plan.t0}, {plan.t0 + T}] s "
+                                f"of {nm!r}; pass window=(start, end) or leave the default (the last 60 % of the run)")
+        windows[nm] = w
+    plant = default_plant()
+    p_true = plant.parameters(scale=disturbances.parameter_scale)
+    declared: dict[str, Any] = {"torque_limit": disturbances.torque_limit if declare_torque_limit else None,
+                "delay_steps": disturbances.delay_steps if declare_delay else 0}
+    setups = []
+    for nm, plan, T in trajs:
+        _say(progress, f"{nm}: deriving and building the controllers {', '.join(controllers)} ...")
+        q0, qd0 = perturbed_initial_state(plan, disturbances)
+        ekf = make_ekf(plant, dt, disturbances, accel_std=accel_std) if disturbances.estimated else None
+        N = round(T / dt)
+        setups.append(StudySetup(name=nm, plan=plan, q0=q0, qd0=qd0, ekf=ekf, N=N,
+                                 ctrls={c: make_controller(c, plan, omega=omega, zeta=zeta, kappa=kappa,
+                                                           max_heading_correction=max_heading_correction,
+                                                           plant=plant, dt=dt, t_final=plan.t0 + T,
+                                                           correction_caps=correction_caps, **declared)
+                                        for c in controllers},
+                                 ev=plan.evaluate(plan.t0 + dt * np.arange(N + 1)), t_final=T, window=windows[nm]))
+    options = {"controllers": list(controllers), "omega": omega, "zeta": zeta, "kappa": kappa,
+               "max_heading_correction": max_heading_correction, "accel_std": accel_std, "declared": declared}
+    return StudyContext(plant=plant, p_true=p_true, setups=setups, seed=seed, disturbances=disturbances,
+                        t_final=t_final, dt=dt, window=windows[trajs[0][0]], rollout_fn=rollout_fn, options=options)
+
+
+@refuses_text()
+def study_settings(context: StudyContext, runs: int) -> dict:
+    """The settings of a study as :attr:`StudyResult.settings` (and ``summary.json``) record them.
+
+    Parameters
+    ----------
+    context : StudyContext
+        From :func:`build_study_context`.
+    runs : int
+        Monte-Carlo runs per trajectory.
+    """
+    ctx, o = context, context.options
+    omega, zeta = o["omega"], o["zeta"]
+    settings = {"trajectories": [su.name for su in ctx.setups], "runs": runs, "seed": ctx.seed,
+                "controllers": list(o["controllers"]), "t_final": ctx.t_final, "dt": ctx.dt, "window": list(ctx.window),
+                "omega": list(omega) if isinstance(omega, (tuple, list)) else omega,
+                "zeta": list(zeta) if isinstance(zeta, (tuple, list)) else zeta,
+                "kappa": o["kappa"], "max_heading_correction": o["max_heading_correction"], "accel_std": o["accel_std"],
+                "disturbances": {k: (dict(v) if isinstance(v, Mapping) else (list(v) if isinstance(v, tuple) else v))
+                                 for k, v in asdict(ctx.disturbances).items()},
+                "declared": o["declared"]}
+    same_window = len({su.window for su in ctx.setups}) == 1
+    if not same_window or any(su.t_final != ctx.t_final for su in ctx.setups):
+        settings["per_trajectory"] = {su.name: {"t_final": su.t_final, "window": list(su.window),
+                                                "path": [str(su.plan.path.xi), str(su.plan.path.eta)],
+                                                "gamma(t)": str(su.plan.law.gamma)} for su in ctx.setups}
+    return settings
+
+
+@refuses_text()
+def study_references(context: StudyContext) -> dict:
+    """Planned path (ξ, η) at the steps of each trajectory, shape (N+1, 2), as :attr:`StudyResult.references`.
+
+    Parameters
+    ----------
+    context : StudyContext
+        From :func:`build_study_context`.
+    """
+    return {su.name: np.column_stack([su.ev["xi"], su.ev["eta"]]) for su in context.setups}
 
 
 def _json_safe(x):

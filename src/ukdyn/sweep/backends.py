@@ -20,7 +20,7 @@ import os
 import time
 from collections.abc import Callable, Iterator, Sequence
 
-from .engines import run_chunk
+from .engines import get_job, run_chunk
 
 __all__ = ["DaskBackend", "LocalBackend", "dask_available", "machine_workers"]
 
@@ -44,28 +44,69 @@ def machine_workers() -> int:
 
 
 class LocalBackend:
-    """Chunks one after the other in this process (no Dask needed).
+    """Chunks in this process (no Dask needed), or in processes forked from it.
 
     The batch kernels still use every core through numba's threads
-    (``kernel_threads`` limits them); Python rollouts run on one core.
+    (``kernel_threads`` limits them).  Python rollouts (robustness studies) run
+    on one core each: with ``workers`` > 1 their chunks go to a pool of
+    processes forked from this one (:func:`ukdyn.parallel.fork_map`), which
+    inherit the study built here instead of re-deriving it; chunks come back in
+    order, so results do not depend on ``workers``.
     """
 
     name = "local"
 
-    def __init__(self, *, kernel_threads: int | None = None) -> None:
+    def __init__(self, *, kernel_threads: int | None = None, workers: int | None = None) -> None:
         self.kernel_threads = kernel_threads
+        self.workers = workers or 1
 
     def describe(self) -> str:
+        if self.workers > 1:
+            return f"in-process (local backend, {self.workers} forked workers)"
         return "in-process (local backend)"
 
     def run(self, data: dict, fingerprint: str, chunk_size: int, chunks: Sequence[int],
             partial: Partial = None) -> Iterator[tuple[int, dict]]:
-        for c in chunks:
+        def here(c: int) -> dict:
             rep = (lambda n, c=c: partial(c, n)) if partial is not None else None
-            yield c, run_chunk(data, fingerprint, c, chunk_size, kernel_threads=self.kernel_threads, report=rep)
+            return run_chunk(data, fingerprint, c, chunk_size, kernel_threads=self.kernel_threads, report=rep)
+
+        if self.workers <= 1 or data["study"]["kind"] != "robustness" or len(chunks) <= 1:
+            for c in chunks:
+                yield c, here(c)
+            return
+        from ..parallel import fork_map
+        from .layout import layout_of
+
+        global _FORK_JOB
+        # the chunk of each trajectory's first case runs here: the laws finish their lazy derivation in it
+        # and the forked workers inherit that (as ukdyn.control.robustness_study does)
+        get_job(data, fingerprint)  # built once here, inherited by the forks
+        layout = layout_of(data, chunk_size=chunk_size)
+        first = {(j * layout.per_trajectory) // chunk_size for j in range(layout.n_trajectories)}
+        warm = [c for c in chunks if c in first]
+        for c in warm:
+            yield c, here(c)
+        rest = [c for c in chunks if c not in first]
+        _FORK_JOB = (data, fingerprint, chunk_size, self.kernel_threads)
+        try:
+            yield from zip(rest, fork_map(_forked_chunk, rest, self.workers))
+        finally:
+            _FORK_JOB = None
 
     def close(self) -> None:
         return None
+
+
+_FORK_JOB: tuple | None = None  # (data, fingerprint, chunk_size, kernel_threads), read by the forked workers
+
+
+def _forked_chunk(c: int) -> dict:
+    """One chunk in a forked worker of :class:`LocalBackend` (module-level: sent by name)."""
+    if _FORK_JOB is None:
+        raise RuntimeError("_forked_chunk called outside LocalBackend.run")
+    data, fingerprint, chunk_size, kernel_threads = _FORK_JOB
+    return run_chunk(data, fingerprint, c, chunk_size, kernel_threads=kernel_threads)
 
 
 def _dask_chunk(data: dict, fingerprint: str, chunk: int, chunk_size: int, kernel_threads: int | None,

@@ -22,7 +22,6 @@ never an exception that loses the chunk.
 
 from __future__ import annotations
 
-import threading
 from collections.abc import Callable
 from typing import TYPE_CHECKING, cast
 
@@ -30,9 +29,11 @@ import numpy as np
 import sympy as sp
 
 from .layout import Layout, case_uniforms, grid_points, layout_of
+from .storage import ListColumn
 from .models import (
     ResolvedModel,
     build_plans,
+    disturbances_of,
     resolve_model,
     trajectory_names,
     wrap_angle,
@@ -49,7 +50,6 @@ in ``status_name``); −1 a Python rollout that failed; −2 a run that finished
 the kernel's NaN/inf code."""
 
 _JOBS: dict[str, object] = {}
-_LOCK = threading.Lock()
 _SUB_BATCH = 1024  # rollouts per batch-kernel call (progress granularity, ~0.1 s of one core)
 
 Report = Callable[[int], None] | None
@@ -277,85 +277,73 @@ _WHY = {
     "regular": "sampled feedback (SampledFeedback) on an EKF estimate",
     "regular-continuous": "the regular law on an EKF estimate with a mismatched plant",
     "lqr": "feedforward + sampled discrete LQR on an EKF estimate",
+    "regular-bounded": "sampled feedback with capped corrections on an EKF estimate",
+    "lqr-bounded": "sampled discrete LQR with capped corrections on an EKF estimate",
+    "kanayama": "Kanayama's law with a computed-torque inner loop on an EKF estimate",
+    "dfl": "dynamic feedback linearization with a computed-torque inner loop on an EKF estimate",
 }
 
 
 class RobustnessJob:
-    """The closed loop of :func:`ukdyn.control.robustness_study`, case by case, from scenario data."""
+    """The closed loop of :func:`ukdyn.control.robustness_study`, case by case, from scenario data.
+
+    The study is built by :func:`ukdyn.robots.unicycle_robustness.build_study_context` and every case runs
+    :func:`~ukdyn.robots.unicycle_robustness.run_case`, so a row equals the study's row bit for bit.
+    """
 
     def __init__(self, data: dict) -> None:
-        from ..robots import unicycle_robustness as rb
-        from ..control.closed_loop import (
-            Disturbances,
-            make_ekf,
-            perturbed_initial_state,
-        )
-        from ..control.plant import ParametricPlant
-        from ..robots.unicycle import unicycle
+        from ..robots.unicycle_robustness import build_study_context
 
         self.data = data
-        st, ct, ds = data["study"], data["controller"], data["disturbances"]
-        pn = ds.get("process_noise", 0.0)
-        pn = tuple(float(x) for x in pn) if isinstance(pn, list) else ((float(pn),) * 3 if pn else ())
-        dist = Disturbances(parameter_scale=dict(ds.get("parameter_scale", {})), lateral=ds.get("lateral", 0.0),
-                            longitudinal=ds.get("longitudinal", 0.0), heading=ds.get("heading", 0.0),
-                            position_noise=ds.get("position_noise", 0.0), heading_noise=ds.get("heading_noise", 0.0),
-                            measure_every=ds.get("measure_every", 1), process_noise=pn,
-                            torque_limit=ds.get("torque_limit"))
-        self.disturbances = dist
+        st, ct = data["study"], data["controller"]
+        self.disturbances = disturbances_of(data)
         self.controllers = tuple(ct["names"])
         self.names = trajectory_names(data["trajectory"])
-        dt, T = float(st["dt"]), float(st["t_final"])
+        self.histories = bool(st.get("histories", False))
+
         def g(v):
             return tuple(v) if isinstance(v, list) else v
 
-        omega, zeta = g(ct["omega"]), g(ct["zeta"])
-        plant = ParametricPlant(unicycle().eliminate_constraints(on_manifold=True))
-        p_true = plant.parameters(scale=dist.parameter_scale)
-        setups = []
-        for tr in data["trajectory"]:
-            plan = rb.TRAJECTORIES[tr["builtin"]]()
-            q0, qd0 = perturbed_initial_state(plan, dist)
-            ekf = make_ekf(plant, dt, dist, accel_std=ct["accel_std"]) if dist.estimated else None
-            N = round(T / dt)
-            ctrls = {c: rb._controller(c, plan, omega=omega, zeta=zeta, kappa=ct["kappa"],
-                                       max_heading_correction=ct.get("max_heading_correction"), plant=plant,
-                                       dt=dt, t_final=T) for c in self.controllers}
-            setups.append(rb._Setup(name=tr["builtin"], plan=plan, q0=q0, qd0=qd0, ekf=ekf, N=N, ctrls=ctrls,
-                                    ev=plan.evaluate(plan.t0 + dt * np.arange(N + 1))))
-        self.ctx = rb._Context(plant=plant, p_true=p_true, setups=setups, seed=int(st["seed"]), disturbances=dist,
-                               t_final=T, dt=dt, window=tuple(st["window"]), rollout_fn=rb.rollout)
+        self.ctx = build_study_context(trajectories=tuple(build_plans(data["trajectory"])), seed=int(st["seed"]),
+                                       disturbances=self.disturbances, controllers=self.controllers,
+                                       t_final=float(st["t_final"]), dt=float(st["dt"]),
+                                       window=tuple(st["window"]), omega=g(ct["omega"]), zeta=g(ct["zeta"]),
+                                       kappa=ct["kappa"], accel_std=ct["accel_std"],
+                                       max_heading_correction=ct.get("max_heading_correction"))
         self.metrics = list(st["metrics"])
 
     def run(self, layout: Layout, cases: range, report: Report) -> dict:
-        from ..robots import unicycle_robustness as rb
+        from ..robots.unicycle_robustness import run_case
 
         rows: dict[str, list] = {k: [] for k in ("trajectory", "case", "controller", *self.metrics)}
+        errors: list = []
+        paths: list = []
         done = 0
-        with _LOCK:  # _run_case reads the module's context
-            prev = rb._CASE_CONTEXT
-            rb._CASE_CONTEXT = self.ctx
-            try:
-                for k in cases:
-                    j, _, i = layout.case(k)
-                    for c, met, *_ in rb._run_case((j, i)):
-                        rows["trajectory"].append(self.names[j])
-                        rows["case"].append(i)
-                        rows["controller"].append(c)
-                        for m in self.metrics:
-                            rows[m].append(met[m])
-                        if "failed" not in self.metrics:
-                            rows.setdefault("_failed", []).append(met["failed"])
-                    done += len(self.controllers)
-                    if report is not None:
-                        report(done)
-            finally:
-                rb._CASE_CONTEXT = prev
+        for k in cases:
+            j, _, i = layout.case(k)
+            for c, met, e, path, _t in run_case(self.ctx, (j, i)):
+                rows["trajectory"].append(self.names[j])
+                rows["case"].append(i)
+                rows["controller"].append(c)
+                for m in self.metrics:
+                    rows[m].append(met[m])
+                if "failed" not in self.metrics:
+                    rows.setdefault("_failed", []).append(met["failed"])
+                if self.histories:
+                    errors.append(np.empty(0) if e is None else e)
+                    paths.append(np.empty((0, 2)) if path is None else path)
+            done += len(self.controllers)
+            if report is not None:
+                report(done)
         cols = {k: np.array(v, dtype=object if k in ("trajectory", "controller") else None) for k, v in rows.items()}
         failed = cols.pop("_failed", cols.get("failed"))
         status = np.where(np.asarray(failed, float) > 0, -1, 0).astype(np.int64)
         cols["status"] = status
         cols["status_name"] = _status_names(status)
+        if self.histories:  # variable-length list columns (empty for the ideal case / for runs other than 0)
+            cols["error_history"] = ListColumn(errors)
+            cols["path_x"] = ListColumn([p[:, 0] for p in paths])
+            cols["path_y"] = ListColumn([p[:, 1] for p in paths])
         return cols
 
     def notes(self) -> list[str]:
@@ -368,7 +356,7 @@ class RobustnessJob:
         if d.torque_limit:
             what.append("torque saturation")
         return [f"controller {c!r}: Python closed-loop rollout (ukdyn.control.rollout) inside the worker — "
-                f"{_WHY[c]}; not expressible in the ukdyn.fast batch kernels ({', '.join(what) or 'closed loop'}); "
+                f"{_WHY.get(c, 'a Python closed loop')}; not expressible in the ukdyn.fast batch kernels ({', '.join(what) or 'closed loop'}); "
                 "issue 14 moves these to kernels" for c in self.controllers]
 
 

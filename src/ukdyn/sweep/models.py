@@ -30,7 +30,7 @@ from ..inverse import TrackingLaw
 from ..model import MechanicalSystem, NumericSystem
 from ..planning import GAMMA, Path, Plan, T, TimeLaw, paper_eight, paper_ellipse
 
-__all__ = ["ResolvedModel", "build_plans", "resolve_model"]
+__all__ = ["ResolvedModel", "build_plans", "disturbances_of", "resolve_model"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -143,6 +143,32 @@ def _plan(tr: dict) -> Plan:
 def build_plans(trajectories: list[dict]) -> list[Plan]:
     """The plans of ``[[trajectory]]`` (built-in Eqs. (96)–(99), or parsed expressions)."""
     return [_plan(tr) for tr in trajectories]
+
+
+def disturbances_of(data: dict):
+    """The :class:`ukdyn.control.Disturbances` of a robustness scenario's ``[disturbances]``.
+
+    Only the keys given are passed, so a scenario without the newer keys builds
+    the same object as before.
+    """
+    from ..control.closed_loop import Disturbances
+
+    ds = data.get("disturbances", {})
+    pn = ds.get("process_noise", 0.0)
+    pn = tuple(float(x) for x in pn) if isinstance(pn, list) else ((float(pn),) * 3 if pn else ())
+    extra: dict = {}
+    if "external_force" in ds:
+        extra["external_force"] = tuple(float(x) for x in ds["external_force"])
+    for k in ("force_arm", "divergence_error"):
+        if k in ds:
+            extra[k] = float(ds[k])
+    if "delay_steps" in ds:
+        extra["delay_steps"] = int(ds["delay_steps"])
+    return Disturbances(parameter_scale=dict(ds.get("parameter_scale", {})), lateral=ds.get("lateral", 0.0),
+                        longitudinal=ds.get("longitudinal", 0.0), heading=ds.get("heading", 0.0),
+                        position_noise=ds.get("position_noise", 0.0), heading_noise=ds.get("heading_noise", 0.0),
+                        measure_every=ds.get("measure_every", 1), process_noise=pn,
+                        torque_limit=ds.get("torque_limit"), **extra)
 
 
 def trajectory_names(trajectories: list[dict]) -> list[str]:

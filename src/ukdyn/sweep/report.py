@@ -83,6 +83,8 @@ def _columns(table) -> dict:
         if name == "message":  # free text of failed Python rollouts: not summarized
             continue
         col = table.column(name)
+        if pa.types.is_list(col.type):  # histories (error vs time, paths): not summarized
+            continue
         out[name] = _Text(col) if pa.types.is_string(col.type) else col.to_numpy()
     return out
 

@@ -96,7 +96,9 @@ def run_sweep(scenario: Scenario | str | os.PathLike, out: str | os.PathLike, *,
     scheduler : str, optional
         Address of an existing Dask scheduler.
     workers : int, optional
-        Workers of the local Dask cluster (default: the cores).
+        Workers of the local Dask cluster (default: the cores); with the local
+        backend, processes forked for a robustness study's Python rollouts
+        (default 1: this process).
     client : distributed.Client, optional
     chunk_size : int, optional
         Cases per chunk (default: the scenario's, else chosen from the study size).
@@ -149,7 +151,7 @@ def run_sweep(scenario: Scenario | str | os.PathLike, out: str | os.PathLike, *,
     if missing:
         be = (DaskBackend(scheduler=scheduler, workers=workers, client=client, retries=retries,
                           kernel_threads=kernel_threads or 1) if use_dask
-              else LocalBackend(kernel_threads=kernel_threads))
+              else LocalBackend(kernel_threads=kernel_threads, workers=workers))
         be_name = be.describe()
         bar = Progress(layout.n_rows, done=done_rows, enabled=progress)
         if progress and store.resumed:

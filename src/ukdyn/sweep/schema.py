@@ -20,6 +20,7 @@ The schema (every key optional unless marked)::
     metrics = ["x_rms", "y_rms", "final_error"]
     window = [2.0, 5.0]        # robustness: window of pos_rms
     include_ideal = true       # robustness: also the unperturbed case
+    histories = false          # robustness: store every rollout's error history (and run 0's path)
 
     [model]                    # exactly one of robot / gallery / entry_point
     robot = "unicycle"         # the paper's robot (Section 3)
@@ -37,7 +38,8 @@ The schema (every key optional unless marked)::
 
     [controller]
     names = ["paper"]          # tracking: "paper" (the model's UK/UEP law) or "none";
-                               # robustness: paper, paper-stabilized, regular, regular-continuous, lqr
+                               # robustness: paper, paper-stabilized, regular, regular-continuous, lqr,
+                               # regular-bounded, lqr-bounded, kanayama, dfl
     omega = 40.0               # robustness gains (number or [tangential, heading])
     zeta = 1.0
     kappa = 8.0
@@ -54,6 +56,10 @@ The schema (every key optional unless marked)::
     process_noise = 0.0        # or [fx, fy, mz]
     torque_limit = 5.0
     longitudinal = 0.0
+    delay_steps = 0            # actuation delay (steps, declared to the designs)
+    external_force = [0.0, 0.0] # constant force (N, world frame) at force_arm ahead of the axle
+    force_arm = 0.0
+    divergence_error = 1.0     # position error (m) counted as diverged
 
     [perturbations.parameters.m]     # tracking: parameter distributions or grids
     dist = "normal"                  # "normal" (mean, std), "uniform" (low, high)
@@ -93,6 +99,7 @@ from ..errors import UkdynError
 __all__ = [
     "DISTRIBUTIONS",
     "ROBUSTNESS_CONTROLLERS",
+    "ROBUSTNESS_EXTRA_METRICS",
     "ROBUSTNESS_METRICS",
     "TRACKING_METRICS",
     "Problem",
@@ -103,6 +110,7 @@ __all__ = [
     "key_lines",
     "load_scenario",
     "parse_scenario",
+    "scenario_text",
 ]
 
 TRACKING_METRICS = ("x_rms", "y_rms", "final_error", "final_heading_error", "final_state")
@@ -111,7 +119,12 @@ error ||p(T) − r(T)||, the final heading error |θ(T) − φ(T)|, the final st
 ROBUSTNESS_METRICS = ("x_rms", "y_rms", "pos_rms", "final_error", "max_heading_error", "peak_torque",
                       "saturated_fraction", "failed")
 """Metrics of :func:`ukdyn.control.tracking_metrics` (the robustness study's)."""
-ROBUSTNESS_CONTROLLERS = ("paper", "paper-stabilized", "regular", "regular-continuous", "lqr")
+ROBUSTNESS_EXTRA_METRICS = ("max_error", "diverged", "effort", "peak_applied_torque", "saturation_time",
+                            "settling_time")
+"""Further metrics of :func:`ukdyn.control.tracking_metrics` a robustness study may list (not in the default)."""
+ROBUSTNESS_CONTROLLERS = ("paper", "paper-stabilized", "regular", "regular-continuous", "lqr", "regular-bounded",
+                          "lqr-bounded", "kanayama", "dfl")
+"""Controllers of a robustness study (:data:`ukdyn.robots.unicycle_robustness.ALL_CONTROLLERS`)."""
 DISTRIBUTIONS = ("normal", "uniform")
 KINDS = ("tracking", "robustness")
 ROBOTS = ("unicycle",)
@@ -301,12 +314,14 @@ MAX_RUNS = 10**9
 """Upper bound of ``study.runs`` (per trajectory and controller): a sweep of more runs is refused
 at validation, before any work."""
 
-_STUDY = ("kind", "name", "runs", "seed", "dt", "t_final", "chunk_size", "metrics", "window", "include_ideal")
+_STUDY = ("kind", "name", "runs", "seed", "dt", "t_final", "chunk_size", "metrics", "window", "include_ideal",
+          "histories")
 _MODEL = ("robot", "gallery", "entry_point", "parameters")
 _TRAJ = ("builtin", "name", "xi", "eta", "time_law", "heading", "t0")
 _CTRL = ("names", "omega", "zeta", "kappa", "max_heading_correction", "accel_std")
 _DIST = ("parameter_scale", "lateral", "longitudinal", "heading", "position_noise", "heading_noise",
-         "measure_every", "process_noise", "torque_limit")
+         "measure_every", "process_noise", "torque_limit", "delay_steps", "external_force", "force_arm",
+         "divergence_error")
 _PERT = ("parameters", "q0", "qd0")
 _ONE = ("dist", "mean", "std", "low", "high", "grid", "apply")
 _INITIAL = ("q0", "qd0")
@@ -365,7 +380,7 @@ def _check(data: dict, ck: _Checker) -> None:
     ck.string(st, "name", "study.name")
     if "include_ideal" in st and not isinstance(st["include_ideal"], bool):
         ck.bad("study.include_ideal", f"must be true or false, got {st['include_ideal']!r}")
-    metrics_ok = ROBUSTNESS_METRICS if kind == "robustness" else TRACKING_METRICS
+    metrics_ok = ROBUSTNESS_METRICS + ROBUSTNESS_EXTRA_METRICS if kind == "robustness" else TRACKING_METRICS
     if "metrics" in st:
         ms = st["metrics"]
         if not isinstance(ms, list) or not ms:
@@ -387,6 +402,11 @@ def _check(data: dict, ck: _Checker) -> None:
             ck.bad("study.window", f"{w} must overlap the run (0, {T}] s")
     if "include_ideal" in st and kind != "robustness":
         ck.bad("study.include_ideal", "include_ideal is a setting of robustness studies")
+    if "histories" in st:
+        if not isinstance(st["histories"], bool):
+            ck.bad("study.histories", f"must be true or false, got {st['histories']!r}")
+        elif kind != "robustness":
+            ck.bad("study.histories", "histories (error vs time per rollout) are stored by robustness studies")
 
     md = ck.table(data, "model", "model")
     ck.keys(md, "model", _MODEL)
@@ -436,8 +456,6 @@ def _check(data: dict, ck: _Checker) -> None:
                     _check_expression(ck, tr[k], f"{p}.{k}", var)
                 elif k in tr:
                     ck.bad(f"{p}.{k}", f"must be an expression text of {var}, got {tr[k]!r}")
-            if kind == "robustness":
-                ck.bad(p, "a robustness study runs the built-in trajectories (builtin = \"ellipse\" / \"eight\")")
         if "heading" in tr and not (isinstance(tr["heading"], str) and tr["heading"] in ("forward", "backward", "arctan")
                                     or isinstance(tr["heading"], (int, float)) and not isinstance(tr["heading"], bool)):
             ck.bad(f"{p}.heading", f"must be \"forward\", \"backward\", \"arctan\" or an angle (rad), got {tr['heading']!r}")
@@ -501,6 +519,14 @@ def _check(data: dict, ck: _Checker) -> None:
                "(with one of them zero the EKF's R is singular)")
     ck.integer(ds, "measure_every", "disturbances.measure_every", minimum=1)
     ck.number(ds, "torque_limit", "disturbances.torque_limit", positive=True)
+    ck.number(ds, "divergence_error", "disturbances.divergence_error", positive=True)
+    ck.number(ds, "force_arm", "disturbances.force_arm")
+    ck.integer(ds, "delay_steps", "disturbances.delay_steps", minimum=0, maximum=1000)
+    if "external_force" in ds:
+        ef = ds["external_force"]
+        if not (isinstance(ef, list) and len(ef) == 2 and all(isinstance(x, (int, float)) and not isinstance(x, bool)
+                                                               and math.isfinite(x) for x in ef)):
+            ck.bad("disturbances.external_force", f"must be [Fx, Fy] (N, world frame), got {ef!r}")
     if "process_noise" in ds:
         pn = ds["process_noise"]
         vals = pn if isinstance(pn, list) else [pn]
@@ -623,6 +649,51 @@ def _defaults(data: dict) -> dict:
     d.setdefault("trajectory", [])
     d.setdefault("perturbations", {})
     return d
+
+
+def _toml_value(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        if not math.isfinite(v):
+            raise ValueError(f"a scenario holds finite numbers only, got {v}")
+        return repr(v)  # shortest text that reads back to the same float
+    if isinstance(v, str):
+        return json.dumps(v, ensure_ascii=False)  # a TOML basic string
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    if isinstance(v, Mapping):
+        return "{ " + ", ".join(f"{_toml_key(k)} = {_toml_value(x)}" for k, x in v.items()) + " }"
+    raise TypeError(f"cannot write {type(v).__name__} to a scenario")
+
+
+def _toml_key(k: str) -> str:
+    return k if re.fullmatch(r"[A-Za-z0-9_\-]+", k) else json.dumps(k)
+
+
+def scenario_text(data: Mapping[str, Any]) -> str:
+    """The TOML text of scenario data (top-level tables and arrays of tables of plain values).
+
+    Floats are written with ``repr`` so they read back bit for bit; the text
+    parses (:func:`parse_scenario`) to the same data.
+
+    Parameters
+    ----------
+    data : mapping
+        ``{"study": {...}, "trajectory": [{...}, ...], ...}``.
+    """
+    out: list[str] = []
+    for name, table in data.items():
+        items = table if isinstance(table, list) else [table]
+        for t in items:
+            if not isinstance(t, Mapping):
+                raise TypeError(f"scenario section {name!r} must be a table or an array of tables")
+            out.append(f"[[{name}]]" if isinstance(table, list) else f"[{name}]")
+            out += [f"{_toml_key(k)} = {_toml_value(v)}" for k, v in t.items()]
+            out.append("")
+    return "\n".join(out)
 
 
 def parse_scenario(text: str, *, source: str = "<text>", full: bool = True) -> Scenario:

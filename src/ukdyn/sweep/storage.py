@@ -88,11 +88,40 @@ def _publish(tmp: str, path: Path) -> str:
     return digest
 
 
+class ListColumn:
+    """A column of variable-length float64 arrays (a history per row), stored as an Arrow list column."""
+
+    def __init__(self, items: list) -> None:
+        self.items = [np.asarray(x, dtype=np.float64).ravel() for x in items]
+
+    def __len__(self) -> int:
+        return len(self.items)
+
+    def arrow(self):
+        pa, _ = require_pyarrow()
+        offsets = np.zeros(len(self.items) + 1, dtype=np.int32)
+        np.cumsum([x.size for x in self.items], out=offsets[1:])
+        values = np.concatenate(self.items) if self.items else np.empty(0)
+        return pa.ListArray.from_arrays(pa.array(offsets), pa.array(values, type=pa.float64()))
+
+
+def list_column(table, name: str) -> list[np.ndarray]:
+    """The arrays of a list column of a result table (:class:`ListColumn`), one per row."""
+    col = table.column(name).combine_chunks()
+    offsets = col.offsets.to_numpy()
+    values = col.values.to_numpy(zero_copy_only=False)
+    return [values[offsets[r]:offsets[r + 1]] for r in range(len(col))]
+
+
 def to_table(cols: dict):
-    """An Arrow table of result columns (text columns as strings, the rest as their NumPy type)."""
+    """An Arrow table of result columns (text columns as strings, histories as lists, the rest as their NumPy type)."""
     pa, _ = require_pyarrow()
     arrays, names = [], []
     for k, v in cols.items():
+        if isinstance(v, ListColumn):
+            arrays.append(v.arrow())
+            names.append(k)
+            continue
         v = np.asarray(v)
         arrays.append(pa.array(v.tolist(), type=pa.string()) if v.dtype == object else pa.array(v))
         names.append(k)
