@@ -174,6 +174,44 @@ def test_builtin_robustness_scenario_equals_robustness_study(tmp_path):
     assert any("Python closed-loop rollout" in n for n in res.summary["engine"])
 
 
+@pytest.mark.slow
+@pytest.mark.parametrize("options, study", [
+    # the defaults' disturbances on one trajectory, two forked workers (chunks come back in order)
+    (["--trajectory", "ellipse", "--controllers", "paper,regular", "--workers", "2"],
+     dict(trajectories=("ellipse",), controllers=("paper", "regular"))),
+    # a custom plan, and the newer perturbations (declared torque limit and delay, external force, process noise)
+    (["--trajectory", "custom", "--xi", "1.5*cos(gamma)", "--eta", "0.5*sin(gamma)", "--gamma-law", "2*t",
+      "--controllers", "regular,lqr-bounded", "--torque-limit", "3", "--delay-steps", "1", "--external-force", "0.2,0",
+      "--force-arm", "0.05", "--process-noise", "0.01", "--mass-error", "0.2", "--workers", "1"],
+     dict(custom=True, controllers=("regular", "lqr-bounded"),
+          disturbances=dict(parameter_scale={"m": 1.2, "I_zz": 1.1}, torque_limit=3.0, delay_steps=1,
+                            external_force=(0.2, 0.0), force_arm=0.05, process_noise=(0.01,) * 3))),
+])
+def test_robustness_command_runs_the_scenario_with_the_study_numbers(tmp_path, options, study):
+    """`ukdyn robustness` (now a scenario through the sweep runner) writes the files of robustness_study +
+    write_study byte for byte: results.csv, summary.json (settings, medians, worst) and report.html."""
+    import filecmp
+
+    from ukdyn.control import Disturbances, robustness_study, write_study
+    from ukdyn.planning import GAMMA, T, Path, Plan, TimeLaw
+
+    base = ["robustness", "--runs", "2", "--seed", "5", "--t-final", "0.3", "--no-progress", "--no-figures"]
+    assert main([*base, *options, "--out", str(tmp_path / "cli")]) == 0
+    assert not (tmp_path / "cli.sweep").exists()  # the chunks are removed once the study is written
+    d = dict(lateral=0.05, heading=0.05, position_noise=1e-3, heading_noise=1e-3)
+    d.update(study.get("disturbances", {}))
+    d.setdefault("parameter_scale", {"m": 1.1, "I_zz": 1.1})
+    trajs = study.get("trajectories")
+    if study.get("custom"):
+        trajs = (Plan(Path(1.5 * sp.cos(GAMMA), 0.5 * sp.sin(GAMMA), name="custom"), TimeLaw(2 * T, name="custom"),
+                      heading="forward", name="custom"),)
+    ref = robustness_study(trajectories=trajs, runs=2, seed=5, t_final=0.3, controllers=study["controllers"],
+                           disturbances=Disturbances(**d), workers=1)
+    write_study(ref, tmp_path / "lib", figures=False)
+    for f in ("results.csv", "summary.json"):
+        assert filecmp.cmp(tmp_path / "cli" / f, tmp_path / "lib" / f, shallow=False), f
+
+
 def test_overwrite_never_deletes_files_ukdyn_did_not_write(scenario, tmp_path, monkeypatch):
     # review2: `ukdyn sweep S --out . --overwrite` used to empty the current directory, and
     # `--overwrite` on any foreign non-empty directory deleted its files
