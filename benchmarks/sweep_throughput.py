@@ -21,7 +21,14 @@ threads as workers (target <= 10 %).
 its wall time and peak memory; ``--scale N`` runs N rollouts through the CLI at two sizes (N and
 2N) to show memory flat in the number of rollouts and extrapolates 10^6 from the measured rate.
 
+Whole-run overhead (both backends, one run): one ``run_sweep`` call from an empty directory (store,
+chunks, final table, summary.json, optionally the figures; for Dask the LocalCluster's start and
+shutdown too) against one ``rollout_batch`` call on the same rollouts with as many numba threads as
+workers, in wall time and in CPU (this process plus the cluster's processes, load-independent).
+The kernels come from the disk cache: the one-off JIT is excluded.
+
     PYTHONPATH=src python benchmarks/sweep_throughput.py [--rollouts 20000] [--scale 100000] [--million]
+    PYTHONPATH=src python benchmarks/sweep_throughput.py --overhead 40000 400000
 """
 
 from __future__ import annotations
@@ -187,6 +194,45 @@ def sweep_rate(sc, *, backend: str, workers: int | None = None, warm: bool) -> t
         lc.close()
 
 
+def _cpu_all() -> float:
+    """CPU seconds of this process and of its finished children (cluster processes, once closed)."""
+    import resource
+
+    s, c = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return s.ru_utime + s.ru_stime + c.ru_utime + c.ru_stime
+
+
+def whole_run(sc, *, backend: str, workers: int, figures: bool) -> tuple[float, float]:
+    """(wall, CPU incl. the cluster's processes) of one whole ``run_sweep``: store, chunks, final table,
+    summary (and figures); for Dask also the cluster's start and shutdown.  The kernels are in the disk
+    cache already (one-off JIT excluded)."""
+    from ukdyn.sweep import run_sweep
+
+    d = tempfile.mkdtemp(prefix="ukdyn-sweep-bench-")
+    set_threads(workers)
+    w, c = time.perf_counter(), _cpu_all()
+    run_sweep(sc, Path(d) / "o", backend=backend, workers=workers if backend == "dask" else None,
+              kernel_threads=workers if backend == "local" else None, progress=False, figures=figures)
+    return time.perf_counter() - w, _cpu_all() - c
+
+
+def overhead_table(sc, n: int, workers: int = 2) -> None:
+    """Whole-run overhead of both backends against the single-process batch kernel, in one run."""
+    b, k, _ = batch_baseline(sc, workers)  # wall rate with `workers` numba threads, CPU per rollout
+    kernel_wall, kernel_cpu = n / b, k * n
+    print(f"whole-run overhead, {n} rollouts, vs one rollout_batch call with {workers} threads "
+          f"({kernel_wall:.2f} s wall, {kernel_cpu:.2f} s CPU); kernels from the disk cache (one-off JIT excluded); "
+          f"load {os.getloadavg()[0]:.1f}")
+    for backend in ("local", "dask"):
+        for figures in (False, True):
+            wall, cpu = whole_run(sc, backend=backend, workers=workers, figures=figures)
+            what = ("local backend, 2 numba threads" if backend == "local"
+                    else f"Dask LocalCluster {workers} workers (start + shutdown included)")
+            print(f"  {what:58s} {'summary + figures' if figures else 'summary.json only':18s} "
+                  f"wall {wall:7.2f} s ({100 * (wall / kernel_wall - 1):+6.1f} %)  "
+                  f"CPU {cpu:7.2f} s ({100 * (cpu / kernel_cpu - 1):+6.1f} %)", flush=True)
+
+
 def cli_run(n: int, out: Path) -> tuple[float, float]:
     """Wall time and peak RSS (MB, the largest process: client or a worker) of `ukdyn sweep` on n rollouts."""
     f = out.with_suffix(".toml")
@@ -213,8 +259,14 @@ def main() -> None:
     ap.add_argument("--today", type=int, default=40, help="rollouts of the fork pool of today (slow)")
     ap.add_argument("--scale", type=int, default=0, help="also run N and 2N rollouts through the CLI")
     ap.add_argument("--million", action="store_true")
+    ap.add_argument("--overhead", type=int, nargs="*", default=None, metavar="N",
+                    help="only the whole-run overhead table of both backends, at these study sizes (default 40000)")
     a = ap.parse_args()
     print(f"load average {os.getloadavg()}; cores {os.cpu_count()}; rollouts {a.rollouts} (1000 RK4 steps each)")
+    if a.overhead is not None:
+        for n in a.overhead or [40000]:
+            overhead_table(scenario(n)[0], n)
+        return
     sc, _ = scenario(a.rollouts)
     rows = []
     b1, k1, y1 = batch_baseline(sc, 1)
@@ -248,6 +300,7 @@ def main() -> None:
           "totals above is per-run (cluster start, model derivation per worker, final table, summary)")
     print(f"10^6 rollouts on 2 idle cores from the warm 2-worker CPU cost: {1e6 * dk2 / 2 / 60:.1f} min "
           f"(+ {c2_wall - a.rollouts / d2 if d2 else 0:.0f} s start-up)")
+    overhead_table(sc, a.rollouts)
     if a.scale:
         with tempfile.TemporaryDirectory() as d:
             for n in (a.scale, 2 * a.scale):

@@ -187,3 +187,31 @@ def test_runs_bounded_at_validation():
     text = '[study]\nruns = 1000000000000\n[model]\nrobot = "unicycle"\n[[trajectory]]\nbuiltin = "ellipse"\n'
     err = _problems(text)
     assert [(p.line, p.path) for p in err.problems] == [(2, "study.runs")] and "must be <= 1e+09" in str(err)
+
+
+def test_robustness_options_as_a_scenario_read_back_bit_for_bit():
+    # `ukdyn robustness` writes its options as a scenario: floats round-trip exactly through the TOML
+    # text, the newer keys are accepted, a bad one is refused with its key
+    from ukdyn.control import Disturbances
+    from ukdyn.sweep.robustness import robustness_scenario
+    from ukdyn.sweep.schema import scenario_text
+
+    d = Disturbances(parameter_scale={"m": 1 + 0.1, "R": 0.1 + 0.2}, lateral=0.05, heading=1 / 3, position_noise=1e-3,
+                     heading_noise=1e-3, delay_steps=2, external_force=(0.2, -1e-7), force_arm=0.05,
+                     divergence_error=0.5, torque_limit=3.0, process_noise=(0.01, 0.02, 0.03))
+    sc = robustness_scenario(trajectories=("ellipse", {"name": "wavy", "xi": "1.5*cos(gamma)", "eta": "sin(gamma)",
+                                                       "time_law": "2*t", "heading": "backward"}),
+                             runs=3, disturbances=d, controllers=("kanayama", "lqr-bounded"), t_final=0.7,
+                             omega=(80.0, 40.0))
+    assert parse_scenario(scenario_text(sc.data)).data == sc.data
+    ds = sc.data["disturbances"]
+    assert ds["parameter_scale"] == {"m": 1.1, "R": 0.30000000000000004} and ds["heading"] == 1 / 3
+    assert ds["external_force"] == [0.2, -1e-7] and ds["delay_steps"] == 2 and ds["divergence_error"] == 0.5
+    assert sc.data["study"]["window"] == [0.4 * 0.7, 0.7] and sc.data["study"]["histories"] is True
+    text = sc.text.replace("delay_steps = 2", "delay_steps = -1").replace("force_arm = 0.05", "force_arm = \"x\"")
+    with pytest.raises(ScenarioError) as exc:
+        parse_scenario(text)
+    msgs = str(exc.value)
+    assert "disturbances.delay_steps: must be >= 0" in msgs and "disturbances.force_arm: must be a finite number" in msgs
+    with pytest.raises(ScenarioError, match="histories are stored by robustness studies|histories"):
+        parse_scenario(load_scenario("paper-ellipse", full=False).text.replace("[study]\n", "[study]\nhistories = true\n"))

@@ -356,7 +356,8 @@ class RobustnessJob:
         if d.torque_limit:
             what.append("torque saturation")
         return [f"controller {c!r}: Python closed-loop rollout (ukdyn.control.rollout) inside the worker — "
-                f"{_WHY.get(c, 'a Python closed loop')}; not expressible in the ukdyn.fast batch kernels ({', '.join(what) or 'closed loop'}); "
+                f"{_WHY.get(c, 'a Python closed loop')}; not expressible in the ukdyn.fast batch kernels "
+                f"({', '.join(what) or 'closed loop'}); "
                 "issue 14 moves these to kernels" for c in self.controllers]
 
 

@@ -272,7 +272,8 @@ def _figures(cols: dict, summary: dict, out: Path) -> list[str]:
             fig, ax = plt.subplots(figsize=(6, 4))
             for key, m in groups:
                 ok = m & np.isfinite(v) & monte & keep
-                ax.plot(x[ok], v[ok], ".", ms=3, alpha=0.6, label=key)
+                ax.plot(x[ok], v[ok], ".", ms=3, alpha=0.6, label=key, rasterized=True)  # SVG: one bitmap,
+                # not ~10^4 markers (a few ms instead of ~0.4 s per figure)
                 bad = m & ~np.isfinite(v) & monte
                 if bad.any():
                     ax.plot(x[bad], np.full(bad.sum(), np.nanmax(v[np.isfinite(v)]) if np.isfinite(v).any() else 1),

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -148,6 +149,7 @@ def run_sweep(scenario: Scenario | str | os.PathLike, out: str | os.PathLike, *,
     done_rows = sum(layout.rows_in_chunk(c) for c in done)
     t0 = time.perf_counter()
     be_name = "nothing to compute"
+    closer: threading.Thread | None = None
     if missing:
         be = (DaskBackend(scheduler=scheduler, workers=workers, client=client, retries=retries,
                           kernel_threads=kernel_threads or 1) if use_dask
@@ -161,25 +163,34 @@ def run_sweep(scenario: Scenario | str | os.PathLike, out: str | os.PathLike, *,
             for c, cols in be.run(sc.data, sc.fingerprint, layout.chunk_size, missing, bar.partial):
                 store.write_chunk(c, cols)
                 bar.chunk_done(c, layout.rows_in_chunk(c))
-        except (KeyboardInterrupt, OSError):
-            raise
-        except Exception as exc:  # a chunk that failed after its retries, a lost cluster
+        except BaseException as exc:
+            bar.close()
+            be.close()
+            if isinstance(exc, OSError) or not isinstance(exc, Exception):  # Ctrl-C, a full disk: as they are
+                raise
+            # a chunk that failed after its retries, a lost cluster
             on_disk = len(store.done())
             raise SweepError(f"the sweep stopped: {type(exc).__name__}: {exc}. {on_disk} of {layout.n_chunks} "
                              f"chunks are on disk in {store.out}; rerun the same command to compute the rest") from exc
-        finally:
-            bar.close()
-            be.close()
+        bar.close()
+        # the cluster shuts down (seconds of waiting for its processes) while this process writes the
+        # final table and the summary
+        closer = threading.Thread(target=be.close, name="ukdyn-sweep-close", daemon=True)
+        closer.start()
     seconds = time.perf_counter() - t0
-    computed = sum(layout.rows_in_chunk(c) for c in missing)
-    notes = engine_notes(sc.data, sc.fingerprint)
-    store.manifest["run"] = {"backend": be_name, "seconds": round(seconds, 3), "computed_rollouts": computed,
-                             "rate_per_s": round(computed / seconds, 1) if seconds > 0 and computed else None,
-                             "resumed_chunks": len(done)}
-    results = store.finalize(notes)
-    from .report import write_report
+    try:
+        computed = sum(layout.rows_in_chunk(c) for c in missing)
+        notes = engine_notes(sc.data, sc.fingerprint)
+        store.manifest["run"] = {"backend": be_name, "seconds": round(seconds, 3), "computed_rollouts": computed,
+                                 "rate_per_s": round(computed / seconds, 1) if seconds > 0 and computed else None,
+                                 "resumed_chunks": len(done)}
+        results = store.finalize(notes)
+        from .report import write_report
 
-    summary = write_report(store.out, figures=figures)
+        summary = write_report(store.out, figures=figures)
+    finally:
+        if closer is not None:
+            closer.join()
     return SweepOutcome(out=store.out, results=results, rollouts=layout.n_rows, computed_chunks=len(missing),
                         resumed_chunks=len(done), seconds=seconds,
                         rate=computed / seconds if seconds > 0 else 0.0, backend=be_name, summary=summary)
