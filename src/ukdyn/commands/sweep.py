@@ -46,7 +46,15 @@ def run(args: argparse.Namespace) -> int:
         return 0
     if not args.scenario:
         raise ValueError("give a scenario file (or a built-in name), or --report DIR")
-    sc = load_scenario(args.scenario)
+    if args.check:
+        sc = load_scenario(args.scenario)
+    else:
+        from ..sweep import ScenarioError
+
+        try:  # the checks against the model run in run_sweep, while a Dask cluster starts
+            sc = load_scenario(args.scenario, full=False)
+        except ScenarioError:
+            sc = load_scenario(args.scenario)  # every problem at once, the model's names too
     if args.check:
         print(f"{args.scenario}: valid {sc.kind} scenario (fingerprint {sc.fingerprint})")
         return 0

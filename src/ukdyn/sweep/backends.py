@@ -17,10 +17,11 @@ through Dask events.  The ``sweep`` extra installs it:
 from __future__ import annotations
 
 import os
+import threading
 import time
 from collections.abc import Callable, Iterator, Sequence
 
-from .engines import get_job, run_chunk
+from .engines import get_job, model_blob, run_chunk
 
 __all__ = ["DaskBackend", "LocalBackend", "dask_available", "machine_workers"]
 
@@ -110,7 +111,7 @@ def _forked_chunk(c: int) -> dict:
 
 
 def _dask_chunk(data: dict, fingerprint: str, chunk: int, chunk_size: int, kernel_threads: int | None,
-                topic: str) -> dict:
+                topic: str, model: bytes | None = None) -> dict:
     """The Dask task of one chunk: :func:`run_chunk` with progress events (at most ~2 per second)."""
     from distributed import get_worker
 
@@ -126,7 +127,8 @@ def _dask_chunk(data: dict, fingerprint: str, chunk: int, chunk_size: int, kerne
             last[0] = now
             worker.log_event(topic, (chunk, n))
 
-    return run_chunk(data, fingerprint, chunk, chunk_size, kernel_threads=kernel_threads, report=report)
+    return run_chunk(data, fingerprint, chunk, chunk_size, kernel_threads=kernel_threads, report=report,
+                     model=model)
 
 
 class DaskBackend:
@@ -161,17 +163,37 @@ class DaskBackend:
                                          "(or run with --backend local)") from exc
         self._own = client is None
         self.cluster = None
-        if client is not None:
-            self.client = client
-        elif scheduler is not None:
-            self.client = Client(scheduler)
-        else:
-            n = workers or machine_workers()
-            self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                                        dashboard_address=None, silence_logs=40)
-            self.client = Client(self.cluster)
+        self._client = client
+        self._error: BaseException | None = None
+        self._starter: threading.Thread | None = None
+        if client is None:  # start (or connect) in the background while this process prepares the study
+
+            def start() -> None:
+                try:
+                    if scheduler is not None:
+                        self._client = Client(scheduler)
+                    else:
+                        n = workers or machine_workers()
+                        self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                                                    dashboard_address=None, silence_logs=40)
+                        self._client = Client(self.cluster)
+                except BaseException as exc:  # noqa: BLE001 - re-raised by the first use
+                    self._error = exc
+
+            self._starter = threading.Thread(target=start, name="ukdyn-sweep-cluster-start", daemon=True)
+            self._starter.start()
         self.retries = retries
         self.kernel_threads = kernel_threads
+
+    @property
+    def client(self):
+        """The Dask client (waits for the cluster started in the background)."""
+        if self._starter is not None:
+            self._starter.join()
+            self._starter = None
+        if self._error is not None:
+            raise self._error
+        return self._client
 
     def describe(self) -> str:
         try:
@@ -191,6 +213,9 @@ class DaskBackend:
             partial: Partial = None) -> Iterator[tuple[int, dict]]:
         from distributed import as_completed
 
+        # the model derived here (while the cluster started), a few kB: workers compile from it (kernels
+        # from the disk cache) instead of each repeating the symbolic derivation
+        blob = model_blob(data, fingerprint)
         topic = f"ukdyn-sweep-{fingerprint}-{os.getpid()}"
         if partial is not None:
             def handler(event) -> None:
@@ -204,7 +229,7 @@ class DaskBackend:
         keyof: dict = {}
 
         def submit(c: int):
-            f = self.client.submit(_dask_chunk, payload, fingerprint, c, chunk_size, self.kernel_threads, topic,
+            f = self.client.submit(_dask_chunk, payload, fingerprint, c, chunk_size, self.kernel_threads, topic, blob,
                                    key=f"ukdyn-sweep-{fingerprint}-{chunk_size}-{c}", retries=self.retries,
                                    pure=False)
             keyof[f.key] = c
@@ -227,7 +252,11 @@ class DaskBackend:
                     pass
 
     def close(self) -> None:
+        if self._starter is not None:
+            self._starter.join()
+            self._starter = None
         if self._own:
-            self.client.close()
+            if self._client is not None:
+                self._client.close()
             if self.cluster is not None:
                 self.cluster.close()

@@ -22,6 +22,7 @@ never an exception that loses the chunk.
 
 from __future__ import annotations
 
+import pickle
 from collections.abc import Callable
 from typing import TYPE_CHECKING, cast
 
@@ -42,7 +43,7 @@ from .models import (
 if TYPE_CHECKING:
     from ..model import MechanicalSystem
 
-__all__ = ["STATUS", "engine_notes", "get_job", "run_chunk", "semantic_problems"]
+__all__ = ["STATUS", "engine_notes", "get_job", "model_blob", "run_chunk", "semantic_problems"]
 
 STATUS = {0: "ok", -1: "failed", -2: "diverged"}
 """Status column: 0 ok; > 0 the compiled kernel's error code (:data:`ukdyn.fast.codegen.ERRORS`, named
@@ -68,12 +69,12 @@ def _status_names(status: np.ndarray) -> np.ndarray:
 class TrackingJob:
     """A tracking study rebuilt from its scenario data (derivation once per process)."""
 
-    def __init__(self, data: dict) -> None:
+    def __init__(self, data: dict, model: ResolvedModel | None = None) -> None:
         self.data = data
         st = data["study"]
         self.seed, self.dt, self.t_final = int(st["seed"]), float(st["dt"]), float(st["t_final"])
         self.metrics = list(st["metrics"])
-        self.model: ResolvedModel = resolve_model(data["model"])
+        self.model: ResolvedModel = resolve_model(data["model"]) if model is None else model
         self.plans = build_plans(data["trajectory"])
         self.names = trajectory_names(data["trajectory"]) or [data["model"].get("gallery")
                                                              or data["model"].get("entry_point", "model")]
@@ -362,14 +363,38 @@ class RobustnessJob:
 
 
 # ----------------------------------------------------------------------------- entry points
-def get_job(data: dict, fingerprint: str):
-    """The study of ``data``, built once per process."""
+def get_job(data: dict, fingerprint: str, model: bytes | None = None):
+    """The study of ``data``, built once per process (from the pickled model of :func:`model_blob` if given)."""
     job = _JOBS.get(fingerprint)
     if job is None:
-        job = RobustnessJob(data) if data["study"]["kind"] == "robustness" else TrackingJob(data)
+        if data["study"]["kind"] == "robustness":
+            job = RobustnessJob(data)
+        else:
+            job = TrackingJob(data, model=pickle.loads(model) if model is not None else None)
         _JOBS.clear()  # one study per worker at a time: drop older ones
         _JOBS[fingerprint] = job
     return job
+
+
+def model_blob(data: dict, fingerprint: str) -> bytes | None:
+    """The derived model of a compiled tracking study, pickled, for workers to compile from.
+
+    The model is derived and its kernels compiled (or loaded from the disk
+    cache) here, once; a worker that gets the blob skips the symbolic
+    derivation (seconds per process).  None where that does not apply (robustness
+    studies, Python controllers) or the model does not pickle (user code).
+    """
+    if data["study"]["kind"] != "tracking":
+        return None
+    job = cast(TrackingJob, get_job(data, fingerprint))
+    if not job.model.compiled:
+        return None
+    try:
+        for j in range(max(1, len(job.plans))):
+            job.compiled(j)  # the lazy parts of the law are derived now, so the blob carries them
+        return pickle.dumps(job.model, protocol=pickle.HIGHEST_PROTOCOL)
+    except Exception:  # noqa: BLE001 - an entry point's model that does not pickle: workers derive it
+        return None
 
 
 def engine_notes(data: dict, fingerprint: str) -> list[str]:
@@ -378,7 +403,7 @@ def engine_notes(data: dict, fingerprint: str) -> list[str]:
 
 
 def run_chunk(data: dict, fingerprint: str, chunk: int, chunk_size: int, *, kernel_threads: int | None = None,
-              report: Report = None) -> dict:
+              report: Report = None, model: bytes | None = None) -> dict:
     """Compute chunk ``chunk`` of the study: its result columns (one row per case and controller).
 
     Parameters
@@ -390,6 +415,9 @@ def run_chunk(data: dict, fingerprint: str, chunk: int, chunk_size: int, *, kern
         numba threads of the batch kernels (1 on Dask workers, which are the parallelism).
     report : callable ``(rows_done_in_chunk)``, optional
         Called after every sub-batch (progress).
+    model : bytes, optional
+        :func:`model_blob` of the client: the derived model, used if this
+        process has not built the study yet.
 
     Returns
     -------
@@ -405,7 +433,7 @@ def run_chunk(data: dict, fingerprint: str, chunk: int, chunk_size: int, *, kern
             pass
     layout = layout_of(data, chunk_size=chunk_size)
     cases = layout.chunk(chunk)
-    cols = get_job(data, fingerprint).run(layout, cases, report)
+    cols = get_job(data, fingerprint, model).run(layout, cases, report)
     nc = len(layout.controllers)
     rows = len(cases) * nc
     # global row number: case-major, then controller (tracking studies have one controller)

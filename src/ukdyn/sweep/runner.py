@@ -133,28 +133,44 @@ def run_sweep(scenario: Scenario | str | os.PathLike, out: str | os.PathLike, *,
         raise ValueError(f"chunk_size must be a positive integer, got {chunk_size!r}")
     if isinstance(retries, bool) or not isinstance(retries, int) or retries < 0:
         raise ValueError(f"retries must be an integer >= 0, got {retries!r}")
-    sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
+    sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario, full=False)
     require_pyarrow()
-    validate(sc)
-    layout = layout_of(sc.data, chunk_size=chunk_size)
-    store = ChunkStore(out, sc, layout, overwrite=overwrite)
-    done = store.done()
-    missing = [c for c in range(layout.n_chunks) if c not in done]
-    missing_rows = sum(layout.rows_in_chunk(c) for c in missing)
-    small = len(missing) <= 1 or (layout.kind == "tracking" and missing_rows <= _SMALL_KERNEL_RUN)
-    use_dask = backend == "dask" or (backend == "auto" and (scheduler is not None or client is not None
-                                                            or (dask_available() and not small)))
     if backend == "local" and (scheduler is not None or client is not None):
         raise ValueError("--scheduler needs the Dask backend; drop --backend local")
+    layout = layout_of(sc.data, chunk_size=chunk_size)
+
+    def wants_dask(chunks: list[int]) -> bool:
+        rows = sum(layout.rows_in_chunk(c) for c in chunks)
+        small = len(chunks) <= 1 or (layout.kind == "tracking" and rows <= _SMALL_KERNEL_RUN)
+        return backend == "dask" or (backend == "auto" and (scheduler is not None or client is not None
+                                                            or (dask_available() and not small)))
+
+    # the cluster starts (processes, imports) in the background while the model is derived and checked here
+    early = (DaskBackend(scheduler=scheduler, workers=workers, client=client, retries=retries,
+                         kernel_threads=kernel_threads or 1) if wants_dask(list(range(layout.n_chunks))) else None)
+    try:
+        validate(sc)
+        store = ChunkStore(out, sc, layout, overwrite=overwrite)
+    except BaseException:
+        if early is not None:
+            early.close()
+        raise
+    done = store.done()
+    missing = [c for c in range(layout.n_chunks) if c not in done]
+    use_dask = wants_dask(missing)
+    if early is not None and not (missing and use_dask):  # resumed: little or nothing left to compute
+        early.close()
+        early = None
     done_rows = sum(layout.rows_in_chunk(c) for c in done)
     t0 = time.perf_counter()
     be_name = "nothing to compute"
     closer: threading.Thread | None = None
     if missing:
-        be = (DaskBackend(scheduler=scheduler, workers=workers, client=client, retries=retries,
-                          kernel_threads=kernel_threads or 1) if use_dask
-              else LocalBackend(kernel_threads=kernel_threads, workers=workers))
-        be_name = be.describe()
+        be: DaskBackend | LocalBackend = (
+            early if early is not None else
+            DaskBackend(scheduler=scheduler, workers=workers, client=client, retries=retries,
+                        kernel_threads=kernel_threads or 1) if use_dask
+            else LocalBackend(kernel_threads=kernel_threads, workers=workers))
         bar = Progress(layout.n_rows, done=done_rows, enabled=progress)
         if progress and store.resumed:
             bar.stream.write(f"  resuming {store.out}: {len(done)} of {layout.n_chunks} chunks on disk, "
@@ -173,6 +189,7 @@ def run_sweep(scenario: Scenario | str | os.PathLike, out: str | os.PathLike, *,
             raise SweepError(f"the sweep stopped: {type(exc).__name__}: {exc}. {on_disk} of {layout.n_chunks} "
                              f"chunks are on disk in {store.out}; rerun the same command to compute the rest") from exc
         bar.close()
+        be_name = be.describe()
         # the cluster shuts down (seconds of waiting for its processes) while this process writes the
         # final table and the summary
         closer = threading.Thread(target=be.close, name="ukdyn-sweep-close", daemon=True)
