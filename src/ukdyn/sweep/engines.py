@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import pickle
 from collections.abc import Callable
-from typing import TYPE_CHECKING, cast
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 import sympy as sp
@@ -336,7 +336,8 @@ class RobustnessJob:
             done += len(self.controllers)
             if report is not None:
                 report(done)
-        cols = {k: np.array(v, dtype=object if k in ("trajectory", "controller") else None) for k, v in rows.items()}
+        cols: dict[str, Any] = {k: np.array(v, dtype=object if k in ("trajectory", "controller") else None)
+                                for k, v in rows.items()}
         failed = cols.pop("_failed", cols.get("failed"))
         status = np.where(np.asarray(failed, float) > 0, -1, 0).astype(np.int64)
         cols["status"] = status

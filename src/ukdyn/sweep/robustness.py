@@ -22,6 +22,7 @@ import os
 import shutil
 from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 
@@ -187,7 +188,7 @@ def study_result(sweep_dir: str | os.PathLike):
         times[su.name] = float(su.plan.t0) + float(ctx.dt) * np.arange(su.N + 1)
         t_grid = times[su.name]
     runs = int(sc.data["study"]["runs"])
-    return StudyResult(rows=rows, t=t_grid, errors={k: np.array(v) for k, v in errors.items()}, paths=paths,
+    return StudyResult(rows=rows, t=cast(np.ndarray, t_grid), errors={k: np.array(v) for k, v in errors.items()}, paths=paths,
                        references=study_references(ctx), settings=study_settings(ctx, runs), times=times)
 
 
