@@ -216,7 +216,7 @@ def whole_run(sc, *, backend: str, workers: int, figures: bool) -> tuple[float, 
     return time.perf_counter() - w, _cpu_all() - c
 
 
-def overhead_table(sc, n: int, workers: int = 2) -> None:
+def overhead_table(sc, n: int, workers: int = 2, figure_variants: tuple[bool, ...] = (False, True)) -> None:
     """Whole-run overhead of both backends against the single-process batch kernel, in one run."""
     b, k, _ = batch_baseline(sc, workers)  # wall rate with `workers` numba threads, CPU per rollout
     kernel_wall, kernel_cpu = n / b, k * n
@@ -224,7 +224,7 @@ def overhead_table(sc, n: int, workers: int = 2) -> None:
           f"({kernel_wall:.2f} s wall, {kernel_cpu:.2f} s CPU); kernels from the disk cache (one-off JIT excluded); "
           f"load {os.getloadavg()[0]:.1f}")
     for backend in ("local", "dask"):
-        for figures in (False, True):
+        for figures in figure_variants:
             wall, cpu = whole_run(sc, backend=backend, workers=workers, figures=figures)
             what = ("local backend, 2 numba threads" if backend == "local"
                     else f"Dask LocalCluster {workers} workers (start + shutdown included)")
@@ -261,11 +261,12 @@ def main() -> None:
     ap.add_argument("--million", action="store_true")
     ap.add_argument("--overhead", type=int, nargs="*", default=None, metavar="N",
                     help="only the whole-run overhead table of both backends, at these study sizes (default 40000)")
+    ap.add_argument("--summary-only", action="store_true", help="overhead table without the figure variants")
     a = ap.parse_args()
     print(f"load average {os.getloadavg()}; cores {os.cpu_count()}; rollouts {a.rollouts} (1000 RK4 steps each)")
     if a.overhead is not None:
         for n in a.overhead or [40000]:
-            overhead_table(scenario(n)[0], n)
+            overhead_table(scenario(n)[0], n, figure_variants=(False,) if a.summary_only else (False, True))
         return
     sc, _ = scenario(a.rollouts)
     rows = []
