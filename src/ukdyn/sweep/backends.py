@@ -17,10 +17,11 @@ through Dask events.  The ``sweep`` extra installs it:
 from __future__ import annotations
 
 import os
+import threading
 import time
 from collections.abc import Callable, Iterator, Sequence
 
-from .engines import run_chunk
+from .engines import get_job, model_blob, run_chunk
 
 __all__ = ["DaskBackend", "LocalBackend", "dask_available", "machine_workers"]
 
@@ -44,32 +45,73 @@ def machine_workers() -> int:
 
 
 class LocalBackend:
-    """Chunks one after the other in this process (no Dask needed).
+    """Chunks in this process (no Dask needed), or in processes forked from it.
 
     The batch kernels still use every core through numba's threads
-    (``kernel_threads`` limits them); Python rollouts run on one core.
+    (``kernel_threads`` limits them).  Python rollouts (robustness studies) run
+    on one core each: with ``workers`` > 1 their chunks go to a pool of
+    processes forked from this one (:func:`ukdyn.parallel.fork_map`), which
+    inherit the study built here instead of re-deriving it; chunks come back in
+    order, so results do not depend on ``workers``.
     """
 
     name = "local"
 
-    def __init__(self, *, kernel_threads: int | None = None) -> None:
+    def __init__(self, *, kernel_threads: int | None = None, workers: int | None = None) -> None:
         self.kernel_threads = kernel_threads
+        self.workers = workers or 1
 
     def describe(self) -> str:
+        if self.workers > 1:
+            return f"in-process (local backend, {self.workers} forked workers)"
         return "in-process (local backend)"
 
     def run(self, data: dict, fingerprint: str, chunk_size: int, chunks: Sequence[int],
             partial: Partial = None) -> Iterator[tuple[int, dict]]:
-        for c in chunks:
+        def here(c: int) -> dict:
             rep = (lambda n, c=c: partial(c, n)) if partial is not None else None
-            yield c, run_chunk(data, fingerprint, c, chunk_size, kernel_threads=self.kernel_threads, report=rep)
+            return run_chunk(data, fingerprint, c, chunk_size, kernel_threads=self.kernel_threads, report=rep)
+
+        if self.workers <= 1 or data["study"]["kind"] != "robustness" or len(chunks) <= 1:
+            for c in chunks:
+                yield c, here(c)
+            return
+        from ..parallel import fork_map
+        from .layout import layout_of
+
+        global _FORK_JOB
+        # the chunk of each trajectory's first case runs here: the laws finish their lazy derivation in it
+        # and the forked workers inherit that (as ukdyn.control.robustness_study does)
+        get_job(data, fingerprint)  # built once here, inherited by the forks
+        layout = layout_of(data, chunk_size=chunk_size)
+        first = {(j * layout.per_trajectory) // chunk_size for j in range(layout.n_trajectories)}
+        warm = [c for c in chunks if c in first]
+        for c in warm:
+            yield c, here(c)
+        rest = [c for c in chunks if c not in first]
+        _FORK_JOB = (data, fingerprint, chunk_size, self.kernel_threads)
+        try:
+            yield from zip(rest, fork_map(_forked_chunk, rest, self.workers))
+        finally:
+            _FORK_JOB = None
 
     def close(self) -> None:
         return None
 
 
+_FORK_JOB: tuple | None = None  # (data, fingerprint, chunk_size, kernel_threads), read by the forked workers
+
+
+def _forked_chunk(c: int) -> dict:
+    """One chunk in a forked worker of :class:`LocalBackend` (module-level: sent by name)."""
+    if _FORK_JOB is None:
+        raise RuntimeError("_forked_chunk called outside LocalBackend.run")
+    data, fingerprint, chunk_size, kernel_threads = _FORK_JOB
+    return run_chunk(data, fingerprint, c, chunk_size, kernel_threads=kernel_threads)
+
+
 def _dask_chunk(data: dict, fingerprint: str, chunk: int, chunk_size: int, kernel_threads: int | None,
-                topic: str) -> dict:
+                topic: str, model: bytes | None = None) -> dict:
     """The Dask task of one chunk: :func:`run_chunk` with progress events (at most ~2 per second)."""
     from distributed import get_worker
 
@@ -85,7 +127,8 @@ def _dask_chunk(data: dict, fingerprint: str, chunk: int, chunk_size: int, kerne
             last[0] = now
             worker.log_event(topic, (chunk, n))
 
-    return run_chunk(data, fingerprint, chunk, chunk_size, kernel_threads=kernel_threads, report=report)
+    return run_chunk(data, fingerprint, chunk, chunk_size, kernel_threads=kernel_threads, report=report,
+                     model=model)
 
 
 class DaskBackend:
@@ -120,17 +163,37 @@ class DaskBackend:
                                          "(or run with --backend local)") from exc
         self._own = client is None
         self.cluster = None
-        if client is not None:
-            self.client = client
-        elif scheduler is not None:
-            self.client = Client(scheduler)
-        else:
-            n = workers or machine_workers()
-            self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                                        dashboard_address=None, silence_logs=40)
-            self.client = Client(self.cluster)
+        self._client = client
+        self._error: BaseException | None = None
+        self._starter: threading.Thread | None = None
+        if client is None:  # start (or connect) in the background while this process prepares the study
+
+            def start() -> None:
+                try:
+                    if scheduler is not None:
+                        self._client = Client(scheduler)
+                    else:
+                        n = workers or machine_workers()
+                        self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                                                    dashboard_address=None, silence_logs=40)
+                        self._client = Client(self.cluster)
+                except BaseException as exc:  # noqa: BLE001 - re-raised by the first use
+                    self._error = exc
+
+            self._starter = threading.Thread(target=start, name="ukdyn-sweep-cluster-start", daemon=True)
+            self._starter.start()
         self.retries = retries
         self.kernel_threads = kernel_threads
+
+    @property
+    def client(self):
+        """The Dask client (waits for the cluster started in the background)."""
+        if self._starter is not None:
+            self._starter.join()
+            self._starter = None
+        if self._error is not None:
+            raise self._error
+        return self._client
 
     def describe(self) -> str:
         try:
@@ -150,6 +213,9 @@ class DaskBackend:
             partial: Partial = None) -> Iterator[tuple[int, dict]]:
         from distributed import as_completed
 
+        # the model derived here (while the cluster started), a few kB: workers compile from it (kernels
+        # from the disk cache) instead of each repeating the symbolic derivation
+        blob = model_blob(data, fingerprint)
         topic = f"ukdyn-sweep-{fingerprint}-{os.getpid()}"
         if partial is not None:
             def handler(event) -> None:
@@ -163,7 +229,7 @@ class DaskBackend:
         keyof: dict = {}
 
         def submit(c: int):
-            f = self.client.submit(_dask_chunk, payload, fingerprint, c, chunk_size, self.kernel_threads, topic,
+            f = self.client.submit(_dask_chunk, payload, fingerprint, c, chunk_size, self.kernel_threads, topic, blob,
                                    key=f"ukdyn-sweep-{fingerprint}-{chunk_size}-{c}", retries=self.retries,
                                    pure=False)
             keyof[f.key] = c
@@ -186,7 +252,11 @@ class DaskBackend:
                     pass
 
     def close(self) -> None:
+        if self._starter is not None:
+            self._starter.join()
+            self._starter = None
         if self._own:
-            self.client.close()
+            if self._client is not None:
+                self._client.close()
             if self.cluster is not None:
                 self.cluster.close()

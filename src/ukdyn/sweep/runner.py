@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -96,7 +97,9 @@ def run_sweep(scenario: Scenario | str | os.PathLike, out: str | os.PathLike, *,
     scheduler : str, optional
         Address of an existing Dask scheduler.
     workers : int, optional
-        Workers of the local Dask cluster (default: the cores).
+        Workers of the local Dask cluster (default: the cores); with the local
+        backend, processes forked for a robustness study's Python rollouts
+        (default 1: this process).
     client : distributed.Client, optional
     chunk_size : int, optional
         Cases per chunk (default: the scenario's, else chosen from the study size).
@@ -130,27 +133,44 @@ def run_sweep(scenario: Scenario | str | os.PathLike, out: str | os.PathLike, *,
         raise ValueError(f"chunk_size must be a positive integer, got {chunk_size!r}")
     if isinstance(retries, bool) or not isinstance(retries, int) or retries < 0:
         raise ValueError(f"retries must be an integer >= 0, got {retries!r}")
-    sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
+    sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario, full=False)
     require_pyarrow()
-    validate(sc)
-    layout = layout_of(sc.data, chunk_size=chunk_size)
-    store = ChunkStore(out, sc, layout, overwrite=overwrite)
-    done = store.done()
-    missing = [c for c in range(layout.n_chunks) if c not in done]
-    missing_rows = sum(layout.rows_in_chunk(c) for c in missing)
-    small = len(missing) <= 1 or (layout.kind == "tracking" and missing_rows <= _SMALL_KERNEL_RUN)
-    use_dask = backend == "dask" or (backend == "auto" and (scheduler is not None or client is not None
-                                                            or (dask_available() and not small)))
     if backend == "local" and (scheduler is not None or client is not None):
         raise ValueError("--scheduler needs the Dask backend; drop --backend local")
+    layout = layout_of(sc.data, chunk_size=chunk_size)
+
+    def wants_dask(chunks: list[int]) -> bool:
+        rows = sum(layout.rows_in_chunk(c) for c in chunks)
+        small = len(chunks) <= 1 or (layout.kind == "tracking" and rows <= _SMALL_KERNEL_RUN)
+        return backend == "dask" or (backend == "auto" and (scheduler is not None or client is not None
+                                                            or (dask_available() and not small)))
+
+    # the cluster starts (processes, imports) in the background while the model is derived and checked here
+    early = (DaskBackend(scheduler=scheduler, workers=workers, client=client, retries=retries,
+                         kernel_threads=kernel_threads or 1) if wants_dask(list(range(layout.n_chunks))) else None)
+    try:
+        validate(sc)
+        store = ChunkStore(out, sc, layout, overwrite=overwrite)
+    except BaseException:
+        if early is not None:
+            early.close()
+        raise
+    done = store.done()
+    missing = [c for c in range(layout.n_chunks) if c not in done]
+    use_dask = wants_dask(missing)
+    if early is not None and not (missing and use_dask):  # resumed: little or nothing left to compute
+        early.close()
+        early = None
     done_rows = sum(layout.rows_in_chunk(c) for c in done)
     t0 = time.perf_counter()
     be_name = "nothing to compute"
+    closer: threading.Thread | None = None
     if missing:
-        be = (DaskBackend(scheduler=scheduler, workers=workers, client=client, retries=retries,
-                          kernel_threads=kernel_threads or 1) if use_dask
-              else LocalBackend(kernel_threads=kernel_threads))
-        be_name = be.describe()
+        be: DaskBackend | LocalBackend = (
+            early if early is not None else
+            DaskBackend(scheduler=scheduler, workers=workers, client=client, retries=retries,
+                        kernel_threads=kernel_threads or 1) if use_dask
+            else LocalBackend(kernel_threads=kernel_threads, workers=workers))
         bar = Progress(layout.n_rows, done=done_rows, enabled=progress)
         if progress and store.resumed:
             bar.stream.write(f"  resuming {store.out}: {len(done)} of {layout.n_chunks} chunks on disk, "
@@ -159,25 +179,35 @@ def run_sweep(scenario: Scenario | str | os.PathLike, out: str | os.PathLike, *,
             for c, cols in be.run(sc.data, sc.fingerprint, layout.chunk_size, missing, bar.partial):
                 store.write_chunk(c, cols)
                 bar.chunk_done(c, layout.rows_in_chunk(c))
-        except (KeyboardInterrupt, OSError):
-            raise
-        except Exception as exc:  # a chunk that failed after its retries, a lost cluster
+        except BaseException as exc:
+            bar.close()
+            be.close()
+            if isinstance(exc, OSError) or not isinstance(exc, Exception):  # Ctrl-C, a full disk: as they are
+                raise
+            # a chunk that failed after its retries, a lost cluster
             on_disk = len(store.done())
             raise SweepError(f"the sweep stopped: {type(exc).__name__}: {exc}. {on_disk} of {layout.n_chunks} "
                              f"chunks are on disk in {store.out}; rerun the same command to compute the rest") from exc
-        finally:
-            bar.close()
-            be.close()
+        bar.close()
+        be_name = be.describe()
+        # the cluster shuts down (seconds of waiting for its processes) while this process writes the
+        # final table and the summary
+        closer = threading.Thread(target=be.close, name="ukdyn-sweep-close", daemon=True)
+        closer.start()
     seconds = time.perf_counter() - t0
-    computed = sum(layout.rows_in_chunk(c) for c in missing)
-    notes = engine_notes(sc.data, sc.fingerprint)
-    store.manifest["run"] = {"backend": be_name, "seconds": round(seconds, 3), "computed_rollouts": computed,
-                             "rate_per_s": round(computed / seconds, 1) if seconds > 0 and computed else None,
-                             "resumed_chunks": len(done)}
-    results = store.finalize(notes)
-    from .report import write_report
+    try:
+        computed = sum(layout.rows_in_chunk(c) for c in missing)
+        notes = engine_notes(sc.data, sc.fingerprint)
+        store.manifest["run"] = {"backend": be_name, "seconds": round(seconds, 3), "computed_rollouts": computed,
+                                 "rate_per_s": round(computed / seconds, 1) if seconds > 0 and computed else None,
+                                 "resumed_chunks": len(done)}
+        results = store.finalize(notes)
+        from .report import write_report
 
-    summary = write_report(store.out, figures=figures)
+        summary = write_report(store.out, figures=figures)
+    finally:
+        if closer is not None:
+            closer.join()
     return SweepOutcome(out=store.out, results=results, rollouts=layout.n_rows, computed_chunks=len(missing),
                         resumed_chunks=len(done), seconds=seconds,
                         rate=computed / seconds if seconds > 0 else 0.0, backend=be_name, summary=summary)
