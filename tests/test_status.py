@@ -23,10 +23,13 @@ from ukdyn.systems.pendulum import simple_pendulum, simple_pendulum_state
 # ------------------------------------------------------------------ the vocabulary
 def test_every_kernel_code_is_a_member_with_its_exception_and_a_hint():
     # the compiled kernels' table (codes 1-8) and its exception classes
-    for code, (cls_name, _text) in ERRORS.items():
+    for code, (cls_name, text) in ERRORS.items():
         st = Status(code)
         assert st.exception is getattr(errors, cls_name), code
         assert st.message and st.hint, code
+        # one source of texts: the kernel's text is the member's message and hint
+        assert text.startswith(st.message) and text.endswith(f"; {st.hint}"), code
+    assert sorted(ERRORS) == [int(st) for st in Status if st > 0]
     # the Python codes: simulate (0, -1 scipy stopped), rollout (-2 left the plan), the sweep's columns
     for code in (0, -1, -2, *SWEEP_STATUS):
         assert Status(code) == code

@@ -3,9 +3,10 @@
 Every time-history result (:class:`ukdyn.SimulationResult`, :class:`ukdyn.fast.FastResult`,
 :class:`ukdyn.control.Rollout`, :class:`ukdyn.tracking_run.TrackingRun`), the per-member status
 arrays of :class:`ukdyn.fast.BatchResult` and the status of the tracking metrics use these codes.
-The values are the ones the compiled kernels return (1-8, :data:`ukdyn.fast.codegen.ERRORS`) and
-the earlier Python codes (0, -1, -2); as an :class:`enum.IntEnum` a member compares equal to its
-integer, so ``result.status == 0`` keeps working.
+The values are the ones the compiled kernels return (1-8; their table
+:data:`ukdyn.fast.codegen.ERRORS` is built from these members) and the earlier Python codes (0, -1,
+-2); as an :class:`enum.IntEnum` a member compares equal to its integer, so ``result.status == 0``
+keeps working.
 
 The failure policy shared by :func:`ukdyn.simulate`, :func:`ukdyn.control.rollout` and
 :meth:`ukdyn.fast.CompiledSystem.rollout`:

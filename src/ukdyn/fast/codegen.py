@@ -29,6 +29,7 @@ u : ndarray (n_u,)    inputs applied by the tracking law
 
 from __future__ import annotations
 
+from ..status import Status
 from . import drivers, jacobi
 from .layout import VW, Layout
 from .printers.closed_loop import closed_loop_source
@@ -40,23 +41,6 @@ __all__ = ["ERRORS", "BLOWUP", "DRIFT_TOL", "generate_source", "CODEGEN_VERSION"
 
 CODEGEN_VERSION = "13"
 
-ERRORS = {
-    1: ("MassMatrixError", "the mass matrix of the tracking law is not positive definite"),
-    2: ("SingularConfigurationError", "the tracking constraints A_t q'' = b_t are inconsistent: the prescribed "
-        "motion needs an unbounded control force here. Choose a trajectory that avoids this configuration"),
-    3: ("UnrealizableTrajectoryError", "the actuators cannot produce the required control force (B_u u ≠ Q_t); "
-        "add the underactuation constraint (UEP) or prescribe fewer coordinates"),
-    4: ("MassMatrixError", "the mass matrix of the plant is not positive definite (the compiled path has no "
-        "singular-mass augmentation; use ukdyn.simulate)"),
-    5: ("InconsistentConstraintsError", "the physical constraints A q'' = b of the plant are inconsistent"),
-    6: ("NonFiniteError", "the state became NaN/inf; try a smaller dt"),
-    7: ("DivergenceError", "the state blew up: ||z|| grew beyond BLOWUP = 1e8 times max(1, ||z0||), the "
-        "explicit Runge-Kutta step is unstable for these dynamics; try a smaller dt (or ukdyn.simulate with "
-        "constraint stabilization)"),
-    8: ("DivergenceError", "constraint drift: max |f(q, t) - f(q0, t0)| grew beyond DRIFT_TOL = 1e-2 times "
-        "max(1, ||q0||) (the tolerance of ukdyn.simulate); try a smaller dt, or ukdyn.simulate with "
-        "constraint stabilization"),
-}
 DRIFT_TOL = 1e-2
 """Drift of the plant's holonomic constraints f that ends a compiled rollout with code 8 (as the
 ``drift_tol`` of :func:`ukdyn.simulate`), checked once per step after the blow-up test."""
@@ -64,6 +48,19 @@ BLOWUP = 1e8
 """Growth factor of ||z|| (2-norm, over max(1, ||z0||)) that ends a compiled rollout with code 7,
 checked once per step with the non-finite test (code 6); the step reported for code 7 is the grid
 point of the blown-up state (``Z`` holds it)."""
+
+
+def _kernel_text(status: Status) -> str:
+    """The text of a kernel code: the member's message, the fixed limit of the kernels, the hint."""
+    limit = {Status.BLOWUP: f"blowup = BLOWUP = {BLOWUP:g}", Status.DRIFT: f"drift_tol = DRIFT_TOL = {DRIFT_TOL:g}"}
+    fixed = f" ({limit[status]} in the compiled kernels)" if status in limit else ""
+    return f"{status.message}{fixed}; {status.hint}"
+
+
+ERRORS: dict[int, tuple[str, str]] = {int(st): (st.exception.__name__, _kernel_text(st)) for st in Status if st > 0}
+"""Error codes the compiled ``rhs`` and rollouts return: code -> (exception class name in
+:mod:`ukdyn.errors`, text), derived from :class:`ukdyn.status.Status` (codes 1-8: its members'
+values, exceptions, messages and hints)."""
 
 
 def header(backend: str) -> str:
