@@ -52,3 +52,37 @@ def paper():
     comp = fast.compile_system(plant, law=tr.law, reference=plan, outputs=outs, backend="numba")
     pure = fast.compile_system(plant, law=tr.law, reference=plan, outputs=outs, backend="python")
     return tr, plant, plan, comp, pure
+
+
+# --- shared multibody states (factories: the tests choose the robot and the angles) -------------
+
+import numpy as np  # noqa: E402
+
+
+def _standing_quadruped(robot, *, height=0.35, hfe=0.6, kfe=-1.2):
+    """A standing configuration of the shipped box quadruped."""
+    q = robot.neutral()
+    for leg in ("FL", "FR", "HL", "HR"):
+        q[robot.model.joints[robot.joint_id(leg + "_HFE")].idx_q] = hfe
+        q[robot.model.joints[robot.joint_id(leg + "_KFE")].idx_q] = kfe
+    q[2] = height
+    return q
+
+
+def _four_bar_state(theta, omega):
+    """Consistent parallelogram four-bar state at crank angle theta and rate omega."""
+    return np.array([theta, -theta, theta]), np.array([omega, -omega, omega])
+
+
+@pytest.fixture(scope="session")
+def standing_quadruped():
+    """``standing_quadruped(robot, *, height=0.35, hfe=0.6, kfe=-1.2)``: a standing configuration q of
+    the shipped box quadruped (base height, hip and knee flexion of every leg)."""
+    return _standing_quadruped
+
+
+@pytest.fixture(scope="session")
+def four_bar_state():
+    """``four_bar_state(theta, omega)``: a consistent (q, v) of the parallelogram four-bar at crank
+    angle theta and crank rate omega."""
+    return _four_bar_state

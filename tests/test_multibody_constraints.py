@@ -6,8 +6,6 @@ import pytest
 
 pin = pytest.importorskip("pinocchio")
 
-from _multibody_fixtures import four_bar_state, standing_quadruped  # noqa: E402
-
 from ukdyn.errors import ConstraintError  # noqa: E402
 from ukdyn.multibody import (  # noqa: E402
     ConstraintSet,
@@ -55,7 +53,7 @@ def _pin_constraint_dynamics(robot, q, v, tau, frames, kind):
 
 
 @pytest.fixture(scope="module")
-def quad_state():
+def quad_state(standing_quadruped):
     r = box_quadruped()
     rng = np.random.default_rng(0)
     q = r.integrate(standing_quadruped(r), 0.05 * rng.standard_normal(r.nv))
@@ -112,7 +110,7 @@ def _four_bar_analytic(theta):
 
 
 @pytest.mark.parametrize("kind,rows", [("point", (0, 2)), ("point", None), ("hinge", None)])
-def test_four_bar_minimal_and_redundant_loops_agree_with_analytic(kind, rows):
+def test_four_bar_minimal_and_redundant_loops_agree_with_analytic(kind, rows, four_bar_state):
     r = four_bar()
     loop = LoopConstraint(r, "coupler_tip", "rocker_tip", kind=kind, axis=(0, 1, 0), rows=rows)
     for theta, omega in ((1.07, 0.0), (1.3, 0.8), (2.0, -1.1)):
@@ -123,7 +121,7 @@ def test_four_bar_minimal_and_redundant_loops_agree_with_analytic(kind, rows):
         assert np.allclose(res.qdd, res.qdd[0] * np.array([1, -1, 1]), atol=1e-11)
 
 
-def test_four_bar_weld_loop_locks_the_linkage():
+def test_four_bar_weld_loop_locks_the_linkage(four_bar_state):
     r = four_bar()
     q, v = four_bar_state(1.2, 0.0)
     # make the tip frames coincide in orientation at this q: weld coupler tip to rocker tip is
@@ -175,7 +173,7 @@ def test_rolling_wheel_keeps_contact_point_at_rest_and_conserves_energy():
     assert abs(v @ res.Qc) <= 1e-10
 
 
-def test_constraint_errors():
+def test_constraint_errors(standing_quadruped):
     r = box_quadruped()
     with pytest.raises(ConstraintError, match="same rigid body"):
         LoopConstraint(r, "FL_shank", "FL_foot")
@@ -206,7 +204,7 @@ def _b_by_finite_differences(robot, con, q, v, a, h=1e-6):
     lambda r, q: LoopConstraint(r, "FL_shank", "HR_thigh", kind="weld"),
     lambda r, q: RollingWheel(r, "FL_shank", radius=0.05, axle=(0.3, 1.0, 0.0)),
 ], ids=["contact", "weld", "loop-point", "loop-hinge", "loop-weld", "wheel"])
-def test_b_is_the_time_derivative_of_the_velocity_constraint(make):
+def test_b_is_the_time_derivative_of_the_velocity_constraint(make, standing_quadruped):
     """A v̇ = b is the derivative of A v = 0 at any state: checks every drift term of b."""
     r = box_quadruped()
     rng = np.random.default_rng(11)

@@ -5,7 +5,6 @@ import pytest
 
 pytest.importorskip("pinocchio")
 
-from _multibody_fixtures import four_bar_state, standing_quadruped  # noqa: E402
 from scipy.integrate import solve_ivp  # noqa: E402
 
 from ukdyn.errors import ConstraintError  # noqa: E402
@@ -29,7 +28,7 @@ def _analytic_rhs(t, y):
     return [y[1], G * L * (M1 / 2 + M2 + M3 / 2) * np.cos(y[0]) / (M1 * L**2 / 3 + M3 * L**2 / 3 + M2 * L**2)]
 
 
-def test_rk4_keeps_order_four_on_the_free_flyer_group():
+def test_rk4_keeps_order_four_on_the_free_flyer_group(standing_quadruped):
     r = box_quadruped()
     rng = np.random.default_rng(7)
     q0 = r.integrate(standing_quadruped(r), 0.3 * rng.standard_normal(r.nv))
@@ -53,7 +52,7 @@ def test_rk4_keeps_order_four_on_the_free_flyer_group():
     assert np.linalg.norm(run(0.01)[0][3:7]) == pytest.approx(1.0, abs=1e-13)
 
 
-def test_four_bar_simulation_matches_the_minimal_coordinate_model():
+def test_four_bar_simulation_matches_the_minimal_coordinate_model(four_bar_state):
     r = four_bar()
     loop = LoopConstraint(r, "coupler_tip", "rocker_tip", kind="hinge", axis=(0, 1, 0))
     q0, v0 = four_bar_state(np.pi / 2 - 0.6, 0.0)
@@ -65,7 +64,7 @@ def test_four_bar_simulation_matches_the_minimal_coordinate_model():
     assert res.residual_f.shape == (res.t.size, 5) and res.lam.shape == (res.t.size, 5)
 
 
-def test_four_bar_drift_over_10s_with_projection():
+def test_four_bar_drift_over_10s_with_projection(four_bar_state):
     r = four_bar()
     loop = LoopConstraint(r, "coupler_tip", "rocker_tip", kind="point", rows=(0, 2))
     q0, v0 = four_bar_state(np.pi / 2 - 0.8, 0.0)
@@ -102,7 +101,7 @@ def test_rolling_disk_keeps_rolling_without_slip():
     assert np.abs(res.q[:, 2]).min() > 0.1  # still up
 
 
-def test_initial_state_off_the_manifold_is_refused():
+def test_initial_state_off_the_manifold_is_refused(four_bar_state):
     r = four_bar()
     loop = LoopConstraint(r, "coupler_tip", "rocker_tip")
     q0, v0 = four_bar_state(1.0, 0.0)
@@ -110,7 +109,7 @@ def test_initial_state_off_the_manifold_is_refused():
         simulate(r, q0 + 0.01, v0, constraints=[loop], t_final=0.1, dt=0.01)
 
 
-def test_project_state_takes_a_list_of_constraints_and_the_result_simulates():
+def test_project_state_takes_a_list_of_constraints_and_the_result_simulates(four_bar_state):
     """The refusal above points to project_state; it once needed a ConstraintSet (a list gave AttributeError)."""
     r = four_bar()
     loop = LoopConstraint(r, "coupler_tip", "rocker_tip")
@@ -125,7 +124,7 @@ def test_project_state_takes_a_list_of_constraints_and_the_result_simulates():
         project_state(r, [loop], 0.0, q[:2], v)
 
 
-def test_controller_of_the_wrong_size_and_a_misspelt_policy_are_named():
+def test_controller_of_the_wrong_size_and_a_misspelt_policy_are_named(four_bar_state):
     """A controller returning 2 torques for nv = 3 gave numpy's broadcast error; on_inconsistent='ignor' warned."""
     r = four_bar()
     loop = LoopConstraint(r, "coupler_tip", "rocker_tip", kind="hinge", axis=(0, 1, 0))
@@ -137,7 +136,7 @@ def test_controller_of_the_wrong_size_and_a_misspelt_policy_are_named():
 
 
 @pytest.mark.slow
-def test_quadruped_contacts_drift_over_10s_with_projection_under_uep_torques():
+def test_quadruped_contacts_drift_over_10s_with_projection_under_uep_torques(standing_quadruped):
     from ukdyn.multibody import ConstraintSet, PointContact
     from ukdyn.multibody.tasks import FrameTask
     from ukdyn.multibody.uep import inverse_dynamics

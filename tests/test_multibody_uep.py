@@ -5,8 +5,6 @@ import pytest
 
 pytest.importorskip("pinocchio")
 
-from _multibody_fixtures import standing_quadruped  # noqa: E402
-
 from ukdyn.errors import ShapeError, UnrealizableTrajectoryError  # noqa: E402
 from ukdyn.multibody import ConstraintSet, PointContact, box_quadruped, forward_dynamics  # noqa: E402
 from ukdyn.multibody.tasks import FrameTask, JointTask  # noqa: E402
@@ -16,7 +14,7 @@ FEET = ("FL_foot", "FR_foot", "HL_foot", "HR_foot")
 
 
 @pytest.fixture(scope="module")
-def quad():
+def quad(standing_quadruped):
     r = box_quadruped()
     q = standing_quadruped(r)
     feet = [PointContact(r, f, q=q) for f in FEET]
