@@ -207,6 +207,41 @@ def test_controller_adapter_is_the_numeric_control():
         ctrl.reference = None  # type: ignore[misc]
 
 
+def test_fast_law_is_the_least_squares_controller():
+    """FastLaw is TrackingController(on_singular="least_squares"): the same numbers as the law's own
+    least-squares control, also at the paper law's singular configuration (cos θ = 0 at t = π/2 on
+    the ellipse, with a lateral velocity error), where the raising controller refuses."""
+    from ukdyn.control import FastLaw, paper_law
+
+    law, plan = paper_law(), ukdyn.paper_ellipse()
+    fl = FastLaw(law, plan.reference)
+    assert isinstance(fl, TrackingController) and fl.on_singular == "least_squares" and fl.law is law
+    q_s, qd_s = plan.state(np.pi / 2)
+    qd_s = qd_s + np.array([0.0, 0.1, 0.0])
+    for t, q, qd in ((0.4, *plan.state(0.4)), (np.pi / 2, q_s, qd_s)):
+        Qt, u = law.control(t, q, qd, plan.reference, on_singular="least_squares")
+        np.testing.assert_array_equal(fl(t, q, qd), u)
+        np.testing.assert_array_equal(fl.force(t, q, qd), Qt)
+    with pytest.raises(ukdyn.SingularConfigurationError, match="singular at t = 1.5708"):
+        law.controller(plan)(np.pi / 2, q_s, qd_s)
+    with pytest.raises(TypeError):
+        FastLaw(law, plan.reference, on_singular="raise")  # fixed, not an option
+    with pytest.raises(ukdyn.ArgumentError, match="on_singular must be one of"):
+        TrackingController(law.numeric, plan.reference, on_singular="lstsq")
+
+
+def test_an_unbound_law_of_any_kind_gets_the_binding_hint():
+    from ukdyn.dynamics import uncallable_law_hint
+
+    law = unicycle_tracking().law
+    for obj in (law, law.numeric, law.derivation):
+        hint = uncallable_law_hint(obj)
+        assert f"a {type(obj).__name__} is not a controller" in hint and "FastLaw(law, plan.reference)" in hint
+        with pytest.raises(ukdyn.ArgumentError, match="controller must be callable.*bind the law"):
+            ukdyn.simulate(law.system, [0.0, 0.0, 0.0], [0.0, 0.0, 0.0], t_final=0.1, dt=0.05, controller=obj)
+    assert uncallable_law_hint(3.0) == "" and uncallable_law_hint(law.controller(ukdyn.paper_ellipse())) == ""
+
+
 def test_tracking_law_reads_through_to_its_parts(ring):
     law = unicycle_tracking().law
     d = law.derivation

@@ -104,21 +104,26 @@ def is_sampled(controller: object) -> bool:
 
 
 def uncallable_law_hint(obj: object) -> str:
-    """The hint appended to a "must be callable" error when ``obj`` is a
-    :class:`~ukdyn.TrackingLaw`, which must be bound to its reference first;
-    ``""`` for any other object.
+    """The hint appended to a "must be callable" error when ``obj`` is a tracking law that was not
+    bound to its reference (a :class:`~ukdyn.TrackingLaw`, :class:`~ukdyn.NumericTrackingLaw` or
+    :class:`~ukdyn.TrackingDerivation`); ``""`` for any other object.
 
     Parameters
     ----------
     obj : object
         The object that was passed where a callable ``(t, q, qd) -> u`` was needed.
     """
-    from .inverse import TrackingLaw  # lazy: inverse sits above dynamics
+    # lazy: the tracking modules sit above dynamics
+    from .inverse import TrackingLaw
+    from .tracking_derivation import TrackingDerivation
+    from .tracking_numeric import NumericTrackingLaw
 
-    if not isinstance(obj, TrackingLaw):
+    if not isinstance(obj, (TrackingLaw, NumericTrackingLaw, TrackingDerivation)):
         return ""
-    return (" (bind a TrackingLaw to its reference: FastLaw(law, plan.reference), "
-            "or law.controller(plan.reference))")
+    return (f" (a {type(obj).__name__} is not a controller: bind the law to its reference, "
+            "FastLaw(law, plan.reference) or law.controller(plan.reference) for a TrackingLaw, "
+            "TrackingController(law, plan.reference) for a NumericTrackingLaw, "
+            "TrackingController(NumericTrackingLaw(derivation), plan.reference) for a TrackingDerivation)")
 
 
 def call_controller(controller: Controller | None, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray | None:

@@ -37,7 +37,7 @@ from .errors import (
 from .tracking_derivation import TrackingDerivation
 from .udwadia_kalaba import udwadia_kalaba
 from .underactuation import recover_inputs
-from .validation import as_float, as_tolerance, refuses_text
+from .validation import as_choice, as_float, as_tolerance, refuses_text
 
 if TYPE_CHECKING:
     from .inverse import Reference
@@ -210,7 +210,7 @@ class NumericTrackingLaw:
         return res.Qc, rec.u
 
 
-@refuses_text()
+@refuses_text(text=("on_singular",))
 @dataclass(frozen=True, eq=False)
 class TrackingController:
     """A tracking law bound to its reference: the controller ``u = law(t, q, qd)`` of Eq. (84).
@@ -218,20 +218,26 @@ class TrackingController:
     Parameters
     ----------
     law : NumericTrackingLaw
-        Anything with the ``control(t, q, qd, reference)`` method of :class:`NumericTrackingLaw`.
+        Anything with the ``control(t, q, qd, reference, on_singular=...)`` method of
+        :class:`NumericTrackingLaw` (a :class:`ukdyn.TrackingLaw` too).
     reference : callable or Plan
         A reference provider ``t -> {name: [value, d/dt, d²/dt²]}``, or any
         object with a ``reference`` method (a :class:`ukdyn.Plan`).
+    on_singular : {"raise", "least_squares"}
+        Passed to :meth:`NumericTrackingLaw.control`: at an inconsistent A_t q'' = b_t
+        raise, or apply the least-squares force (it shows up as a torque spike
+        instead of an exception, so that a Monte-Carlo study can record it).
 
     Raises
     ------
     ArgumentError
         When ``reference`` is neither callable nor has a callable ``reference``
-        (a ``TypeError``).
+        (a ``TypeError``), or ``on_singular`` is not one of the two choices.
     """
 
     law: NumericTrackingLaw
     reference: Callable[..., object]
+    on_singular: str = "raise"
 
     def __post_init__(self) -> None:
         reference = self.reference
@@ -242,7 +248,21 @@ class TrackingController:
             raise ArgumentError(f"reference must be callable t -> {{name: [value, d/dt, d2/dt2]}} or a Plan, "
                             f"got {type(reference).__name__}")
         object.__setattr__(self, "reference", reference)
+        object.__setattr__(self, "on_singular", as_choice(self.on_singular, "on_singular",
+                                                          ("raise", "least_squares")))
+
+    def force(self, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        """Q_t, shape (n,), Eq. (81), at (t, q, q').
+
+        Parameters
+        ----------
+        t : float
+            Time (s).
+        q, qd : ndarray, shape (n,)
+            Coordinates and velocities.
+        """
+        return self.law.control(t, q, qd, self.reference, on_singular=self.on_singular)[0]  # type: ignore[arg-type]
 
     def __call__(self, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """u, shape (n_u,), with B_u u = Q_t (Eq. (84)) at (t, q, q')."""
-        return self.law.control(t, q, qd, self.reference)[1]  # type: ignore[arg-type]
+        return self.law.control(t, q, qd, self.reference, on_singular=self.on_singular)[1]  # type: ignore[arg-type]

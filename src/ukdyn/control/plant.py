@@ -8,9 +8,9 @@ arguments, so that Monte-Carlo runs with a mismatched plant need no symbolic
 work.  It also provides the symbolic Jacobians of z' = N(z, u) (Eqs. (91)–(92))
 used by the linearization and by the EKF.
 
-:class:`FastLaw` evaluates the Udwadia–Kalaba + UEP control of any
-:class:`~ukdyn.TrackingLaw` (Eq. (81)) from its compiled A_t, b_t, Q_b with a
-small dense solve; it is what the closed-loop rollouts call at every RK stage.
+:class:`FastLaw` binds a :class:`~ukdyn.TrackingLaw` (Eq. (81)) to its reference as the
+:class:`~ukdyn.TrackingController` that applies the least-squares force at a singular
+configuration instead of raising; it is what the closed-loop rollouts call at every RK stage.
 """
 
 from __future__ import annotations
@@ -25,9 +25,10 @@ import sympy as sp
 from ..dynamics import Controller
 from ..errors import ModelError, ParameterError
 from ..integrators import rk4_step
-from ..inverse import Reference, TrackingLaw
+from ..inverse import TrackingLaw
 from ..lambdify import numeric_function
 from ..model import MechanicalSystem
+from ..tracking_numeric import TrackingController
 from ..errors import ArgumentError
 from ..validation import refuses_text
 
@@ -236,27 +237,22 @@ class ParametricPlant:
 
 @refuses_text()
 @dataclass(frozen=True, eq=False)
-class FastLaw:
-    """A :class:`~ukdyn.TrackingLaw` bound to its reference, as ``u = law(t, q, qd)``.
+class FastLaw(TrackingController):
+    """A :class:`~ukdyn.TrackingLaw` bound to its reference, as ``u = law(t, q, qd)``, that does
+    not stop at a singular configuration.
 
-    The control is :meth:`ukdyn.TrackingLaw.control` with
-    ``on_singular="least_squares"``: where the paper's constraints become
-    inconsistent, the least-squares force is applied and shows up as a torque
-    spike instead of an exception, so a Monte-Carlo study can record it.
+    The :class:`~ukdyn.TrackingController` with ``on_singular="least_squares"``: where the paper's
+    constraints become inconsistent, the least-squares force is applied and shows up as a torque
+    spike instead of an exception, so a Monte-Carlo study can record it.  ``force`` gives Q_t of
+    Eq. (81), the call u of Eq. (84).
 
     Parameters
     ----------
     law : TrackingLaw
-    reference : callable ``t -> {name: [value, d/dt, d2/dt2]}``
+        The tracking law (Eqs. (78)–(84)).
+    reference : callable or Plan
+        ``t -> {name: [value, d/dt, d2/dt2]}``, or a :class:`ukdyn.Plan`.
     """
 
-    law: TrackingLaw
-    reference: Reference
-
-    def force(self, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
-        """Q_t, shape (n,), Eq. (81)."""
-        return self.law.control(t, q, qd, self.reference, on_singular="least_squares")[0]
-
-    def __call__(self, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
-        """u, shape (n_u,), with B_u u = Q_t (least squares), Eq. (84)."""
-        return self.law.control(t, q, qd, self.reference, on_singular="least_squares")[1]
+    law: TrackingLaw  # type: ignore[assignment]
+    on_singular: str = field(default="least_squares", init=False)
