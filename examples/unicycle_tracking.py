@@ -14,7 +14,7 @@ import sympy as sp  # noqa: E402
 
 import ukdyn  # noqa: E402
 from ukdyn.planning import GAMMA, T  # noqa: E402
-from ukdyn.report import run_summary, write_run_figures  # noqa: E402
+from ukdyn.robots.paper_outputs import run_summary, write_run_figures  # noqa: E402
 from ukdyn.robots import unicycle_tracking  # noqa: E402
 from ukdyn.robots.paper_study import run_tracking  # noqa: E402
 

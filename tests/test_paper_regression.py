@@ -146,13 +146,13 @@ def test_cli_unknown_trajectory(capsys):
 
 
 def test_failure_while_writing_leaves_no_partial_directory(tmp_path, monkeypatch):
-    from ukdyn import report
     from ukdyn.cli import main
+    from ukdyn.robots import paper_outputs
 
     def boom(*a, **k):
         raise RuntimeError("disk full")
 
-    monkeypatch.setattr(report, "write_history", boom)
+    monkeypatch.setattr(paper_outputs, "write_history", boom)
     out = tmp_path / "partial"
     assert main(["paper", "--out", str(out), "--no-rounded", "--no-progress", "--dt", "0.05", "--t-final", "0.5"]) == 1
     assert not out.exists()

@@ -132,7 +132,7 @@ def _measure(tmp: Path, report: Path) -> dict:
 @pytest.fixture(scope="module")
 def paper_report(tmp_path_factory):
     """report.html of a short paper study (T = 0.1 s), as ``ukdyn paper`` writes it (~10-20 s: derivation)."""
-    from ukdyn.report import write_paper_report, write_run_figures
+    from ukdyn.robots.paper_outputs import write_paper_report, write_run_figures
     from ukdyn.robots.paper_study import PAPER_RMS, TrackingJob, paper_plans, run_trackings
 
     tmp = tmp_path_factory.mktemp("paper-report")

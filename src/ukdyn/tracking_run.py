@@ -1,8 +1,8 @@
 """One tracking simulation with its reference, and the RMS deviations of Eq. (100).
 
 Generic: any plan and any system.  The paper's study
-(:mod:`ukdyn.robots.paper_study`) builds these; plotting, export and the report
-read them without loading the case study.
+(:mod:`ukdyn.robots.paper_study`) builds these; plotting and export read them
+without loading the case study (the unicycle's files: :mod:`ukdyn.robots.paper_outputs`).
 """
 
 from __future__ import annotations

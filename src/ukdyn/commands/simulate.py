@@ -157,7 +157,7 @@ def _run(args: argparse.Namespace) -> int:
     run_ = run_tracking(plan, name=plan.name, dt=args.dt, t_final=args.t_final, q0=args.q0, qd0=args.qd0,
                         tracking=tracking, method=args.method, check_initial=not args.no_check_initial,
                         progress=progress_printer(plan.name, enabled=not args.no_progress))
-    from ..report import run_record, write_run_outputs
+    from ..robots.paper_outputs import run_record, write_run_outputs
 
     summary = run_record(run_, settings={"dt": args.dt, "T": args.t_final, "method": args.method,
                                          "parameters": params})
