@@ -188,7 +188,7 @@ def baumgarte_system(system: MechanicalSystem, *, alpha: float, beta: float | No
 def _weighted_correction(M: np.ndarray, J: np.ndarray, r: np.ndarray) -> np.ndarray:
     """Δ = -M⁻¹ Jᵀ (J M⁻¹ Jᵀ)⁺ r (minimum kinetic-energy-norm correction)."""
     L = np.linalg.cholesky(M)
-    # numpy's solve, not scipy's triangular wrappers (~10 ms per tiny call under a busy OpenBLAS)
+    # numpy's solve, not scipy's triangular wrappers (their per-call overhead dominates these tiny solves)
     G = np.linalg.solve(L, J.T).T  # J L^-T
     y = np.linalg.lstsq(G @ G.T, r, rcond=max(G.shape) * np.finfo(float).eps * 10)[0]
     return -np.linalg.solve(L.T, np.linalg.solve(L, J.T @ y))

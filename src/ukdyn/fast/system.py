@@ -526,9 +526,9 @@ def compile_system(
         ``"auto"`` uses numba when it is installed and otherwise the pure
         path, with a one-line :class:`BackendNotice`.  ``"c"`` compiles the
         single rollout ahead of time with the machine's C compiler
-        (:mod:`ukdyn.fast.cbackend`: seconds less of JIT on a cold start, the
+        (:mod:`ukdyn.fast.cbackend`: no numba JIT on a cold start, the
         same numbers bit for bit); batches run the same scalar C kernel on
-        threads (no numba compile at all; numba's SIMD batch kernel is ~2-3x
+        threads (no numba compile at all; numba's SIMD batch kernel is
         faster per rollout once compiled, so ``"numba"`` suits very large
         batches).  Needs ``cache=True`` (the library lives in the private
         cache).  Without a C compiler it falls back to ``"auto"`` with a notice.

@@ -99,8 +99,8 @@ def _derive(values: tuple[tuple[str, float], ...]) -> tuple:
     """M, Q_b, B_u and the constraints for the given parameter values.
 
     The geometric and inertial values enter as numbers from the start (only g stays a
-    symbol): the expressions are then several times smaller, and deriving and compiling
-    them takes seconds instead of a minute.
+    symbol): the expressions are then several times smaller, and so quicker to derive and
+    compile.
     """
     import sympy.physics.mechanics as me
 
