@@ -100,7 +100,7 @@ def _derive(values: tuple[tuple[str, float], ...], symbolic: tuple[str, ...] = (
 
     The geometric and inertial values enter as numbers from the start (only g and the
     names in ``symbolic`` stay symbols): the expressions are then several times smaller,
-    and deriving and compiling them takes seconds instead of a minute.
+    and so quicker to derive and compile.
     """
     import sympy.physics.mechanics as me
 
