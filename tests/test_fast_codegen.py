@@ -24,11 +24,11 @@ from ukdyn.systems.pendulum import simple_pendulum
 
 PINNED_SYMPY = "1.14.0"
 PINNED = {  # (model, flavour) -> SHA-256 of the generated text, key "pinned"
-    ("pendulum", "python"): "e82da0aad95504766623ea360af1e663bff8e8484b7dcda578fcb1ab3188b7dd",
-    ("pendulum", "numba"): "ba3b9bb6f930b80285f43508fcb4f55153313293e5fed5aa697f19abd99b83bb",
+    ("pendulum", "python"): "ca04005ce2f076eae512733b008a7c7a76b201d25914fc9fe349568dbab52c1b",
+    ("pendulum", "numba"): "0e95887a50aa828b99d2db6bc7a5e36db0df510754d1a6db19c1eb3ebaca6a74",
     ("pendulum", "c"): "1429629e6fe2b39ec624bd77838263e59c7dee7ecc179edf9b9344f29a47f03b",
-    ("forced", "python"): "d8a66252ea94612627977d4b3deaf0f0c71cb0843f377c4a2ad493880a32408e",
-    ("forced", "numba"): "9ceb26670e819c1c8f7a2831489fa02ab8d842c14eafc49f32cd5684e25a21f7",
+    ("forced", "python"): "aa1bd4965bbf5734b9bf1ac35773a379cb6a0d3a41d39c220d3a8312e4680135",
+    ("forced", "numba"): "cfefe865ac80607352f24793b7918eafc3ddfa00933b66723abdb3c8d0248329",
     ("forced", "c"): "f601f8cda3bdc3e3f815a4474c885a930daae1d8ea1d18d63572eff4b7253246",
 }
 

@@ -92,6 +92,7 @@ def _constants(spec: ClosedLoopSpec, layout: Layout) -> list[str]:
         f"N = {layout.n}",
         f"NU = {layout.n_inputs}",
         f"NY = {layout.n_outputs}",
+        f"NF = {layout.n_residuals}",
         f"PARAM_NAMES = {layout.param_names!r}",
         f"ANGLES = {layout.angle_names!r}",
         f"OUTPUT_NAMES = {layout.output_names!r}",

@@ -293,7 +293,7 @@ class CompiledSystem:
 
     def _check_initial(self, t0: float, z0: np.ndarray, p: np.ndarray, atol: float) -> None:
         posres = getattr(self._m, "posres", None)
-        if posres is None:
+        if posres is None or getattr(self._m, "NF", 1) == 0:  # NF: number of holonomic constraints f
             return
         # the plain-Python text of the generated function: no JIT compile for a one-off check
         f = np.asarray(getattr(posres, "py_func", posres)(t0, z0, p), dtype=float).reshape(-1)
