@@ -345,6 +345,7 @@ def _import(path: Path, source: str) -> ModuleType:
     mod = importlib.util.module_from_spec(spec)
     mod.__file__ = str(path)
     mod._UKDYN_SHA256 = digest  # type: ignore[attr-defined]
+    mod._UKDYN_SOURCE = source  # type: ignore[attr-defined]  # the verified text (another flavour is derived from it)
     sys.modules[name] = mod
     try:
         # ukdyn's own generated code (from SymPy objects, never user text), checked against its index

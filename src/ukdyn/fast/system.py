@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import os
+import sys
 import time
 import warnings
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Mapping, Sequence
+from types import ModuleType
+from typing import TYPE_CHECKING, Callable, Mapping, Sequence
 
 import numpy as np
 import sympy as sp
@@ -21,7 +23,7 @@ from ..simulate import time_grid
 from ..validation import as_float, as_float_array
 from . import cache as _cache
 from .build import angle_state, build_spec, cache_key, parameter_table
-from .codegen import ERRORS, generate_source
+from .codegen import ERRORS, generate_source, header
 from ..errors import ArgumentError
 from ..validation import refuses_text
 
@@ -48,17 +50,22 @@ def available_backends() -> tuple[str, ...]:
     return ("numba", "python")
 
 
-def _resolve_backend(backend: str) -> str:
+def _resolve_backend(backend: str, cache: bool = True) -> str:
+    """The backend of the single rollout: ``"c"``, ``"numba"`` or ``"python"``.
+
+    ``"auto"`` is ``"c"`` when a C compiler is on the machine and the cache is on (the library
+    lives in the private cache); numba's import is then left to the first batch.
+    """
     if not isinstance(backend, str) or backend not in ("auto", "numba", "python", "c"):
         raise ArgumentError(f"backend must be 'auto', 'numba', 'python' or 'c', got {backend!r}")
     if backend == "python":
         return "python"
-    if backend == "c":
-        from .cbackend import c_compiler
+    if backend in ("c", "auto"):
+        from . import cbackend
 
-        if c_compiler() is not None:
+        if cbackend.c_compiler() is not None and (cache or backend == "c"):
             return "c"
-        if "c" not in _NOTICED:
+        if backend == "c" and "c" not in _NOTICED:
             _NOTICED.add("c")
             warnings.warn("ukdyn.fast: no C compiler found ($CC, cc, gcc); the single rollout is compiled by "
                           "numba instead (same numbers)", BackendNotice, stacklevel=3)
@@ -70,6 +77,31 @@ def _resolve_backend(backend: str) -> str:
                       "(same numbers, slower); pip install 'ukdyn[fast]' for the compiled path",
                       BackendNotice, stacklevel=3)
     return "python"
+
+
+def _fallback_backend() -> str:
+    return "numba" if "numba" in available_backends() else "python"
+
+
+def _flavour(mod: ModuleType, frm: str, key: str, backend: str, cache: bool) -> ModuleType:
+    """The generated module ``mod`` of backend ``frm`` (its verified text) for another ``backend``:
+    the two texts differ in their header only (:func:`ukdyn.fast.codegen.generate_source`)."""
+    src = str(mod._UKDYN_SOURCE)
+    old = header(frm)
+    if old not in src:
+        raise RuntimeError("ukdyn.fast: the generated module has no header of its backend")
+    new_src = src.replace(old, header(backend), 1)
+    out = (_cache.load_module(key, backend) or _cache.write_module(key, backend, new_src)) if cache else None
+    return out if out is not None else _memory_module(key, backend, new_src)
+
+
+def _memory_module(key: str, backend: str, src: str) -> ModuleType:
+    mod = ModuleType(f"ukdyn_fast_k_{key}_{backend}_nocache")
+    # the source is ukdyn's own code generation from SymPy objects (never user text), the
+    # same text that the cached path verifies and runs; an in-memory module gets no numba disk cache
+    exec(compile(src, f"<ukdyn.fast {key}>", "exec"), mod.__dict__)
+    mod._UKDYN_SOURCE = src  # type: ignore[attr-defined]
+    return mod
 
 
 @dataclass(frozen=True, eq=False, kw_only=True)
@@ -259,6 +291,20 @@ class CompiledSystem:
         self.source_path = source_path
         self.tableau = tableau
         self._module_backend = backend  # of the module (batches, rhs); ``backend`` becomes "c" with a C rollout
+        # with the C rollout the module is the pure-Python text (no numba import on a cached start); the
+        # numba flavour of the same text serves rhs() and, after backend="auto", the batches: built on first use
+        self._numba_loader: Callable[[], ModuleType | None] | None = None
+        self._numba_mod: ModuleType | None = module if backend == "numba" else None  # type: ignore[assignment]
+        self._batch_numba = False  # backend="auto" with the C rollout: batches on numba's SIMD kernel
+
+    def _numba_module(self) -> ModuleType | None:
+        """The numba flavour of the generated module (loaded on first use), or None without numba."""
+        if self._numba_mod is None and self._numba_loader is not None:
+            w0 = time.perf_counter()
+            self._numba_mod = self._numba_loader()
+            self._numba_loader = None
+            self.timings["load_numba"] = time.perf_counter() - w0
+        return self._numba_mod
 
     def __repr__(self) -> str:
         return (f"CompiledSystem(n={self.n}, n_u={self.n_inputs}, backend={self.backend!r}, key={self.key!r}, "
@@ -325,10 +371,11 @@ class CompiledSystem:
         u = np.zeros(max(self.n_inputs, 1))
         s = self._angle0.copy()
         p = self.parameters(params)
-        pp = np.empty(self._m.NPP)  # type: ignore[attr-defined]
-        code = self._m.prepare(p, pp)  # type: ignore[attr-defined]
+        m = self._numba_module() or self._m
+        pp = np.empty(m.NPP)  # type: ignore[attr-defined]
+        code = m.prepare(p, pp)  # type: ignore[attr-defined]
         if not code:
-            code = self._m.rhs(float(t), np.ascontiguousarray(z, dtype=float), p, pp, s, out, u)  # type: ignore[attr-defined]
+            code = m.rhs(float(t), np.ascontiguousarray(z, dtype=float), p, pp, s, out, u)  # type: ignore[attr-defined]
         if code:
             _raise(int(code), float(t), z)
         return out, u[: self.n_inputs]
@@ -451,17 +498,19 @@ class CompiledSystem:
         fail = np.zeros(B, dtype=np.int64)
         Zall = np.empty((B, nsteps + 1, 2 * n)) if store == "all" else np.empty((1, 1, 1))
         Zf = np.zeros((B, 2 * n))
-        fn = self._m.rollout_batch_all if store == "all" else self._m.rollout_batch  # type: ignore[attr-defined]
         w0 = time.perf_counter()
-        if self._c is not None:
-            # the C library: each rollout by the scalar kernel of the single rollout, on threads
-            nt = int(self._m._nthreads()) if self._module_backend == "numba" else (os.cpu_count() or 1)  # type: ignore[attr-defined]
-            self._c.batch(Z0, P, self._angle0.copy(), float(t0), float(dt), int(nsteps),
-                          Zall if store == "all" else Zf, store == "all", acc, status, fail, nt)
-            zf = Zf
-        elif self._module_backend == "numba":
+        nbm = self._numba_module() if (self._c is None or self._batch_numba) else None
+        if nbm is not None:
+            fn = nbm.rollout_batch_all if store == "all" else nbm.rollout_batch  # type: ignore[attr-defined]
             fn(Z0, P, self._angle0.copy(), float(t0), float(dt), int(nsteps), Zall if store == "all" else Zf,
                acc, status, fail)
+            zf = Zf
+        elif self._c is not None:
+            # the C library: each rollout by the scalar kernel of the single rollout, on threads
+            nb = sys.modules.get("numba")
+            nt = int(nb.get_num_threads()) if nb is not None else (os.cpu_count() or 1)
+            self._c.batch(Z0, P, self._angle0.copy(), float(t0), float(dt), int(nsteps),
+                          Zall if store == "all" else Zf, store == "all", acc, status, fail, nt)
             zf = Zf
         else:
             zf = np.empty((B, 2 * n))
@@ -547,33 +596,29 @@ def compile_system(
         raise ArgumentError(f"system must be a symbolic MechanicalSystem, got {type(system).__name__}")
     if law is not None and not isinstance(law, TrackingLaw):
         raise ArgumentError(f"law must be a TrackingLaw, got {type(law).__name__}")
-    be = _resolve_backend(backend)
+    be = _resolve_backend(backend, cache)
     c_path = be == "c"
-    if c_path:
-        be = "numba" if "numba" in available_backends() else "python"
+    # the C rollout loads the pure-Python text of the module (no numba import); numba's flavour follows on demand
+    mod_be = "python" if c_path else be
     timings: dict[str, float] = {}
     key = cache_key(system, law, reference, outputs, method)
     w1 = time.perf_counter()
     timings["key"] = w1 - w0
-    mod = _cache.load_module(key, be) if cache else None
+    mod = _cache.load_module(key, mod_be) if cache else None
     from_cache = mod is not None
+    spec = src = None
     if mod is None:
         spec = build_spec(system, law, reference, outputs, method, key=key)
         w2 = time.perf_counter()
         timings["spec"] = w2 - w1
-        src = generate_source(spec, be)
+        src = generate_source(spec, mod_be)
         w1 = time.perf_counter()
         timings["codegen"] = w1 - w2
         if cache:
             # None when the cache directory is refused (a CacheWarning says why): run the source uncached
-            mod = _cache.write_module(key, be, src)
+            mod = _cache.write_module(key, mod_be, src)
         if mod is None:
-            import types
-
-            mod = types.ModuleType(f"ukdyn_fast_k_{key}_{be}_nocache")
-            # the source is ukdyn's own code generation from SymPy objects (never user text), the
-            # same text that the cached path verifies and runs; an in-memory module gets no numba disk cache
-            exec(compile(src, f"<ukdyn.fast {key}>", "exec"), mod.__dict__)
+            mod = _memory_module(key, mod_be, src)
     timings["load"] = time.perf_counter() - w1
     crun = None
     if c_path:
@@ -581,18 +626,26 @@ def compile_system(
 
         w1 = time.perf_counter()
         crun, tcc, _ = load_or_build(key, None, None, system.n) if cache else (None, 0.0, False)
-        if crun is None:
-            if "spec" not in timings:
+        if crun is None and cache:
+            if spec is None:
                 spec = build_spec(system, law, reference, outputs, method, key=key)
-                src = generate_source(spec, be)
-            crun, tcc, _ = load_or_build(key, spec, src, system.n) if cache else (None, 0.0, False)
+                src = generate_source(spec, mod_be)
+            crun, tcc, _ = load_or_build(key, spec, src, system.n)
         timings["cc"] = tcc
         timings["c_load"] = time.perf_counter() - w1 - tcc
         if crun is None:
-            why = ("cache=False (the C library lives in the private cache directory)" if not cache else
-                   "the C kernel could not be built or the cache directory was refused")
-            warnings.warn(f"ukdyn.fast: backend='c' not used: {why}; the single rollout runs on {be}",
-                          BackendNotice, stacklevel=2)
+            be = _fallback_backend()
+            if backend == "c":
+                why = ("cache=False (the C library lives in the private cache directory)" if not cache else
+                       "the C kernel could not be built or the cache directory was refused")
+                warnings.warn(f"ukdyn.fast: backend='c' not used: {why}; the single rollout runs on {be}",
+                              BackendNotice, stacklevel=2)
+            if be != mod_be:
+                w1 = time.perf_counter()
+                mod = _flavour(mod, mod_be, key, be, cache)
+                timings["load"] += time.perf_counter() - w1
+        else:
+            be = "python"
     defaults = parameter_table(system, law)
     t0 = reference.t0 if hasattr(reference, "t0") else 0.0
     cs = CompiledSystem(mod, backend=be, key=key, n=system.n, defaults=defaults, angle0=angle_state(reference, t0),
@@ -601,4 +654,11 @@ def compile_system(
                         c_rollout=crun)
     if crun is not None:
         cs.backend = "c"
+        cs._batch_numba = backend == "auto"
+        pure = mod
+
+        def numba_flavour() -> ModuleType | None:
+            return _flavour(pure, "python", key, "numba", cache) if "numba" in available_backends() else None
+
+        cs._numba_loader = numba_flavour
     return cs
