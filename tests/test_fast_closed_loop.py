@@ -100,7 +100,10 @@ def test_dense_mass_matrix_double_pendulum_pure_vs_simulate():
 def test_missing_backend_falls_back_with_notice(monkeypatch, rod_pendulum):
     from ukdyn.fast import system as fs
 
+    from ukdyn.fast import cbackend
+
     monkeypatch.setattr(fs, "available_backends", lambda: ("python",))
+    monkeypatch.setattr(cbackend, "c_compiler", lambda: None)  # with a C compiler "auto" is the C rollout
     monkeypatch.setattr(fs, "_NOTICED", set())
     s = rod_pendulum
     with pytest.warns(fast.BackendNotice) as rec:

@@ -10,11 +10,13 @@ write is refused with a :class:`CacheWarning`.  A rollout that blows up or whose
 holonomic constraints drift ends with error code 7 or 8
 (:class:`~ukdyn.errors.DivergenceError`, see :data:`ukdyn.fast.codegen.ERRORS`).
 
-``compile_system(..., backend="c")`` compiles the single rollout ahead of time with the
-machine's C compiler instead of numba's JIT (:mod:`ukdyn.fast.cbackend`; the same numbers bit
-for bit, a cold start in about a second for the paper's model; numba when there is no
-compiler).  ``CompiledSystem.timings`` reports the seconds of every phase (cache key,
-symbolic spec, code generation, load, C compiler, first-call JIT).
+When a C compiler is on the machine, ``compile_system`` (``backend="auto"``, the default)
+compiles the single rollout ahead of time with it instead of numba's JIT
+(:mod:`ukdyn.fast.cbackend`; the same numbers bit for bit, a cold start in about a second for
+the paper's model) and compiles numba's SIMD batch kernel on the first batch only;
+``backend="c"`` runs batches on the scalar C kernel too (no numba at all), ``backend="numba"``
+keeps numba for everything.  ``CompiledSystem.timings`` reports the seconds of every phase
+(cache key, symbolic spec, code generation, load, C compiler, first-call JIT).
 
 Install the compiled backend with ``pip install 'ukdyn[fast]'``.
 """

@@ -241,7 +241,9 @@ class CompiledSystem:
     ----------
     backend : str
         ``"numba"``, ``"python"`` or ``"c"`` (single rollout from the C library of
-        :mod:`ukdyn.fast.cbackend`; batches and :meth:`rhs` through the numba or pure module).
+        :mod:`ukdyn.fast.cbackend`; :meth:`rhs` through the numba flavour of the generated module,
+        loaded on first use, or the pure one without numba; batches on the C kernel's threads, or on
+        numba's SIMD kernel when ``compile_system`` was given ``backend="auto"``).
     key : str
         Cache key.
     parameter_names : tuple of str
@@ -255,9 +257,11 @@ class CompiledSystem:
         Seconds per phase: ``"key"`` (cache key of the symbolic inputs), ``"spec"``
         (symbolic derivation: ukdyn's index-one forms and the tracking law's forces),
         ``"codegen"`` (source generation), ``"load"`` (write/verify/import the module),
-        then, filled by the first call of each, ``"jit_rollout"`` and ``"jit_batch"``
-        (numba's compile, or its disk-cache load, plus that first short run).  A
-        module found in the cache has no ``"spec"``/``"codegen"`` entries.
+        ``"cc"`` and ``"c_load"`` (C compiler and library load, C path only), then,
+        filled by the first call of each, ``"jit_rollout"`` and ``"jit_batch"`` (numba's
+        compile, or its disk-cache load, plus that first short run) and, on the C path,
+        ``"load_numba"`` (the numba flavour of the module, on the first :meth:`rhs` or
+        numba batch).  A module found in the cache has no ``"spec"``/``"codegen"`` entries.
     """
 
     def __init__(self, module: object, *, backend: str, key: str, n: int, defaults: Mapping[str, float],
@@ -572,15 +576,19 @@ def compile_system(
     method : ButcherTableau
         Explicit Runge–Kutta tableau (classical RK4 by default, Eqs. (94)–(95)).
     backend : {"auto", "numba", "python", "c"}
-        ``"auto"`` uses numba when it is installed and otherwise the pure
-        path, with a one-line :class:`BackendNotice`.  ``"c"`` compiles the
-        single rollout ahead of time with the machine's C compiler
+        ``"auto"`` compiles the single rollout with the machine's C compiler when
+        there is one (``$CC``, ``cc`` or ``gcc``) and ``cache=True``, as ``"c"``
+        does, but runs batches on numba's SIMD kernel (compiled on the first
+        batch, then kept in numba's disk cache); without a compiler (or with
+        ``cache=False``) it is ``"numba"``, and the pure path when numba is
+        missing, with a one-line :class:`BackendNotice`.  ``"c"`` compiles the
+        single rollout ahead of time with the C compiler
         (:mod:`ukdyn.fast.cbackend`: seconds less of JIT on a cold start, the
-        same numbers bit for bit); batches run the same scalar C kernel on
-        threads (no numba compile at all; numba's SIMD batch kernel is ~2-3x
-        faster per rollout once compiled, so ``"numba"`` suits very large
-        batches).  Needs ``cache=True`` (the library lives in the private
-        cache).  Without a C compiler it falls back to ``"auto"`` with a notice.
+        same numbers bit for bit) and runs batches on the same scalar C kernel
+        on threads (no numba compile at all; numba's SIMD batch kernel is
+        several times faster per rollout once compiled).  Needs ``cache=True``
+        (the library lives in the private cache).  Without a C compiler it
+        falls back to numba with a notice.  Every choice gives the same numbers.
     cache : bool
         Reuse/keep the generated module in :func:`ukdyn.fast.cache_dir`, a
         private directory (mode 0700) whose entries are authenticated before
