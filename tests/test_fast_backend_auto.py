@@ -57,7 +57,7 @@ def _quiet(system, **kw):
         return fast.compile_system(system, **kw)
 
 
-def test_auto_with_compiler_is_c_and_numbers_equal_numba(cache, pend):
+def test_auto_with_compiler_is_c_and_numbers_equal_numba(cache, pend, monkeypatch):
     s, q0, qd0 = pend
     auto = _quiet(s)
     if cbackend.c_compiler() is None:
@@ -69,14 +69,18 @@ def test_auto_with_compiler_is_c_and_numbers_equal_numba(cache, pend):
     ref = _quiet(s, backend=REF)
     a = auto.rollout(q0, qd0, t_final=0.5, dt=1e-3)
     _same(a.z, ref.rollout(q0, qd0, t_final=0.5, dt=1e-3).z)
-    # the numba flavour of the module is built only for a batch (or rhs), not for the single rollout
+    # the numba flavour of the module is built only for a large batch (or rhs), not for the single rollout
     assert "load_numba" not in auto.timings
     Q0 = np.array([q0] * 3)
     Q0[:, 0] += np.linspace(0.0, 0.02, 3)
-    b = auto.rollout_batch(Q0, qd0, t_final=0.3, dt=1e-3)
+    small = auto.rollout_batch(Q0, qd0, t_final=0.3, dt=1e-3)  # 900 steps < C_BATCH_STEPS: the C threads
+    assert "load_numba" not in auto.timings
+    monkeypatch.setattr(fsys, "C_BATCH_STEPS", 900)
+    b = auto.rollout_batch(Q0, qd0, t_final=0.3, dt=1e-3)  # numba's SIMD kernel (when numba is there)
     assert b.status.tolist() == [0] * 3
     if "numba" in fast.available_backends():
         assert "load_numba" in auto.timings and (cache / f"k_{auto.key}_numba.py").exists()
+    np.testing.assert_array_equal(small.z_final, b.z_final)
     for i in range(3):
         np.testing.assert_array_equal(b.z_final[i], auto.rollout(Q0[i], qd0, t_final=0.3, dt=1e-3,
                                                                  check_initial=False).z[-1])
@@ -106,7 +110,11 @@ def test_auto_same_numbers_with_and_without_compiler(cache, duffing, monkeypatch
     p = {"k": 2.0, "c": 0.7}
     with_cc = _quiet(duffing)
     a = with_cc.rollout([1.2], [0.0], t_final=2.0, dt=1e-2, params=p)
+    monkeypatch.setattr(fsys, "C_BATCH_STEPS", 1)  # the SIMD kernel, as for a large batch
     ab = with_cc.rollout_batch(np.array([[1.2], [0.4]]), [0.0], t_final=2.0, dt=1e-2, params=p)
+    monkeypatch.setattr(fsys, "C_BATCH_STEPS", 10**9)
+    np.testing.assert_array_equal(ab.z_final, with_cc.rollout_batch(np.array([[1.2], [0.4]]), [0.0], t_final=2.0,
+                                                                    dt=1e-2, params=p).z_final)
     monkeypatch.setattr(cbackend, "c_compiler", lambda: None)
     without = _quiet(duffing)
     assert with_cc.backend == "c" and without.backend != "c"

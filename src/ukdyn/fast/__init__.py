@@ -13,7 +13,7 @@ holonomic constraints drift ends with error code 7 or 8
 When a C compiler is on the machine, ``compile_system`` (``backend="auto"``, the default)
 compiles the single rollout ahead of time with it instead of numba's JIT
 (:mod:`ukdyn.fast.cbackend`; the same numbers bit for bit, a cold start in about a second for
-the paper's model) and compiles numba's SIMD batch kernel on the first batch only;
+the paper's model) and compiles numba's SIMD batch kernel on the first large batch only;
 ``backend="c"`` runs batches on the scalar C kernel too (no numba at all), ``backend="numba"``
 keeps numba for everything.  ``CompiledSystem.timings`` reports the seconds of every phase
 (cache key, symbolic spec, code generation, load, C compiler, first-call JIT).

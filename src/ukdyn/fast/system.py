@@ -40,6 +40,13 @@ class BackendNotice(UserWarning):
 
 _NOTICED: set[str] = set()
 
+C_BATCH_STEPS = 1_000_000
+"""After ``backend="auto"`` chose the C rollout, a batch of fewer rollout steps than this (B × N)
+runs on the C kernel's threads, a larger one on numba's SIMD kernel.  The C kernel takes about
+0.5 µs (paper model) to 5 µs (bicycle) per step, under a few seconds for such a batch, against
+5–40 s for numba's first compile of the SIMD kernel, which is 2–4× faster per rollout afterwards
+(and kept in numba's disk cache).  Either way each result equals its single rollout bit for bit."""
+
 
 def available_backends() -> tuple[str, ...]:
     """Backends usable in this environment: ``("numba", "python")`` or ``("python",)``."""
@@ -243,7 +250,7 @@ class CompiledSystem:
         ``"numba"``, ``"python"`` or ``"c"`` (single rollout from the C library of
         :mod:`ukdyn.fast.cbackend`; :meth:`rhs` through the numba flavour of the generated module,
         loaded on first use, or the pure one without numba; batches on the C kernel's threads, or on
-        numba's SIMD kernel when ``compile_system`` was given ``backend="auto"``).
+        numba's SIMD kernel for a large batch when ``compile_system`` was given ``backend="auto"``).
     key : str
         Cache key.
     parameter_names : tuple of str
@@ -448,8 +455,10 @@ class CompiledSystem:
         """Many rollouts at once, in parallel over the batch (numba's threads, all cores).
 
         With ``backend="c"`` every rollout runs the C kernel of :meth:`rollout` (threads, no
-        numba compile); else numba's SIMD kernel.  Either way each result equals its single
-        rollout bit for bit.
+        numba compile); else numba's SIMD kernel.  After ``backend="auto"`` with a C compiler,
+        a batch of fewer than :data:`C_BATCH_STEPS` rollout steps (B × N) runs the C kernel and
+        a larger one numba's SIMD kernel (compiled on first use).  Either way each result equals
+        its single rollout bit for bit.
 
         Parameters
         ----------
@@ -503,7 +512,8 @@ class CompiledSystem:
         Zall = np.empty((B, nsteps + 1, 2 * n)) if store == "all" else np.empty((1, 1, 1))
         Zf = np.zeros((B, 2 * n))
         w0 = time.perf_counter()
-        nbm = self._numba_module() if (self._c is None or self._batch_numba) else None
+        big = B * nsteps >= C_BATCH_STEPS
+        nbm = self._numba_module() if (self._c is None or (self._batch_numba and big)) else None
         if nbm is not None:
             fn = nbm.rollout_batch_all if store == "all" else nbm.rollout_batch  # type: ignore[attr-defined]
             fn(Z0, P, self._angle0.copy(), float(t0), float(dt), int(nsteps), Zall if store == "all" else Zf,
@@ -578,8 +588,9 @@ def compile_system(
     backend : {"auto", "numba", "python", "c"}
         ``"auto"`` compiles the single rollout with the machine's C compiler when
         there is one (``$CC``, ``cc`` or ``gcc``) and ``cache=True``, as ``"c"``
-        does, but runs batches on numba's SIMD kernel (compiled on the first
-        batch, then kept in numba's disk cache); without a compiler (or with
+        does, but runs batches of :data:`C_BATCH_STEPS` rollout steps or more
+        on numba's SIMD kernel (compiled on the first such batch, then kept in
+        numba's disk cache); without a compiler (or with
         ``cache=False``) it is ``"numba"``, and the pure path when numba is
         missing, with a one-line :class:`BackendNotice`.  ``"c"`` compiles the
         single rollout ahead of time with the C compiler
