@@ -127,11 +127,16 @@ def test_cli_gain_pairs_and_bad_gains(tmp_path):
 
 @pytest.mark.slow
 def test_window_defaults_to_the_last_60_percent_and_is_checked():
-    """T = 1 s: the default window is (0.4, 1.0) and pos_rms is finite; a window outside the run is refused."""
+    """T = 1 s: the default window is (0.4, 1.0), pos_rms is the RMS of the error over it; a window outside the run is refused."""
     res = robustness_study(trajectories=("ellipse",), runs=1, seed=0, t_final=1.0, dt=5e-3,
                            controllers=("regular",), include_ideal=False, workers=1)
     assert res.settings["window"] == [0.4, 1.0]
-    assert all(np.isfinite(r["pos_rms"]) for r in res.rows)
+    # pos_rms is the RMS of the stored error history ||p - r|| over t in [0.4, 1.0], recomputed here
+    err = res.errors[("ellipse", "regular")][0]
+    inside = (res.t >= 0.4 - 1e-12) & (res.t <= 1.0 + 1e-12)
+    assert inside.sum() == 121  # 0.4, 0.405, ..., 1.0 at dt = 5e-3
+    (row,) = [r for r in res.rows if r["case"] == 0]
+    assert row["pos_rms"] == pytest.approx(float(np.sqrt(np.mean(err[inside] ** 2))), rel=1e-12)
     with pytest.raises(ValueError, match="overlap"):
         robustness_study(trajectories=("ellipse",), runs=1, t_final=1.0, window=(2.0, 5.0), workers=1)
 
