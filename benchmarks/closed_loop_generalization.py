@@ -10,6 +10,8 @@ position error exceeds 1 m counts as diverged.  Writes a CSV with one row per
 position RMS and the worst of each controller.
 
     PYTHONPATH=src python benchmarks/closed_loop_generalization.py --t-final 3 --out gen.csv
+    PYTHONPATH=src python benchmarks/closed_loop_generalization.py --t-final 2.5 --cases "start + 2Nm limit" \
+        --trajectories spiral-5-turns,slow-0.1m/s --controllers lqr,lqr-bounded --out sub.csv
 """
 
 from __future__ import annotations
@@ -25,7 +27,7 @@ import sympy as sp
 from ukdyn.control import Disturbances, robustness_study
 from ukdyn.planning import GAMMA, T, Path, Plan, TimeLaw, eight_path
 
-CONTROLLERS = ("regular", "regular-bounded", "lqr", "kanayama", "dfl")
+CONTROLLERS = ("regular", "regular-bounded", "lqr", "lqr-bounded", "kanayama", "dfl")
 
 
 def plans() -> list[Plan]:
@@ -63,13 +65,20 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--dt", type=float, default=5e-3)
     ap.add_argument("--controllers", default=",".join(CONTROLLERS))
     ap.add_argument("--cases", default=",".join(CASES))
+    ap.add_argument("--trajectories", default=",".join(p.name for p in plans()),
+                    help="comma-separated plan names (default all six)")
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--out", default="closed_loop_generalization.csv")
     a = ap.parse_args(argv)
     ctrls = tuple(c for c in a.controllers.split(",") if c)
     cols = ["case", "trajectory", "controller", "pos_rms", "final_error", "max_error", "peak_torque", "effort",
             "settling_time", "saturation_time", "diverged", "failed"]
-    trajs = plans()
+    wanted = [x for x in a.trajectories.split(",") if x]
+    known = {p.name: p for p in plans()}
+    unknown = sorted(set(wanted) - set(known))
+    if unknown:
+        ap.error(f"unknown trajectories {unknown}; choose from {sorted(known)}")
+    trajs = [known[x] for x in wanted]
     rows = []
     t_start = time.perf_counter()
     with open(a.out, "w", newline="") as fh:

@@ -127,3 +127,49 @@ def test_bounded_keeps_the_ideal_accuracy_on_the_paper_plans(plant):
         m = tracking_metrics(plan, rollout(plant, make_controller("regular-bounded", plan, plant=plant), q0, qd0,
                                            t_final=5.0, dt=5e-3))
         assert m.x_rms <= tol and m.y_rms <= tol
+
+
+def test_lateral_error_bound_clips_only_beyond_the_implied_heading(plant):
+    """Within c k_θ / k_n the wrapped law is the LQR bit for bit; beyond, it sees the clipped offset (the
+    moment it asks equals the LQR's at the bound) and the implied heading k_n e_n / k_θ is c."""
+    from ukdyn.control import LQR_HEADING_CORRECTION, LateralErrorBound
+
+    plan = ukdyn.paper_ellipse()
+    lqr = make_controller("lqr", plan, plant=plant, t_final=0.5).law
+    w = LateralErrorBound(lqr)
+    t = 0.2
+    q_r, qd_r = plan.state(t)
+    phi = lqr.reference_state(t)[2]
+    n = np.array([-np.sin(phi), np.cos(phi)])
+    K = lqr.gain(t)
+    b = w.bound(t)
+    assert b == pytest.approx(LQR_HEADING_CORRECTION * np.linalg.norm(K[:, 2]) / np.linalg.norm(K[:, :2] @ n),
+                              rel=1e-12)
+    assert 0.01 < b < 0.2  # the 20 cm start is outside: the clip is active there
+    np.testing.assert_array_equal(w(t, q_r, qd_r), lqr(t, q_r, qd_r))  # on the plan: the feedforward
+    inside = q_r + np.r_[0.9 * b * n, 0.0]
+    np.testing.assert_array_equal(w(t, inside, qd_r), lqr(t, inside, qd_r))
+    far, at = q_r + np.r_[0.2 * n, 0.0], q_r + np.r_[b * n, 0.0]
+    np.testing.assert_allclose(w(t, far, qd_r), lqr(t, at, qd_r), rtol=1e-12, atol=1e-9)
+    with pytest.raises(GainDesignError, match="max_heading_correction"):
+        LateralErrorBound(lqr, max_heading_correction=2.0)
+    with pytest.raises(GainDesignError, match="gain-scheduled"):
+        LateralErrorBound(lambda t, q, qd: np.zeros(2))
+
+
+@pytest.mark.slow
+def test_bounded_lqr_holds_a_large_start_where_the_lqr_diverges(plant):
+    """20 cm / 0.3 rad start under a declared 2 N m limit: the LQR diverges (> 1 m off), lqr-bounded
+    settles below 1 mm within 1 s and never asks more than the limit."""
+    limit = 2.0
+    plan = ukdyn.paper_ellipse()
+    q0, qd0 = perturbed_initial_state(plan, Disturbances(lateral=0.2, heading=0.3))
+    kw = dict(t_final=1.5, dt=5e-3, torque_limit=limit)
+    m = {}
+    for c in ("lqr", "lqr-bounded"):
+        ctrl = make_controller(c, plan, plant=plant, torque_limit=limit, t_final=1.5)
+        m[c] = tracking_metrics(plan, rollout(plant, ctrl, q0, qd0, **kw))
+    assert m["lqr"].max_error > 1.0
+    assert m["lqr-bounded"].max_error < 0.25 and m["lqr-bounded"].final_error < 1e-3
+    assert m["lqr-bounded"].settling_time < 1.0
+    assert m["lqr-bounded"].peak_torque <= limit and m["lqr-bounded"].saturation_time == 0.0

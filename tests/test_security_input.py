@@ -215,6 +215,8 @@ BASELINE = {
     # ukdyn.control
     "ukdyn.control.Disturbances": lambda F: {},
     "ukdyn.control.CorrectionBound": lambda F: {},
+    "ukdyn.control.LateralErrorBound": lambda F: dict(law=importlib.import_module("ukdyn.control").LQRTracking(
+        plant=F.plant, feedforward=F.controller, plan=F.plan, Q=np.eye(6), R=np.eye(2), t_final=0.1)),
     "ukdyn.control.KanayamaTracking": lambda F: dict(plant=F.plant, plan=F.plan),
     "ukdyn.control.DFLTracking": lambda F: dict(plant=F.plant, plan=F.plan),
     "ukdyn.control.computed_torque": lambda F: dict(plant=F.plant, t=0.0, q=F.plan.state(0.0)[0],

@@ -14,7 +14,8 @@
 * :class:`Disturbances`, :func:`rollout`, :func:`tracking_metrics` (:class:`TrackingMetrics`).
 * :func:`robustness_study`, :func:`write_study`, :func:`make_controller`.
 * :class:`KanayamaTracking`, :class:`DFLTracking` — classic baselines (:mod:`.baselines`).
-* :class:`CorrectionBound` — saturation-aware corrections (:mod:`.saturation`).
+* :class:`CorrectionBound` — saturation-aware corrections (:mod:`.saturation`);
+  :class:`LateralErrorBound` — the lateral error of a linear design clipped (no heading wind-up).
 """
 
 from typing import TYPE_CHECKING
@@ -29,7 +30,7 @@ from .linear import (LQRTracking, constraint_sensor, dlqr_gain, linearize, lqr_g
                      place_gain, uk_ekf_step, zoh_discretize)
 from .plant import FastLaw, ParametricPlant
 from .sampled import SampledFeedback, SamplingDesignError, SamplingError, is_sampled
-from .saturation import UNICYCLE_CORRECTION_CAPS, CorrectionBound, unicycle_channels
+from .saturation import LQR_HEADING_CORRECTION, UNICYCLE_CORRECTION_CAPS, CorrectionBound, LateralErrorBound, unicycle_channels
 from .stabilized import baumgarte as baumgarte  # deprecated name of stabilized_constraint, not in __all__
 from .stabilized import check_second_order_gains, stabilized_constraint
 
@@ -48,7 +49,8 @@ __all__ = [
     "is_sampled", "robustness_study", "rollout", "tracking_metrics", "travel_direction", "write_study",
     "ALL_CONTROLLERS", "BASELINES", "CorrectionBound", "DFLTracking", "DFL_GAINS", "DIVERGENCE_ERROR", "INNER_GAINS",
     "KANAYAMA_GAINS", "KanayamaTracking", "LQR_Q", "LQR_R", "REGULAR_GAINS", "SETTLING_ERROR", "SamplingDesignError",
-    "UNICYCLE_CORRECTION_CAPS", "computed_torque", "make_controller", "unicycle_channels",
+    "UNICYCLE_CORRECTION_CAPS", "computed_torque", "make_controller", "unicycle_channels", "LateralErrorBound",
+    "LQR_HEADING_CORRECTION",
 ]
 
 # The unicycle's laws and robustness study live in ukdyn.robots (the case study sits above the

@@ -434,11 +434,15 @@ class LQRTracking:
             Ks.append(Kr @ T.T)
         return ts, np.array(Ks)
 
-    def __call__(self, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+    def gain(self, t: float) -> np.ndarray:
+        """Full-state gain K(t), shape (n_u, 2n): the schedule interpolated linearly at t."""
         ts, Ks = self.gains
         j = int(np.clip(np.searchsorted(ts, t) - 1, 0, len(ts) - 2)) if len(ts) > 1 else 0
         w = 0.0 if len(ts) == 1 else float(np.clip((t - ts[j]) / (ts[j + 1] - ts[j]), 0.0, 1.0))
-        K = Ks[j] if len(ts) == 1 else (1 - w) * Ks[j] + w * Ks[j + 1]
+        return Ks[j] if len(ts) == 1 else (1 - w) * Ks[j] + w * Ks[j + 1]
+
+    def __call__(self, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        K = self.gain(t)
         z = self.reference_state(t)
         n = self.plant.n
         u_ff = np.asarray(self.feedforward(t, z[:n], z[n:]), float)

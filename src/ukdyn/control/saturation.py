@@ -46,7 +46,8 @@ import numpy as np
 from ..validation import refuses_text
 from .errors import GainDesignError
 
-__all__ = ["CorrectionBound", "UNICYCLE_CORRECTION_CAPS", "RELATIVE_CAP", "CAP_SPEED", "unicycle_channels", "authority_scale"]
+__all__ = ["CorrectionBound", "UNICYCLE_CORRECTION_CAPS", "RELATIVE_CAP", "CAP_SPEED", "unicycle_channels", "authority_scale",
+           "LateralErrorBound", "LQR_HEADING_CORRECTION"]
 
 CAP_SPEED = 1.0
 """v_0 (m/s) of the speed scaling max(1, (v_r / v_0)²) of the fixed caps."""
@@ -172,3 +173,72 @@ class CorrectionBound:
         if self.torque_limit is None:
             return du
         return authority_scale(u_ff, du, self.torque_limit, margin=self.margin) * du
+
+
+LQR_HEADING_CORRECTION = 1.0
+"""c (rad) of :class:`LateralErrorBound`: the lateral error the ``lqr-bounded`` design sees is clipped
+so that the heading correction it implies, k_n e_n / k_θ, is at most 1 rad (on the 0.1 m/s circle 1.3 rad
+already diverges after a 20 cm start, 0.5 rad settles slower on every plan)."""
+
+
+@refuses_text()
+class LateralErrorBound:
+    """A gain-scheduled tracking law that sees its lateral error clipped: the inner saturation of Teel's nesting.
+
+    For the unicycle the moment channel of a linear design acts as
+    −(k_n e_n + k_θ e_θ + …): a lateral offset e_n is corrected by turning
+    the robot to the heading error −(k_n / k_θ) e_n.  For a large offset that
+    heading is far outside the linearization (with the ``lqr`` weights
+    k_n / k_θ ≈ 13–22 rad/m: 20 cm ask for ~4 rad), and once the moment
+    channel saturates the heading loop winds up and the run diverges.  With
+    the position error split along the planned tangent t_φ and normal n_φ,
+    this wrapper clips
+
+        e_n → clip(e_n, ±c k_θ / k_n),   k_n = ‖K(t) [n_φ; 0]‖,  k_θ = ‖K(t) e_θ‖,
+
+    so the implied heading correction is at most c, and passes the state with
+    the clipped error to the law.  Inside |e_n| ≤ c k_θ / k_n the law is
+    evaluated on the true state (bit for bit), on the plan it is the
+    feedforward.
+
+    Parameters
+    ----------
+    law : LQRTracking
+        The linear design (its :meth:`~ukdyn.control.LQRTracking.gain` and
+        ``reference_state``); coordinates (x, y, θ).
+    max_heading_correction : float
+        c (rad, 0 < c < π/2), default :data:`LQR_HEADING_CORRECTION`.
+    """
+
+    def __init__(self, law, *, max_heading_correction: float = LQR_HEADING_CORRECTION) -> None:
+        c = max_heading_correction
+        if isinstance(c, bool) or not isinstance(c, (int, float)) or not 0 < c < math.pi / 2:
+            raise GainDesignError(f"max_heading_correction must be in (0, π/2) rad, got {c!r}")
+        if not (callable(law) and hasattr(law, "gain") and hasattr(law, "reference_state")):
+            raise GainDesignError(f"LateralErrorBound needs a gain-scheduled law such as LQRTracking, "
+                                  f"got {type(law).__name__}")
+        self.law = law
+        self.max_heading_correction = float(c)
+
+    def bound(self, t: float) -> float:
+        """The clip c k_θ / k_n (m) of the lateral error at t."""
+        K = self.law.gain(t)
+        phi = float(self.law.reference_state(t)[2])
+        k_n = float(np.linalg.norm(K[:, 0] * -math.sin(phi) + K[:, 1] * math.cos(phi)))
+        k_th = float(np.linalg.norm(K[:, 2]))
+        return math.inf if k_n == 0.0 else self.max_heading_correction * k_th / k_n
+
+    def __call__(self, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        """u, shape (n_u,): the law on the state with the clipped lateral error."""
+        z = self.law.reference_state(t)
+        phi = float(z[2])
+        nx, ny = -math.sin(phi), math.cos(phi)
+        q = np.asarray(q, float)
+        e_n = nx * (q[0] - z[0]) + ny * (q[1] - z[1])
+        b = self.bound(t)
+        if abs(e_n) > b:
+            q = q.copy()
+            shift = math.copysign(b, e_n) - e_n
+            q[0] += shift * nx
+            q[1] += shift * ny
+        return self.law(t, q, qd)

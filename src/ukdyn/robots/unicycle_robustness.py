@@ -56,7 +56,10 @@ limit both scale their correction to the authority left (no clipping, no wind-up
 and under a declared delay they predict the state (:class:`SampledFeedback`).
 ``regular-bounded`` / ``lqr-bounded``: the same with the correction's force and
 moment capped (:data:`~ukdyn.control.saturation.UNICYCLE_CORRECTION_CAPS`) whatever
-the limit: bounded torque demands for large offsets.  ``kanayama``, ``dfl``:
+the limit: bounded torque demands for large offsets; ``lqr-bounded`` also sees its
+lateral error clipped so that the heading correction it implies stays within
+:data:`~ukdyn.control.saturation.LQR_HEADING_CORRECTION`
+(:class:`~ukdyn.control.saturation.LateralErrorBound`, no wind-up of the heading loop).  ``kanayama``, ``dfl``:
 :data:`BASELINES`."""
 COMBINED = Disturbances(parameter_scale={"m": 1.1, "I_zz": 1.1}, lateral=0.05, heading=0.05,
                         position_noise=1e-3, heading_noise=1e-3)
@@ -200,7 +203,8 @@ def make_controller(name: str, plan: Plan, *, plant: ParametricPlant | None = No
         A plain ``u(t, q, qd)`` or a :class:`SampledFeedback`.
     """
     from ..control.baselines import DFLTracking, KanayamaTracking
-    from ..control.saturation import CAP_SPEED, RELATIVE_CAP, UNICYCLE_CORRECTION_CAPS, CorrectionBound, unicycle_channels
+    from ..control.saturation import (CAP_SPEED, RELATIVE_CAP, UNICYCLE_CORRECTION_CAPS, CorrectionBound,
+                                      LateralErrorBound, unicycle_channels)
 
     if name not in ALL_CONTROLLERS:
         raise ValueError(f"unknown controller {name!r}; choose from {ALL_CONTROLLERS}")
@@ -237,7 +241,7 @@ def make_controller(name: str, plan: Plan, *, plant: ParametricPlant | None = No
     lqr = LQRTracking(plant=plant, feedforward=ff, plan=plan, Q=LQR_Q if Q is None else Q,
                       R=LQR_R if R is None else R, t_final=t_final, sample_time=dt)
     lqr.gains  # noqa: B018 -- designed here, before any worker is forked
-    return SampledFeedback(lqr, plan.state, **opts)
+    return SampledFeedback(LateralErrorBound(lqr) if bounded else lqr, plan.state, **opts)
 
 
 def _controller(name: str, plan: Plan, *, omega: float, zeta: float, kappa: float,
