@@ -173,3 +173,24 @@ def test_bounded_lqr_holds_a_large_start_where_the_lqr_diverges(plant):
     assert m["lqr-bounded"].max_error < 0.25 and m["lqr-bounded"].final_error < 1e-3
     assert m["lqr-bounded"].settling_time < 1.0
     assert m["lqr-bounded"].peak_torque <= limit and m["lqr-bounded"].saturation_time == 0.0
+
+
+@pytest.mark.slow
+def test_declared_noise_lowers_the_bandwidth(plant):
+    """Under declared 5 mm / 5 mrad pose noise (EKF in the loop, the same sensor noise for both),
+    regular-bounded with the lower-bandwidth gains tracks closer and asks less torque than with the
+    noise-free gains; an invalid declaration is refused."""
+    from ukdyn.control import robustness_study
+
+    dist = Disturbances(position_noise=5e-3, heading_noise=5e-3)
+    m = {}
+    for declare in (True, False):
+        res = robustness_study(trajectories=[(ukdyn.paper_ellipse(), 1.5)], runs=1, seed=0, disturbances=dist,
+                               controllers=("regular-bounded",), include_ideal=False, workers=1,
+                               declare_noise=declare)
+        m[declare] = res.rows[0]
+        assert res.settings["declared"]["position_noise"] == (5e-3 if declare else 0.0)
+    assert m[True]["pos_rms"] < 0.9 * m[False]["pos_rms"]
+    assert m[True]["peak_torque"] < m[False]["peak_torque"]
+    with pytest.raises(ukdyn.UkdynError, match="position_noise"):
+        make_controller("regular-bounded", ukdyn.paper_ellipse(), plant=plant, position_noise=-1.0)

@@ -38,7 +38,7 @@ from .unicycle_laws import paper_law, regular_law, travel_direction
 
 __all__ = ["StudyResult", "robustness_study", "write_study", "make_controller", "default_plant", "TRAJECTORIES",
            "CONTROLLERS", "BASELINES", "ALL_CONTROLLERS", "COMBINED", "LQR_Q", "LQR_R", "REGULAR_GAINS", "METRICS",
-           "BOUNDED_LATERAL_RATE"]
+           "BOUNDED_LATERAL_RATE", "NOISY_REGULAR_GAINS"]
 
 TRAJECTORIES: dict[str, Callable[[], Plan]] = {"ellipse": paper_ellipse, "eight": paper_eight}
 CONTROLLERS = ("paper", "regular", "lqr")
@@ -141,6 +141,10 @@ LQR_R = np.eye(2)
 BOUNDED_LATERAL_RATE = 8.0
 """Lateral decay rate |v| κ (1/s) that the ``-bounded`` designs keep on slow plans: κ = max(κ, rate / v̄)."""
 
+NOISY_REGULAR_GAINS: dict[str, float] = {"omega": 10.0, "kappa": 3.0, "kappa_rate": 3.0}
+"""Lower-bandwidth gains of ``regular-bounded`` under declared pose noise: ω (rad/s), κ (1/m) and the
+lateral rate (1/s) are capped at these values (the high-gain defaults follow the estimate's noise)."""
+
 _PLANT: list = []
 
 
@@ -164,7 +168,7 @@ def make_controller(name: str, plan: Plan, *, plant: ParametricPlant | None = No
                     max_heading_correction: float | None = None, torque_limit: float | None = None,
                     delay_steps: int = 0, correction_caps: tuple[float, float] | None = None,
                     Q: np.ndarray | None = None, R: np.ndarray | None = None,
-                    kappa_rate: float | None = BOUNDED_LATERAL_RATE):
+                    kappa_rate: float | None = BOUNDED_LATERAL_RATE, position_noise: float = 0.0):
     """A controller of the study for any plan of the unicycle (names: :data:`ALL_CONTROLLERS`).
 
     Parameters
@@ -196,6 +200,10 @@ def make_controller(name: str, plan: Plan, *, plant: ParametricPlant | None = No
         at |v| κ, so on a slow plan κ is raised to ``kappa_rate`` / v̄ (v̄ the
         median planned speed) to keep that rate (default
         :data:`BOUNDED_LATERAL_RATE`; None keeps κ).
+    position_noise : float
+        Declared standard deviation (m) of the pose measurement.  If > 0,
+        ``regular-bounded`` caps ω, κ and ``kappa_rate`` at
+        :data:`NOISY_REGULAR_GAINS` (less noise passed to the wheels).
 
     Returns
     -------
@@ -221,6 +229,13 @@ def make_controller(name: str, plan: Plan, *, plant: ParametricPlant | None = No
     if name == "dfl":
         return DFLTracking(plant, plan)
     bounded = name.endswith("-bounded")
+    if not (isinstance(position_noise, (int, float)) and math.isfinite(position_noise) and position_noise >= 0):
+        raise ArgumentError(f"position_noise must be a standard deviation >= 0 (m), got {position_noise!r}")
+    if name == "regular-bounded" and position_noise > 0:
+        g = NOISY_REGULAR_GAINS
+        omega = tuple(min(w, g["omega"]) for w in omega) if isinstance(omega, (tuple, list)) else min(omega, g["omega"])
+        kappa = min(kappa, g["kappa"])
+        kappa_rate = None if kappa_rate is None else min(kappa_rate, g["kappa_rate"])
     bound = None
     if bounded:
         p = dict(zip(plant.parameter_names, plant.nominal))
@@ -421,7 +436,8 @@ def robustness_study(*, trajectories: Sequence = ("ellipse", "eight"), runs: int
                      include_ideal: bool = True, progress: bool = False,
                      rollout_fn: Callable = rollout, workers: int | None = None,
                      max_heading_correction: float | None = None, declare_torque_limit: bool = True,
-                     declare_delay: bool = True, correction_caps: tuple[float, float] | None = None) -> StudyResult:
+                     declare_delay: bool = True, correction_caps: tuple[float, float] | None = None,
+                     declare_noise: bool = True) -> StudyResult:
     """Run every controller on the ideal case and on ``runs`` perturbed cases per trajectory.
 
     Parameters
@@ -464,6 +480,9 @@ def robustness_study(*, trajectories: Sequence = ("ellipse", "eight"), runs: int
         delay (:func:`make_controller`); False measures them unaware.
     correction_caps : (float, float), optional
         Caps of the ``-bounded`` designs.
+    declare_noise : bool
+        Tell the designs the disturbances' pose noise (``position_noise`` of
+        :func:`make_controller`); False keeps the noise-free gains.
 
     Returns
     -------
@@ -495,7 +514,8 @@ def robustness_study(*, trajectories: Sequence = ("ellipse", "eight"), runs: int
     p_true = plant.parameters(scale=disturbances.parameter_scale)
     total = len(trajs) * len(controllers) * (runs + int(include_ideal))
     declared: dict[str, Any] = {"torque_limit": disturbances.torque_limit if declare_torque_limit else None,
-                "delay_steps": disturbances.delay_steps if declare_delay else 0}
+                "delay_steps": disturbances.delay_steps if declare_delay else 0,
+                "position_noise": disturbances.position_noise if declare_noise else 0.0}
     setups = []
     for nm, plan, T in trajs:
         _say(progress, f"{nm}: deriving and building the controllers {', '.join(controllers)} ...")
