@@ -141,9 +141,11 @@ LQR_R = np.eye(2)
 BOUNDED_LATERAL_RATE = 8.0
 """Lateral decay rate |v| κ (1/s) that the ``-bounded`` designs keep on slow plans: κ = max(κ, rate / v̄)."""
 
-NOISY_REGULAR_GAINS: dict[str, float] = {"omega": 10.0, "kappa": 3.0, "kappa_rate": 3.0}
+NOISY_REGULAR_GAINS: dict[str, float] = {"omega": 10.0, "kappa": 3.0, "kappa_rate": 3.0, "max_speed": 5.0}
 """Lower-bandwidth gains of ``regular-bounded`` under declared pose noise: ω (rad/s), κ (1/m) and the
-lateral rate (1/s) are capped at these values (the high-gain defaults follow the estimate's noise)."""
+lateral rate (1/s) are capped at these values (the high-gain defaults follow the estimate's noise), on
+plans whose median speed is at most ``max_speed`` (m/s); faster plans keep the defaults (on an eight
+at ~18 m/s, ω = 10 rad/s tracks worse under 5 mm noise than ω = 40 rad/s)."""
 
 _PLANT: list = []
 
@@ -203,7 +205,8 @@ def make_controller(name: str, plan: Plan, *, plant: ParametricPlant | None = No
     position_noise : float
         Declared standard deviation (m) of the pose measurement.  If > 0,
         ``regular-bounded`` caps ω, κ and ``kappa_rate`` at
-        :data:`NOISY_REGULAR_GAINS` (less noise passed to the wheels).
+        :data:`NOISY_REGULAR_GAINS` on plans up to its ``max_speed`` (less
+        noise passed to the wheels).
 
     Returns
     -------
@@ -231,9 +234,11 @@ def make_controller(name: str, plan: Plan, *, plant: ParametricPlant | None = No
     bounded = name.endswith("-bounded")
     if not (isinstance(position_noise, (int, float)) and math.isfinite(position_noise) and position_noise >= 0):
         raise ArgumentError(f"position_noise must be a standard deviation >= 0 (m), got {position_noise!r}")
-    if name == "regular-bounded" and position_noise > 0:
+    if (name == "regular-bounded" and position_noise > 0
+            and _typical_speed(plan, t_final) <= NOISY_REGULAR_GAINS["max_speed"]):
         g = NOISY_REGULAR_GAINS
-        omega = tuple(min(w, g["omega"]) for w in omega) if isinstance(omega, (tuple, list)) else min(omega, g["omega"])
+        omega = ((min(omega[0], g["omega"]), min(omega[1], g["omega"])) if isinstance(omega, (tuple, list))
+                 else min(omega, g["omega"]))
         kappa = min(kappa, g["kappa"])
         kappa_rate = None if kappa_rate is None else min(kappa_rate, g["kappa_rate"])
     bound = None
