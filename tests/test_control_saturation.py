@@ -157,7 +157,6 @@ def test_lateral_error_bound_clips_only_beyond_the_implied_heading(plant):
         LateralErrorBound(lambda t, q, qd: np.zeros(2))
 
 
-@pytest.mark.slow
 def test_bounded_lqr_holds_a_large_start_where_the_lqr_diverges(plant):
     """20 cm / 0.3 rad start under a declared 2 N m limit: the LQR diverges (> 1 m off), lqr-bounded
     settles below 1 mm within 1 s and never asks more than the limit."""
@@ -175,7 +174,6 @@ def test_bounded_lqr_holds_a_large_start_where_the_lqr_diverges(plant):
     assert m["lqr-bounded"].peak_torque <= limit and m["lqr-bounded"].saturation_time == 0.0
 
 
-@pytest.mark.slow
 def test_declared_noise_lowers_the_bandwidth(plant):
     """Under declared 5 mm / 5 mrad pose noise (EKF in the loop, the same sensor noise for both),
     regular-bounded with the lower-bandwidth gains tracks closer and asks less torque than with the
