@@ -39,7 +39,7 @@ from .unicycle_laws import paper_law, regular_law, travel_direction
 __all__ = ["StudyResult", "StudySetup", "StudyContext", "CaseRun", "build_study_context", "run_case", "study_settings",
            "study_references", "robustness_study", "write_study", "make_controller", "default_plant", "TRAJECTORIES",
            "CONTROLLERS", "BASELINES", "ALL_CONTROLLERS", "COMBINED", "LQR_Q", "LQR_R", "REGULAR_GAINS", "METRICS",
-           "BOUNDED_LATERAL_RATE"]
+           "BOUNDED_LATERAL_RATE", "NOISY_REGULAR_GAINS"]
 
 TRAJECTORIES: dict[str, Callable[[], Plan]] = {"ellipse": paper_ellipse, "eight": paper_eight}
 CONTROLLERS = ("paper", "regular", "lqr")
@@ -57,7 +57,10 @@ limit both scale their correction to the authority left (no clipping, no wind-up
 and under a declared delay they predict the state (:class:`SampledFeedback`).
 ``regular-bounded`` / ``lqr-bounded``: the same with the correction's force and
 moment capped (:data:`~ukdyn.control.saturation.UNICYCLE_CORRECTION_CAPS`) whatever
-the limit: bounded torque demands for large offsets.  ``kanayama``, ``dfl``:
+the limit: bounded torque demands for large offsets; ``lqr-bounded`` also sees its
+lateral error clipped so that the heading correction it implies stays within
+:data:`~ukdyn.control.saturation.LQR_HEADING_CORRECTION`
+(:class:`~ukdyn.control.saturation.LateralErrorBound`, no wind-up of the heading loop).  ``kanayama``, ``dfl``:
 :data:`BASELINES`."""
 COMBINED = Disturbances(parameter_scale={"m": 1.1, "I_zz": 1.1}, lateral=0.05, heading=0.05,
                         position_noise=1e-3, heading_noise=1e-3)
@@ -139,6 +142,12 @@ LQR_R = np.eye(2)
 BOUNDED_LATERAL_RATE = 8.0
 """Lateral decay rate |v| κ (1/s) that the ``-bounded`` designs keep on slow plans: κ = max(κ, rate / v̄)."""
 
+NOISY_REGULAR_GAINS: dict[str, float] = {"omega": 10.0, "kappa": 3.0, "kappa_rate": 3.0, "max_speed": 5.0}
+"""Lower-bandwidth gains of ``regular-bounded`` under declared pose noise: ω (rad/s), κ (1/m) and the
+lateral rate (1/s) are capped at these values (the high-gain defaults follow the estimate's noise), on
+plans whose median speed is at most ``max_speed`` (m/s); faster plans keep the defaults (on an eight
+at ~18 m/s, ω = 10 rad/s tracks worse under 5 mm noise than ω = 40 rad/s)."""
+
 _PLANT: list = []
 
 
@@ -162,7 +171,7 @@ def make_controller(name: str, plan: Plan, *, plant: ParametricPlant | None = No
                     max_heading_correction: float | None = None, torque_limit: float | None = None,
                     delay_steps: int = 0, correction_caps: tuple[float, float] | None = None,
                     Q: np.ndarray | None = None, R: np.ndarray | None = None,
-                    kappa_rate: float | None = BOUNDED_LATERAL_RATE):
+                    kappa_rate: float | None = BOUNDED_LATERAL_RATE, position_noise: float = 0.0):
     """A controller of the study for any plan of the unicycle (names: :data:`ALL_CONTROLLERS`).
 
     Parameters
@@ -194,6 +203,11 @@ def make_controller(name: str, plan: Plan, *, plant: ParametricPlant | None = No
         at |v| κ, so on a slow plan κ is raised to ``kappa_rate`` / v̄ (v̄ the
         median planned speed) to keep that rate (default
         :data:`BOUNDED_LATERAL_RATE`; None keeps κ).
+    position_noise : float
+        Declared standard deviation (m) of the pose measurement.  If > 0,
+        ``regular-bounded`` caps ω, κ and ``kappa_rate`` at
+        :data:`NOISY_REGULAR_GAINS` on plans up to its ``max_speed`` (less
+        noise passed to the wheels).
 
     Returns
     -------
@@ -201,7 +215,8 @@ def make_controller(name: str, plan: Plan, *, plant: ParametricPlant | None = No
         A plain ``u(t, q, qd)`` or a :class:`SampledFeedback`.
     """
     from ..control.baselines import DFLTracking, KanayamaTracking
-    from ..control.saturation import CAP_SPEED, RELATIVE_CAP, UNICYCLE_CORRECTION_CAPS, CorrectionBound, unicycle_channels
+    from ..control.saturation import (CAP_SPEED, RELATIVE_CAP, UNICYCLE_CORRECTION_CAPS, CorrectionBound,
+                                      LateralErrorBound, unicycle_channels)
 
     if name not in ALL_CONTROLLERS:
         raise ValueError(f"unknown controller {name!r}; choose from {ALL_CONTROLLERS}")
@@ -218,6 +233,15 @@ def make_controller(name: str, plan: Plan, *, plant: ParametricPlant | None = No
     if name == "dfl":
         return DFLTracking(plant, plan)
     bounded = name.endswith("-bounded")
+    if not (isinstance(position_noise, (int, float)) and math.isfinite(position_noise) and position_noise >= 0):
+        raise ArgumentError(f"position_noise must be a standard deviation >= 0 (m), got {position_noise!r}")
+    if (name == "regular-bounded" and position_noise > 0
+            and _typical_speed(plan, t_final) <= NOISY_REGULAR_GAINS["max_speed"]):
+        g = NOISY_REGULAR_GAINS
+        omega = ((min(omega[0], g["omega"]), min(omega[1], g["omega"])) if isinstance(omega, (tuple, list))
+                 else min(omega, g["omega"]))
+        kappa = min(kappa, g["kappa"])
+        kappa_rate = None if kappa_rate is None else min(kappa_rate, g["kappa_rate"])
     bound = None
     if bounded:
         p = dict(zip(plant.parameter_names, plant.nominal))
@@ -238,7 +262,7 @@ def make_controller(name: str, plan: Plan, *, plant: ParametricPlant | None = No
     lqr = LQRTracking(plant=plant, feedforward=ff, plan=plan, Q=LQR_Q if Q is None else Q,
                       R=LQR_R if R is None else R, t_final=t_final, sample_time=dt)
     lqr.gains  # noqa: B018 -- designed here, before any worker is forked
-    return SampledFeedback(lqr, plan.state, **opts)
+    return SampledFeedback(LateralErrorBound(lqr) if bounded else lqr, plan.state, **opts)
 
 
 def _controller(name: str, plan: Plan, *, omega: float, zeta: float, kappa: float,
@@ -503,7 +527,8 @@ def robustness_study(*, trajectories: Sequence = ("ellipse", "eight"), runs: int
                      include_ideal: bool = True, progress: bool = False,
                      rollout_fn: Callable = rollout, workers: int | None = None,
                      max_heading_correction: float | None = None, declare_torque_limit: bool = True,
-                     declare_delay: bool = True, correction_caps: tuple[float, float] | None = None) -> StudyResult:
+                     declare_delay: bool = True, correction_caps: tuple[float, float] | None = None,
+                     declare_noise: bool = True) -> StudyResult:
     """Run every controller on the ideal case and on ``runs`` perturbed cases per trajectory.
 
     Parameters
@@ -546,6 +571,9 @@ def robustness_study(*, trajectories: Sequence = ("ellipse", "eight"), runs: int
         delay (:func:`make_controller`); False measures them unaware.
     correction_caps : (float, float), optional
         Caps of the ``-bounded`` designs.
+    declare_noise : bool
+        Tell the designs the disturbances' pose noise (``position_noise`` of
+        :func:`make_controller`); False keeps the noise-free gains.
 
     Returns
     -------
@@ -563,7 +591,8 @@ def robustness_study(*, trajectories: Sequence = ("ellipse", "eight"), runs: int
                               t_final=t_final, dt=dt, window=window, omega=omega, zeta=zeta, kappa=kappa,
                               accel_std=accel_std, rollout_fn=rollout_fn, max_heading_correction=max_heading_correction,
                               declare_torque_limit=declare_torque_limit, declare_delay=declare_delay,
-                              correction_caps=correction_caps, progress=progress)
+                              correction_caps=correction_caps, declare_noise=declare_noise,
+                              progress=progress)
     setups = ctx.setups
     global _CASE_CONTEXT
     _CASE_CONTEXT = ctx
@@ -618,7 +647,7 @@ def build_study_context(*, trajectories: Sequence = ("ellipse", "eight"), seed: 
                         kappa: float = 8.0, accel_std: float = 20.0, rollout_fn: Callable = rollout,
                         max_heading_correction: float | None = None, declare_torque_limit: bool = True,
                         declare_delay: bool = True, correction_caps: tuple[float, float] | None = None,
-                        progress: bool = False) -> StudyContext:
+                        declare_noise: bool = True, progress: bool = False) -> StudyContext:
     """Validate the options of a robustness study and build its plant, estimators and controllers.
 
     The arguments are those of :func:`robustness_study` (without the number
@@ -650,6 +679,9 @@ def build_study_context(*, trajectories: Sequence = ("ellipse", "eight"), seed: 
         Tell the sampled designs the torque limit and the delay.
     correction_caps : (float, float), optional
         Caps of the ``-bounded`` designs.
+    declare_noise : bool
+        Tell the designs the disturbances' pose noise (``position_noise`` of
+        :func:`make_controller`).
     progress : bool
         Phase messages on stderr.
 
@@ -680,7 +712,8 @@ def build_study_context(*, trajectories: Sequence = ("ellipse", "eight"), seed: 
     plant = default_plant()
     p_true = plant.parameters(scale=disturbances.parameter_scale)
     declared: dict[str, Any] = {"torque_limit": disturbances.torque_limit if declare_torque_limit else None,
-                "delay_steps": disturbances.delay_steps if declare_delay else 0}
+                "delay_steps": disturbances.delay_steps if declare_delay else 0,
+                "position_noise": disturbances.position_noise if declare_noise else 0.0}
     setups = []
     for nm, plan, T in trajs:
         _say(progress, f"{nm}: deriving and building the controllers {', '.join(controllers)} ...")
