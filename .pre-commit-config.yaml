@@ -7,6 +7,12 @@ repos:
         entry: ruff check
         language: system
         types: [python]
+      - id: ruff-format
+        name: ruff format (src/)
+        entry: ruff format
+        language: system
+        types: [python]
+        files: ^src/
       - id: mypy
         name: mypy (src/)
         entry: mypy

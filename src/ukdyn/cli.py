@@ -114,8 +114,7 @@ def _build_parser() -> tuple[argparse.ArgumentParser, dict[str, argparse.Argumen
             continue  # sub-command not installed in this build
         p = sub.add_parser(name, help=help_text, description=help_text)
         mod.add_arguments(p)
-        p.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
-                       help="show the full traceback of an error")
+        p.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help="show the full traceback of an error")
         p.set_defaults(_run=mod.run)
         subs[name] = p
     return parser, subs
@@ -182,8 +181,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             except Exception as exc:  # noqa: BLE001 - the last line of defence: one line, not a traceback
                 if debug:
                     raise
-                _say(f"{prog}: internal error: {type(exc).__name__}: {_one_line(exc)} "
-                     "(run with --debug for the traceback and please report it)")
+                _say(
+                    f"{prog}: internal error: {type(exc).__name__}: {_one_line(exc)} "
+                    "(run with --debug for the traceback and please report it)"
+                )
                 return 1
     finally:
         output_command.reset(token)

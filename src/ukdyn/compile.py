@@ -87,8 +87,7 @@ class Kernel:
     shape: tuple[int, ...]
     signals: tuple[tuple[str, int], ...]
 
-    def __call__(self, t: float, q: np.ndarray, qd: np.ndarray | None = None,
-                 r: np.ndarray | None = None) -> np.ndarray:
+    def __call__(self, t: float, q: np.ndarray, qd: np.ndarray | None = None, r: np.ndarray | None = None) -> np.ndarray:
         args = [t, *q]
         if qd is not None:
             args.extend(qd)

@@ -163,9 +163,11 @@ class Constraint:
         nonlinear = [s for s in jacobian(first, coords.qdd_vec) if sp.simplify(s) != 0]  # every d²h_i/dq''²
         if not nonlinear:
             return []
-        return [f"acceleration constraint {self.name!r} is not linear in q'' "
-                f"(Eq. 12 requires h = A_h q'' - b_h); e.g. d²h/dq''² contains {nonlinear[0]}. "
-                "Rewrite it so that q'' appears only linearly"]
+        return [
+            f"acceleration constraint {self.name!r} is not linear in q'' "
+            f"(Eq. 12 requires h = A_h q'' - b_h); e.g. d²h/dq''² contains {nonlinear[0]}. "
+            "Rewrite it so that q'' appears only linearly"
+        ]
 
     def index_one(self, coords: Coordinates) -> IndexOneForm:
         """A and b of this constraint at the acceleration level (Eqs. 12–16)."""

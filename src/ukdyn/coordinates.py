@@ -104,8 +104,10 @@ def coordinates(names: str | Sequence[str], *, time: str = "t") -> Coordinates:
     derived = {n + suffix for n in names for suffix in ("dot", "ddot")}
     clash = sorted(set(names) & derived)
     if clash:
-        problems.append(f"coordinate names {clash} collide with the generated velocity/acceleration "
-                        "symbols (<name>dot, <name>ddot); rename them")
+        problems.append(
+            f"coordinate names {clash} collide with the generated velocity/acceleration "
+            "symbols (<name>dot, <name>ddot); rename them"
+        )
     if problems:
         raise ModelError("invalid coordinates: " + "; ".join(problems))
     q = tuple(sp.Symbol(n, real=True) for n in names)

@@ -73,8 +73,9 @@ class DivergenceMonitor:
         Growth factor of ||z|| that counts as a blow-up; None switches it off.
     """
 
-    def __init__(self, system: NumericSystem, t0: float, q0: np.ndarray, qd0: np.ndarray, *,
-                 drift_tol: float | None, blowup: float | None) -> None:
+    def __init__(
+        self, system: NumericSystem, t0: float, q0: np.ndarray, qd0: np.ndarray, *, drift_tol: float | None, blowup: float | None
+    ) -> None:
         self.system = system
         self.drift_tol = _positive("drift_tol", drift_tol)
         self.blowup = _positive("blowup", blowup)
@@ -115,7 +116,7 @@ class DivergenceMonitor:
                 return Divergence(i, float(t), "||z|| (the state blew up)", nz, self.z_limit)
         if self.drift_tol is None:
             return None
-        q, qd = z[: self.n], z[self.n:]
+        q, qd = z[: self.n], z[self.n :]
         s = self.system
         if self.f0 is not None:
             raw = s.position_residual(t, q)  # type: ignore[misc]
@@ -143,14 +144,21 @@ class DivergenceMonitor:
 
     def message(self, div: Divergence, *, dt: float, method: str) -> str:
         """What happened, when, the quantity, and what to try."""
-        what = (f"{div.quantity} = {div.value:.3g} exceeds {div.limit:.3g} at t = {div.t:.6g}")
+        what = f"{div.quantity} = {div.value:.3g} exceeds {div.limit:.3g} at t = {div.t:.6g}"
         if div.quantity.startswith("||z||"):
             rule = f"blowup = {self.blowup:g} times max(1, ||z0||)"
-            hint = (f"The {method} step dt = {dt:g} is too large for these dynamics: try a smaller dt "
-                    "(or an adaptive method such as method='RK45'); pass blowup=None to switch this check off")
+            hint = (
+                f"The {method} step dt = {dt:g} is too large for these dynamics: try a smaller dt "
+                "(or an adaptive method such as method='RK45'); pass blowup=None to switch this check off"
+            )
         else:
-            rule = f"drift_tol = {self.drift_tol:g} times max(1, ||q0||)" if div.quantity.startswith("|f|") \
+            rule = (
+                f"drift_tol = {self.drift_tol:g} times max(1, ||q0||)"
+                if div.quantity.startswith("|f|")
                 else f"drift_tol = {self.drift_tol:g} times max(1, ||q'0||)"
-            hint = (f"Try a smaller dt (now {dt:g}), or constraint stabilization "
-                    "(ukdyn.stabilization.baumgarte_system or simulate_projected), or a larger drift_tol")
+            )
+            hint = (
+                f"Try a smaller dt (now {dt:g}), or constraint stabilization "
+                "(ukdyn.stabilization.baumgarte_system or simulate_projected), or a larger drift_tol"
+            )
         return f"the run diverged: {what} ({rule}); the result ends there. {hint}"

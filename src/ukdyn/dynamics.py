@@ -24,6 +24,8 @@ class SampledController(Protocol):
 
     def apply(self, t: float, held: Any) -> np.ndarray:
         """The input u at time t while ``held`` is held."""
+
+
 """A control law ``u = controller(t, q, qd)`` returning the n_u inputs of Eq. (29)."""
 
 
@@ -87,8 +89,7 @@ def forward_dynamics(
         if ef.shape != (sysn.n,):
             raise ShapeError(f"extra_force must have shape ({sysn.n},), got {ef.shape}")
         Q = Q + ef
-    return udwadia_kalaba(terms.M, Q, terms.A, terms.b, rtol=rtol, groups=terms.groups,
-                          on_inconsistent=on_inconsistent)
+    return udwadia_kalaba(terms.M, Q, terms.A, terms.b, rtol=rtol, groups=terms.groups, on_inconsistent=on_inconsistent)
 
 
 def is_sampled(controller: object) -> bool:
@@ -120,10 +121,12 @@ def uncallable_law_hint(obj: object) -> str:
 
     if not isinstance(obj, (TrackingLaw, NumericTrackingLaw, TrackingDerivation)):
         return ""
-    return (f" (a {type(obj).__name__} is not a controller: bind the law to its reference, "
-            "FastLaw(law, plan.reference) or law.controller(plan.reference) for a TrackingLaw, "
-            "TrackingController(law, plan.reference) for a NumericTrackingLaw, "
-            "TrackingController(NumericTrackingLaw(derivation), plan.reference) for a TrackingDerivation)")
+    return (
+        f" (a {type(obj).__name__} is not a controller: bind the law to its reference, "
+        "FastLaw(law, plan.reference) or law.controller(plan.reference) for a TrackingLaw, "
+        "TrackingController(law, plan.reference) for a NumericTrackingLaw, "
+        "TrackingController(NumericTrackingLaw(derivation), plan.reference) for a TrackingDerivation)"
+    )
 
 
 def call_controller(controller: Controller | None, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray | None:
@@ -135,8 +138,9 @@ def call_controller(controller: Controller | None, t: float, q: np.ndarray, qd: 
     except UkdynError:
         raise
     except Exception as exc:
-        exc.add_note(f"ukdyn: raised by the controller at t = {t:.6g}, q = {np.asarray(q).tolist()}, "
-                     f"qd = {np.asarray(qd).tolist()}")
+        exc.add_note(
+            f"ukdyn: raised by the controller at t = {t:.6g}, q = {np.asarray(q).tolist()}, qd = {np.asarray(qd).tolist()}"
+        )
         raise
 
 

@@ -128,9 +128,15 @@ def invalid_system_error(message: str, problems: tuple = (), kinds: tuple[type, 
     key = tuple(sorted(bases, key=lambda k: k.__qualname__))
     cls = _COMBINED.get(key)
     if cls is None:
-        cls = InvalidSystemError if not key else type(
-            "InvalidSystemError", (InvalidSystemError, *key),
-            {"__module__": __name__, "__qualname__": "InvalidSystemError", "__doc__": InvalidSystemError.__doc__})
+        cls = (
+            InvalidSystemError
+            if not key
+            else type(
+                "InvalidSystemError",
+                (InvalidSystemError, *key),
+                {"__module__": __name__, "__qualname__": "InvalidSystemError", "__doc__": InvalidSystemError.__doc__},
+            )
+        )
         _COMBINED[key] = cls
     return cls(message, problems)
 

@@ -44,17 +44,23 @@ from .simulate import SimulationResult
 
 __all__ = ["Variable", "result_variables", "export_mat", "export_hdf5", "software_versions", "PAPER_REFERENCE"]
 
-PAPER_REFERENCE = ("C. M. Pappalardo and D. Guida, On the dynamics and control of underactuated nonholonomic "
-                   "mechanical systems and applications to mobile robots, Springer-Verlag GmbH Germany, "
-                   "published online 15 November 2018")
+PAPER_REFERENCE = (
+    "C. M. Pappalardo and D. Guida, On the dynamics and control of underactuated nonholonomic "
+    "mechanical systems and applications to mobile robots, Springer-Verlag GmbH Germany, "
+    "published online 15 November 2018"
+)
 """The paper ukdyn implements (written into every file's metadata)."""
 
 UNKNOWN = "unknown"
 
 _TRACKING_COORD_UNITS = {"x": "m", "y": "m", "theta": "rad"}
 _TRACKING_INPUT_UNITS = {"u1": "N m", "u2": "N m"}
-_REFERENCE = {"xi": ("m", "planned x, ξ(γ(t))"), "eta": ("m", "planned y, η(γ(t))"),
-              "phi": ("rad", "planned heading φ(t), Eq. (57)"), "gamma": ("1", "curve parameter γ(t)")}
+_REFERENCE = {
+    "xi": ("m", "planned x, ξ(γ(t))"),
+    "eta": ("m", "planned y, η(γ(t))"),
+    "phi": ("rad", "planned heading φ(t), Eq. (57)"),
+    "gamma": ("1", "curve parameter γ(t)"),
+}
 
 
 @dataclass(frozen=True)
@@ -110,8 +116,9 @@ def _check_names(kind: str, given: Mapping[str, str] | None, known: tuple[str, .
     return given
 
 
-def result_variables(result: SimulationResult, *, coordinate_units: Mapping[str, str] | None = None,
-                     input_units: Mapping[str, str] | None = None) -> dict[str, Variable]:
+def result_variables(
+    result: SimulationResult, *, coordinate_units: Mapping[str, str] | None = None, input_units: Mapping[str, str] | None = None
+) -> dict[str, Variable]:
     """The arrays of a result with their units, as :class:`Variable` objects.
 
     Parameters
@@ -144,8 +151,7 @@ def result_variables(result: SimulationResult, *, coordinate_units: Mapping[str,
     names = tuple(result.coordinate_names) or tuple(f"q{i + 1}" for i in range(nv))
     # a Lie-group configuration (ukdyn.multibody, quaternions: nq ≠ nv): q has its own columns, and
     # coordinate_names name the velocities v; units given by name apply to either list
-    qnames = names if n == nv else (tuple(result.info.get("configuration_names", ()))
-                                     or tuple(f"q{i + 1}" for i in range(n)))
+    qnames = names if n == nv else (tuple(result.info.get("configuration_names", ())) or tuple(f"q{i + 1}" for i in range(n)))
     if len(qnames) != n:
         raise ModelError(f"the result's q has {n} columns but {len(qnames)} configuration names")
     cu = dict(_TRACKING_COORD_UNITS) if run is not None else {}
@@ -155,18 +161,21 @@ def result_variables(result: SimulationResult, *, coordinate_units: Mapping[str,
     acc = "generalized accelerations q''" if n == nv else "accelerations v'"
     out = {
         "t": Variable(np.asarray(result.t, float), ("s",), "time t^i of the grid, Eq. (93)"),
-        "q": Variable(result.q, qu if n == nv else tuple(cu.get(nm, UNKNOWN) for nm in qnames),
-                      "generalized coordinates q", qnames),
+        "q": Variable(
+            result.q, qu if n == nv else tuple(cu.get(nm, UNKNOWN) for nm in qnames), "generalized coordinates q", qnames
+        ),
         "qd": Variable(result.qd, tuple(_velocity_unit(u, 1) for u in qu), vel, names),
         "qdd": Variable(result.qdd, tuple(_velocity_unit(u, 2) for u in qu), acc, names),
-        "Qc": Variable(result.Qc, tuple(_force_unit(u) for u in qu),
-                       "physical constraint force Q_c, Eq. (26)", names),
+        "Qc": Variable(result.Qc, tuple(_force_unit(u) for u in qu), "physical constraint force Q_c, Eq. (26)", names),
     }
     if result.lam.size:
         k = result.lam.shape[1]
-        out["lam"] = Variable(result.lam, (UNKNOWN,) * k,
-                              "Lagrange multipliers λ of the physical constraints, Eq. (20) (unit set by each "
-                              "constraint's scaling)", tuple(f"lambda{i + 1}" for i in range(k)))
+        out["lam"] = Variable(
+            result.lam,
+            (UNKNOWN,) * k,
+            "Lagrange multipliers λ of the physical constraints, Eq. (20) (unit set by each constraint's scaling)",
+            tuple(f"lambda{i + 1}" for i in range(k)),
+        )
     if result.u is not None:
         k = result.u.shape[1]
         inames = tuple(result.input_names) or tuple(f"u{i + 1}" for i in range(k))
@@ -177,22 +186,24 @@ def result_variables(result: SimulationResult, *, coordinate_units: Mapping[str,
         raise ModelError(f"input_units {dict(input_units)} given, but the result has no inputs")
     if result.residual_f is not None:
         k = result.residual_f.shape[1]
-        out["residual_f"] = Variable(result.residual_f, (UNKNOWN,) * k,
-                                     "holonomic constraint values f(q, t) (position drift)",
-                                     tuple(f"f{i + 1}" for i in range(k)))
+        out["residual_f"] = Variable(
+            result.residual_f,
+            (UNKNOWN,) * k,
+            "holonomic constraint values f(q, t) (position drift)",
+            tuple(f"f{i + 1}" for i in range(k)),
+        )
     if result.residual_g is not None:
         k = result.residual_g.shape[1]
         ru = ("m/s",) * k if run is not None else (UNKNOWN,) * k
-        out["residual_g"] = Variable(result.residual_g, ru,
-                                     "velocity-level residuals (f_q q' + f_t, g(q, q', t))",
-                                     tuple(f"g{i + 1}" for i in range(k)))
+        out["residual_g"] = Variable(
+            result.residual_g, ru, "velocity-level residuals (f_q q' + f_t, g(q, q', t))", tuple(f"g{i + 1}" for i in range(k))
+        )
     out["residual_acc"] = Variable(result.residual_acc, (UNKNOWN,), "||A q'' - b|| (rows of mixed units)")
     if run is not None:
         for key, (unit, desc) in _REFERENCE.items():
             if key in run.reference:
                 out[f"reference_{key}"] = Variable(np.asarray(run.reference[key], float), (unit,), desc)
-        out["v"] = Variable(run.v, ("N m", "N m"), "v = B_vu u: longitudinal and angular control, Eq. (61)",
-                            ("v1", "v2"))
+        out["v"] = Variable(run.v, ("N m", "N m"), "v = B_vu u: longitudinal and angular control, Eq. (61)", ("v1", "v2"))
     return out
 
 
@@ -204,9 +215,15 @@ def software_versions() -> dict[str, str]:
 
     from . import __version__
 
-    return {"ukdyn": __version__, "python": platform.python_version(), "numpy": np.__version__,
-            "scipy": scipy.__version__, "sympy": sympy.__version__, "matplotlib": matplotlib.__version__,
-            "platform": platform.platform()}
+    return {
+        "ukdyn": __version__,
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "scipy": scipy.__version__,
+        "sympy": sympy.__version__,
+        "matplotlib": matplotlib.__version__,
+        "platform": platform.platform(),
+    }
 
 
 def _metadata(result, extra: Mapping[str, object] | None) -> dict[str, object]:
@@ -219,14 +236,12 @@ def _metadata(result, extra: Mapping[str, object] | None) -> dict[str, object]:
         "conventions": "time-major arrays (row i is t^i); SI units",
     }
     if isinstance(res, SimulationResult):
-        meta.update({"method": res.method, "status": int(res.status), "message": res.message,
-                     "n_steps": int(res.t.size - 1)})
+        meta.update({"method": res.method, "status": int(res.status), "message": res.message, "n_steps": int(res.t.size - 1)})
         if res.t.size > 1:
             meta["dt"] = float(res.t[1] - res.t[0])
             meta["t_final"] = float(res.t[-1])
     if isinstance(result, TrackingRun):
-        meta.update({"trajectory": result.name, "x_rms_eq100": result.x_rms, "y_rms_eq100": result.y_rms,
-                     "rms_unit": "m"})
+        meta.update({"trajectory": result.name, "x_rms_eq100": result.x_rms, "y_rms_eq100": result.y_rms, "rms_unit": "m"})
     meta.update({f"version_{k}": v for k, v in software_versions().items()})
     for k, v in (extra or {}).items():
         if not (isinstance(k, str) and re.fullmatch(r"[A-Za-z][A-Za-z0-9_]*", k)):
@@ -245,8 +260,10 @@ def _collect(results, coordinate_units, input_units) -> dict[str | None, tuple[d
         out: dict[str | None, tuple[dict[str, Variable], object]] = {}
         for name, r in results.items():
             if not (isinstance(name, str) and re.fullmatch(r"[A-Za-z][A-Za-z0-9_]{0,30}", name)):
-                raise ModelError(f"result name {name!r} must be a MATLAB identifier (a letter, then letters, "
-                                 "digits or _, at most 31 characters), e.g. 'eight_rounded_ics'")
+                raise ModelError(
+                    f"result name {name!r} must be a MATLAB identifier (a letter, then letters, "
+                    "digits or _, at most 31 characters), e.g. 'eight_rounded_ics'"
+                )
             out[name] = (result_variables(r, coordinate_units=coordinate_units, input_units=input_units), r)
         return out
     return {None: (result_variables(results, coordinate_units=coordinate_units, input_units=input_units), results)}
@@ -274,9 +291,15 @@ def _unit_value(var: Variable, dtype=object):
     return var.units[0] if var.data.ndim == 1 else np.array(var.units, dtype=dtype)
 
 
-def export_mat(results, path: str | os.PathLike, *, coordinate_units: Mapping[str, str] | None = None,
-               input_units: Mapping[str, str] | None = None, metadata: Mapping[str, object] | None = None,
-               overwrite: bool = False) -> Path:
+def export_mat(
+    results,
+    path: str | os.PathLike,
+    *,
+    coordinate_units: Mapping[str, str] | None = None,
+    input_units: Mapping[str, str] | None = None,
+    metadata: Mapping[str, object] | None = None,
+    overwrite: bool = False,
+) -> Path:
     """Write a MATLAB ``.mat`` file (version 5, ``scipy.io.savemat``).
 
     For one result the arrays are top-level variables (``load run.mat;
@@ -319,8 +342,7 @@ def export_mat(results, path: str | os.PathLike, *, coordinate_units: Mapping[st
         # each run's method, status, Δt, T (and RMS of a TrackingRun) go into its own struct: the file-level
         # struct once carried the first run's, e.g. status 0 for a mapping whose second run had diverged
         common = set(_metadata(None, metadata))
-        per_run = {name: {k: v for k, v in _metadata(r, None).items() if k not in common}
-                   for name, (_, r) in groups.items()}
+        per_run = {name: {k: v for k, v in _metadata(r, None).items() if k not in common} for name, (_, r) in groups.items()}
         meta = {k: v for k, v in meta.items() if k in common}
         meta["title"] = "ukdyn simulation results"
         meta["results"] = ", ".join(name for name in groups if name is not None)  # all named here
@@ -346,9 +368,15 @@ def export_mat(results, path: str | os.PathLike, *, coordinate_units: Mapping[st
     return _replace(tmp, p)
 
 
-def export_hdf5(results, path: str | os.PathLike, *, coordinate_units: Mapping[str, str] | None = None,
-                input_units: Mapping[str, str] | None = None, metadata: Mapping[str, object] | None = None,
-                overwrite: bool = False) -> Path:
+def export_hdf5(
+    results,
+    path: str | os.PathLike,
+    *,
+    coordinate_units: Mapping[str, str] | None = None,
+    input_units: Mapping[str, str] | None = None,
+    metadata: Mapping[str, object] | None = None,
+    overwrite: bool = False,
+) -> Path:
     """Write an HDF5 file (``h5py``; ``pip install 'ukdyn[export]'``).
 
     Every dataset has the attributes ``units`` (a string, or one string per

@@ -32,8 +32,9 @@ from .errors import ExpressionError, ShapeError, TextNotAllowedError
 
 __all__ = ["parse_expression", "as_expr", "as_matrix", "refuse_text", "FUNCTIONS", "LIMITS"]
 
-_TEXT_HINT = ("pass SymPy objects (sympy.Symbol, sympy.Matrix, ...) or numbers, or parse text with "
-              "ukdyn.expressions.parse_expression")
+_TEXT_HINT = (
+    "pass SymPy objects (sympy.Symbol, sympy.Matrix, ...) or numbers, or parse text with ukdyn.expressions.parse_expression"
+)
 
 
 def _path(base: str, key: object) -> str:
@@ -85,13 +86,16 @@ def refuse_text(value: object, what: str, *, keys: bool = True, max_items: int =
         if len(steps) > max_items:
             raise ExpressionError(f"{what} has more than {max_items} elements")
         if isinstance(v, (str, bytes, bytearray)):
-            raise TextNotAllowedError(f"{path(node)} is text ({type(v).__name__} {str(v)[:60]!r}); text is never "
-                                  f"evaluated: {_TEXT_HINT}")
+            raise TextNotAllowedError(
+                f"{path(node)} is text ({type(v).__name__} {str(v)[:60]!r}); text is never evaluated: {_TEXT_HINT}"
+            )
         if isinstance(v, np.ndarray):
             if v.dtype.kind in "USa":
                 idx = next(iter(np.ndindex(v.shape)), ())
-                raise TextNotAllowedError(f"{path(node)} is a NumPy array of text (dtype {v.dtype}, e.g. element "
-                                      f"{idx}); text is never evaluated: {_TEXT_HINT}")
+                raise TextNotAllowedError(
+                    f"{path(node)} is a NumPy array of text (dtype {v.dtype}, e.g. element "
+                    f"{idx}); text is never evaluated: {_TEXT_HINT}"
+                )
             if v.dtype.kind == "O":
                 if v.size > max_items:
                     raise ExpressionError(f"{what} has more than {max_items} elements")
@@ -113,8 +117,7 @@ def refuse_text(value: object, what: str, *, keys: bool = True, max_items: int =
 
 
 def _is_real_number(v: object) -> TypeGuard[int | float | np.integer | np.floating]:
-    return (isinstance(v, (int, float, np.integer, np.floating))
-            and not isinstance(v, (bool, np.bool_)))
+    return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, (bool, np.bool_))
 
 
 def as_expr(value: object, what: str = "expression") -> sp.Basic:
@@ -134,8 +137,7 @@ def as_expr(value: object, what: str = "expression") -> sp.Basic:
         text = isinstance(value, (str, bytes))
         hint = f"; text is never evaluated: {_TEXT_HINT}" if text else ""
         cls = TextNotAllowedError if text else ExpressionError
-        raise cls(f"{what} must be a SymPy expression or a real number, got {type(value).__name__} "
-                  f"{str(value)[:60]!r}{hint}")
+        raise cls(f"{what} must be a SymPy expression or a real number, got {type(value).__name__} {str(value)[:60]!r}{hint}")
     if isinstance(value, (int, np.integer)):
         return sp.Integer(int(value))
     if not math.isfinite(float(value)):
@@ -146,8 +148,9 @@ def as_expr(value: object, what: str = "expression") -> sp.Basic:
 _MATRIX_DEPTH = 3  # list of rows of entries, or a list of row matrices inside a list
 
 
-def as_matrix(value: object, what: str, shape: tuple[int | None, int | None] | None = None, *,
-              immutable: bool = False) -> sp.MatrixBase:
+def as_matrix(
+    value: object, what: str, shape: tuple[int | None, int | None] | None = None, *, immutable: bool = False
+) -> sp.MatrixBase:
     """A SymPy matrix from SymPy objects and real numbers, never from text.
 
     This is the one conversion every public entry point uses for symbolic
@@ -184,8 +187,9 @@ def as_matrix(value: object, what: str, shape: tuple[int | None, int | None] | N
         mat = value
     else:
         if not isinstance(value, (list, tuple, np.ndarray)):
-            raise ExpressionError(f"{what} must be a SymPy matrix or a list of rows of SymPy expressions and "
-                                  f"numbers, got {type(value).__name__}")
+            raise ExpressionError(
+                f"{what} must be a SymPy matrix or a list of rows of SymPy expressions and numbers, got {type(value).__name__}"
+            )
         stack: list[tuple[object, str, int]] = [(value, what, 0)]
         while stack:
             v, path, depth = stack.pop()
@@ -196,8 +200,7 @@ def as_matrix(value: object, what: str, shape: tuple[int | None, int | None] | N
                 stack.extend((x, f"{path}[{i}]", depth + 1) for i, x in enumerate(items))
             elif isinstance(v, np.ndarray):
                 if v.dtype.kind not in "biuf" or v.dtype.kind == "b":
-                    raise ExpressionError(f"{path} has dtype {v.dtype}; entries must be SymPy expressions or "
-                                          "real numbers")
+                    raise ExpressionError(f"{path} has dtype {v.dtype}; entries must be SymPy expressions or real numbers")
                 if v.ndim + depth > _MATRIX_DEPTH:
                     raise ShapeError(f"{what} is nested deeper than a matrix at {path}")
                 if v.dtype.kind == "f" and not np.all(np.isfinite(v)):
@@ -225,19 +228,44 @@ def as_matrix(value: object, what: str, shape: tuple[int | None, int | None] | N
 # ---------------------------------------------------------------------------- restricted parser
 
 FUNCTIONS: dict[str, object] = {
-    "sin": sp.sin, "cos": sp.cos, "tan": sp.tan, "asin": sp.asin, "acos": sp.acos, "atan": sp.atan,
-    "atan2": sp.atan2, "sinh": sp.sinh, "cosh": sp.cosh, "tanh": sp.tanh, "exp": sp.exp, "log": sp.log,
-    "sqrt": sp.sqrt, "sec": sp.sec, "csc": sp.csc, "cot": sp.cot,
+    "sin": sp.sin,
+    "cos": sp.cos,
+    "tan": sp.tan,
+    "asin": sp.asin,
+    "acos": sp.acos,
+    "atan": sp.atan,
+    "atan2": sp.atan2,
+    "sinh": sp.sinh,
+    "cosh": sp.cosh,
+    "tanh": sp.tanh,
+    "exp": sp.exp,
+    "log": sp.log,
+    "sqrt": sp.sqrt,
+    "sec": sp.sec,
+    "csc": sp.csc,
+    "cot": sp.cot,
 }
 """Smooth functions only: paths and time laws are differentiated three times, so
 non-smooth ones (abs, sign, floor, ...) are not offered."""
 
 # float versions of FUNCTIONS, to fold constant arguments (domain errors -> ValueError)
 _FLOAT_FUNCTIONS: dict[str, object] = {
-    "sin": math.sin, "cos": math.cos, "tan": math.tan, "asin": math.asin, "acos": math.acos,
-    "atan": math.atan, "atan2": math.atan2, "sinh": math.sinh, "cosh": math.cosh, "tanh": math.tanh,
-    "exp": math.exp, "log": math.log, "sqrt": math.sqrt,
-    "sec": lambda x: 1.0 / math.cos(x), "csc": lambda x: 1.0 / math.sin(x), "cot": lambda x: 1.0 / math.tan(x),
+    "sin": math.sin,
+    "cos": math.cos,
+    "tan": math.tan,
+    "asin": math.asin,
+    "acos": math.acos,
+    "atan": math.atan,
+    "atan2": math.atan2,
+    "sinh": math.sinh,
+    "cosh": math.cosh,
+    "tanh": math.tanh,
+    "exp": math.exp,
+    "log": math.log,
+    "sqrt": math.sqrt,
+    "sec": lambda x: 1.0 / math.cos(x),
+    "csc": lambda x: 1.0 / math.sin(x),
+    "cot": lambda x: 1.0 / math.tan(x),
 }
 _ARITY = {name: (2, 2) if name == "atan2" else (1, 2) if name == "log" else (1, 1) for name in FUNCTIONS}
 _CONSTANTS = {"pi": (sp.pi, math.pi), "E": (sp.E, math.e)}
@@ -245,13 +273,13 @@ _NOT_FINITE_NAMES = {"oo", "zoo", "nan", "NaN", "inf", "Infinity", "infinity", "
 _BAD_ATOMS = (sp.S.ComplexInfinity, sp.S.NaN, sp.S.Infinity, sp.S.NegativeInfinity, sp.S.ImaginaryUnit)
 
 LIMITS: dict[str, float] = {
-    "length": 2000,           # characters of text
-    "depth": 40,              # bracket nesting, and nesting of operators and calls in the tree
-    "unary_run": 3,           # consecutive + - ~ signs
-    "nodes": 1000,            # nodes of the Python syntax tree
-    "result_nodes": 20000,    # nodes of the resulting SymPy tree
-    "exponent": 64,           # |exponent| of a power
-    "magnitude": 1e300,       # |constant| (and numerator/denominator of a rational)
+    "length": 2000,  # characters of text
+    "depth": 40,  # bracket nesting, and nesting of operators and calls in the tree
+    "unary_run": 3,  # consecutive + - ~ signs
+    "nodes": 1000,  # nodes of the Python syntax tree
+    "result_nodes": 20000,  # nodes of the resulting SymPy tree
+    "exponent": 64,  # |exponent| of a power
+    "magnitude": 1e300,  # |constant| (and numerator/denominator of a rational)
     "function_argument": 1e8,  # |number| inside the argument of a function
     "derivative_nodes": 50000,  # predicted SymPy nodes of the third derivative (paths are differentiated 3x)
 }
@@ -275,8 +303,9 @@ def _prescan(text: str) -> None:
         if ch in "+-~":
             run += 1
             if run > LIMITS["unary_run"]:
-                raise ExpressionError(f"expression has more than {LIMITS['unary_run']:.0f} consecutive "
-                                      "signs (+, -); simplify them")
+                raise ExpressionError(
+                    f"expression has more than {LIMITS['unary_run']:.0f} consecutive signs (+, -); simplify them"
+                )
         elif not ch.isspace():
             run = 0
 
@@ -315,7 +344,8 @@ def parse_expression(text: str, variables: Mapping[str, sp.Symbol]) -> sp.Expr:
     if len(text) > LIMITS["length"]:
         raise ExpressionError(f"expression is longer than {LIMITS['length']:.0f} characters ({len(text)})")
     if not isinstance(variables, Mapping) or not all(
-            isinstance(k, str) and isinstance(v, sp.Symbol) for k, v in variables.items()):
+        isinstance(k, str) and isinstance(v, sp.Symbol) for k, v in variables.items()
+    ):
         raise ExpressionError("variables must map names (str) to sympy.Symbol objects")
     src = text.replace("^", "**").strip()
     if not src:
@@ -334,8 +364,10 @@ def _check_number(e: sp.Basic, where: str, fail) -> None:
     """|p|, |q| of a rational and |x| of a float within LIMITS['magnitude']."""
     if e.is_Rational:
         if int(e.p).bit_length() > _MAX_BITS or int(e.q).bit_length() > _MAX_BITS:
-            raise fail(f"{where}: intermediate number with {len(str(abs(int(e.p))))} digits is beyond "
-                       f"10^300; the parser bounds every number")
+            raise fail(
+                f"{where}: intermediate number with {len(str(abs(int(e.p))))} digits is beyond "
+                f"10^300; the parser bounds every number"
+            )
     elif e.is_Float:
         if not math.isfinite(float(e)) or abs(float(e)) > LIMITS["magnitude"]:
             raise fail(f"{where}: number {e} is not finite or beyond 1e300")
@@ -347,7 +379,8 @@ def _same_family(parent: ast.AST, child: ast.AST) -> bool:
     if not (isinstance(parent, ast.BinOp) and isinstance(child, ast.BinOp)) or parent.left is not child:
         return False
     return (isinstance(parent.op, add) and isinstance(child.op, add)) or (
-        isinstance(parent.op, mul) and isinstance(child.op, mul))
+        isinstance(parent.op, mul) and isinstance(child.op, mul)
+    )
 
 
 class _Builder:
@@ -398,8 +431,7 @@ class _Builder:
                 raise self.fail("keyword arguments are not allowed")
             lo, hi = _ARITY[node.func.id]
             if not lo <= len(node.args) <= hi or any(isinstance(a, ast.Starred) for a in node.args):
-                raise self.fail(f"{node.func.id} takes {lo if lo == hi else f'{lo} or {hi}'} argument(s), "
-                                f"got {len(node.args)}")
+                raise self.fail(f"{node.func.id} takes {lo if lo == hi else f'{lo} or {hi}'} argument(s), got {len(node.args)}")
             return list(node.args)
         raise self.fail(f"construct {type(node).__name__} is not allowed")
 
@@ -443,7 +475,7 @@ class _Builder:
                 return self.vars[node.id], None
             return _CONSTANTS[node.id]
         if isinstance(node, ast.UnaryOp):
-            (e, v), = kids
+            ((e, v),) = kids
             return (-e, None if v is None else -v) if isinstance(node.op, ast.USub) else (e, v)
         if isinstance(node, ast.BinOp):
             return self._binop(node.op, kids, where)
@@ -483,8 +515,7 @@ class _Builder:
         self._check_atoms(e, where)
         return e, v
 
-    def _pow(self, a: sp.Basic, va: float | None, b: sp.Basic, vb: float | None,
-             where: str) -> tuple[sp.Basic, float | None]:
+    def _pow(self, a: sp.Basic, va: float | None, b: sp.Basic, vb: float | None, where: str) -> tuple[sp.Basic, float | None]:
         if vb is not None and abs(vb) > LIMITS["exponent"]:
             raise self.fail(f"exponent {b} in {where} is larger than {LIMITS['exponent']:.0f}")
         if va is not None and vb is not None:
@@ -506,8 +537,10 @@ class _Builder:
         for e in args:
             nums = [abs(float(x)) for x in e.atoms(sp.Number)]
             if nums and max(nums) > LIMITS["function_argument"]:
-                raise self.fail(f"number {max(nums):.3g} inside {name}() in {where} is beyond "
-                                f"{LIMITS['function_argument']:.0e}; functions of huge arguments are refused")
+                raise self.fail(
+                    f"number {max(nums):.3g} inside {name}() in {where} is beyond "
+                    f"{LIMITS['function_argument']:.0e}; functions of huge arguments are refused"
+                )
         v = None
         if all(x is not None for x in vals):
             try:
@@ -540,9 +573,11 @@ class _Builder:
             growth = max(1.0, d1 / size)
             predicted = d1 * growth**2
             if predicted > LIMITS["derivative_nodes"]:
-                raise self.fail(f"its derivatives grow too fast (d/d{v} has {d1} nodes, {growth:.1f}x the "
-                                f"expression; the third derivative would have about {predicted:.2g} nodes, "
-                                f"limit {LIMITS['derivative_nodes']:.0f}): simplify the expression")
+                raise self.fail(
+                    f"its derivatives grow too fast (d/d{v} has {d1} nodes, {growth:.1f}x the "
+                    f"expression; the third derivative would have about {predicted:.2g} nodes, "
+                    f"limit {LIMITS['derivative_nodes']:.0f}): simplify the expression"
+                )
 
 
 def _derivative_size(expr: sp.Basic, v: sp.Symbol) -> int:

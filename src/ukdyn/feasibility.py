@@ -23,8 +23,7 @@ from .simulate import SimulationResult, simulate
 from .status import Status
 from .udwadia_kalaba import udwadia_kalaba
 
-__all__ = ["FeasibilityReport", "tracking_residual", "check_feasibility", "prescribed_motion_report",
-           "simulate_tracking"]
+__all__ = ["FeasibilityReport", "tracking_residual", "check_feasibility", "prescribed_motion_report", "simulate_tracking"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -80,21 +79,24 @@ class FeasibilityReport:
     def message(self) -> str:
         i = self.worst
         verdict = "realizable" if self.feasible else "NOT realizable with these inputs"
-        return (f"prescribed motion is {verdict}: max relative residual {self.relative_residual[i]:.3e} "
-                f"(||A_t q'' - b_t|| = {self.residual[i]:.3e}, ||B_u u - Q_t|| = "
-                f"{self.input_residual[i]:.3e}) at t = {self.t[i]:.6g}; rank(K_t) = {self.rank[i]} of "
-                f"{self.n_constraints} rows; tolerance {self.rtol:.1e}")
+        return (
+            f"prescribed motion is {verdict}: max relative residual {self.relative_residual[i]:.3e} "
+            f"(||A_t q'' - b_t|| = {self.residual[i]:.3e}, ||B_u u - Q_t|| = "
+            f"{self.input_residual[i]:.3e}) at t = {self.t[i]:.6g}; rank(K_t) = {self.rank[i]} of "
+            f"{self.n_constraints} rows; tolerance {self.rtol:.1e}"
+        )
 
     def raise_if_infeasible(self) -> None:
         """Raise :class:`~ukdyn.errors.UnrealizableTrajectoryError` unless feasible."""
         if not self.feasible:
             raise UnrealizableTrajectoryError(
-                self.message + ". Prescribe fewer coordinates (one per input) or a motion "
-                "compatible with the unactuated dynamics")
+                self.message + ". Prescribe fewer coordinates (one per input) or a motion compatible with the unactuated dynamics"
+            )
 
 
-def tracking_residual(law: TrackingLaw, reference: Reference, t: float, q: np.ndarray,
-                      qd: np.ndarray) -> tuple[float, float, float, int]:
+def tracking_residual(
+    law: TrackingLaw, reference: Reference, t: float, q: np.ndarray, qd: np.ndarray
+) -> tuple[float, float, float, int]:
     """Residuals of the tracking constraints at one state.
 
     Returns
@@ -113,8 +115,9 @@ def tracking_residual(law: TrackingLaw, reference: Reference, t: float, q: np.nd
     return res.residual, res.residual / scale, float(np.linalg.norm(B @ u - res.Qc)), res.rank
 
 
-def check_feasibility(law: TrackingLaw, reference: Reference, t: Sequence[float], q: np.ndarray,
-                      qd: np.ndarray, *, rtol: float = 1e-8) -> FeasibilityReport:
+def check_feasibility(
+    law: TrackingLaw, reference: Reference, t: Sequence[float], q: np.ndarray, qd: np.ndarray, *, rtol: float = 1e-8
+) -> FeasibilityReport:
     """Evaluate the realizability of the prescribed motion at sample states.
 
     Parameters
@@ -139,13 +142,20 @@ def check_feasibility(law: TrackingLaw, reference: Reference, t: Sequence[float]
         raise ShapeError(f"t {ts.shape}, q {q.shape}, qd {qd.shape} must have the same number of samples")
     rows = [tracking_residual(law, reference, ti, qi, vi) for ti, qi, vi in zip(ts, q, qd)]
     a = np.array([r[:3] for r in rows], dtype=float).reshape(-1, 3)
-    return FeasibilityReport(t=ts, residual=a[:, 0], relative_residual=a[:, 1], input_residual=a[:, 2],
-                             rank=np.array([r[3] for r in rows], dtype=int),
-                             n_constraints=int(law.index_one.n_constraints), rtol=rtol)
+    return FeasibilityReport(
+        t=ts,
+        residual=a[:, 0],
+        relative_residual=a[:, 1],
+        input_residual=a[:, 2],
+        rank=np.array([r[3] for r in rows], dtype=int),
+        n_constraints=int(law.index_one.n_constraints),
+        rtol=rtol,
+    )
 
 
-def prescribed_motion_report(system, t: Sequence[float], q: np.ndarray, qd: np.ndarray, qdd: np.ndarray,
-                             *, rtol: float = 1e-8) -> FeasibilityReport:
+def prescribed_motion_report(
+    system, t: Sequence[float], q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, *, rtol: float = 1e-8
+) -> FeasibilityReport:
     """Realizability of a fully prescribed motion q_d(t) (every coordinate given).
 
     The generalized force the motion needs is Q_t = M q_d'' - Q_b (Eq. (29));
@@ -169,8 +179,7 @@ def prescribed_motion_report(system, t: Sequence[float], q: np.ndarray, qd: np.n
     ts = np.atleast_1d(np.asarray(t, dtype=float))
     q, qd, qdd = (np.asarray(a, dtype=float).reshape(-1, n) for a in (q, qd, qdd))
     if not (q.shape[0] == qd.shape[0] == qdd.shape[0] == ts.shape[0]):
-        raise ShapeError(f"t {ts.shape}, q {q.shape}, qd {qd.shape}, qdd {qdd.shape} must have the same "
-                         "number of samples")
+        raise ShapeError(f"t {ts.shape}, q {q.shape}, qd {qd.shape}, qdd {qdd.shape} must have the same number of samples")
     res, rel, rank = [], [], []
     for ti, qi, vi, ai in zip(ts, q, qd, qdd):
         terms = num.evaluate(ti, qi, vi)
@@ -184,12 +193,22 @@ def prescribed_motion_report(system, t: Sequence[float], q: np.ndarray, qd: np.n
         rel.append(r / max(float(np.linalg.norm(Qt)), np.finfo(float).tiny))
         rank.append(int(np.linalg.matrix_rank(B)))
     a = np.array(res)
-    return FeasibilityReport(t=ts, residual=a, relative_residual=np.array(rel), input_residual=a,
-                             rank=np.array(rank), n_constraints=n, rtol=rtol)
+    return FeasibilityReport(
+        t=ts, residual=a, relative_residual=np.array(rel), input_residual=a, rank=np.array(rank), n_constraints=n, rtol=rtol
+    )
 
 
-def simulate_tracking(law: TrackingLaw, reference: Reference, q0: np.ndarray, qd0: np.ndarray, *,
-                      t_final: float, dt: float, rtol: float = 1e-8, **simulate_options) -> SimulationResult:
+def simulate_tracking(
+    law: TrackingLaw,
+    reference: Reference,
+    q0: np.ndarray,
+    qd0: np.ndarray,
+    *,
+    t_final: float,
+    dt: float,
+    rtol: float = 1e-8,
+    **simulate_options,
+) -> SimulationResult:
     """Simulate the plant under the UEP tracking law, checking realizability at every stage.
 
     Before every use of the law's force the residual of A_t q'' = b_t is checked;

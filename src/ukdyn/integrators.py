@@ -97,8 +97,9 @@ RK4 = ButcherTableau(
 
 
 @refuses_text()
-def rk_step(f: Callable[[float, np.ndarray], np.ndarray], t: float, z: np.ndarray, dt: float,
-            tableau: ButcherTableau = RK4) -> np.ndarray:
+def rk_step(
+    f: Callable[[float, np.ndarray], np.ndarray], t: float, z: np.ndarray, dt: float, tableau: ButcherTableau = RK4
+) -> np.ndarray:
     """One explicit Runge–Kutta step z^{i+1} from z^i (Eq. (94) for RK4).
 
     Parameters
@@ -124,8 +125,9 @@ def rk_step(f: Callable[[float, np.ndarray], np.ndarray], t: float, z: np.ndarra
     return _rk_step(f, as_float(t, "t"), as_float_array(z, "z"), as_float(dt, "dt"), tableau)
 
 
-def _rk_step(f: Callable[[float, np.ndarray], np.ndarray], t: float, z: np.ndarray, dt: float,
-             tableau: ButcherTableau) -> np.ndarray:
+def _rk_step(
+    f: Callable[[float, np.ndarray], np.ndarray], t: float, z: np.ndarray, dt: float, tableau: ButcherTableau
+) -> np.ndarray:
     k: list[np.ndarray] = []
     for i in range(tableau.stages):
         zi = z
@@ -140,8 +142,9 @@ def _rk_step(f: Callable[[float, np.ndarray], np.ndarray], t: float, z: np.ndarr
     return out
 
 
-def rk4_step(f: Callable[[int, float, np.ndarray], np.ndarray], t: float, z: np.ndarray,
-             h: float) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
+def rk4_step(
+    f: Callable[[int, float, np.ndarray], np.ndarray], t: float, z: np.ndarray, h: float
+) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
     """One classical RK4 step, Eqs. (94)–(95), in the textbook arithmetic.
 
     z^{i+1} = z + h/6 (k1 + 2 k2 + 2 k3 + k4) with k_s = f(s, t + c_s h, Z_s),

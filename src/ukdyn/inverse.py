@@ -118,8 +118,13 @@ class TrackingLaw:
         object.__setattr__(self, "singular_rtol", as_tolerance(self.singular_rtol, "singular_rtol"))
         object.__setattr__(self, "input_rtol", as_float(self.input_rtol, "input_rtol", low=0.0))
         object.__setattr__(self, "on_manifold", as_bool(self.on_manifold, "on_manifold"))
-        d = TrackingDerivation(system=self.system, trajectory=self.trajectory, null_space=self.null_space,
-                               on_manifold=self.on_manifold, formulation=self.formulation)
+        d = TrackingDerivation(
+            system=self.system,
+            trajectory=self.trajectory,
+            null_space=self.null_space,
+            on_manifold=self.on_manifold,
+            formulation=self.formulation,
+        )
         object.__setattr__(self, "derivation", d)
         object.__setattr__(self, "trajectory", d.trajectory)
         object.__setattr__(self, "formulation", d.formulation)
@@ -183,8 +188,10 @@ class TrackingLaw:
 
     def __repr__(self) -> str:
         names = [c.name for c in self.trajectory]
-        return (f"TrackingLaw(system={self.system.name!r}, trajectory={names}, formulation={self.formulation!r}, "
-                f"signals={[f'd^{k} {nm}' if k else nm for nm, k in self.signals]})")
+        return (
+            f"TrackingLaw(system={self.system.name!r}, trajectory={names}, formulation={self.formulation!r}, "
+            f"signals={[f'd^{k} {nm}' if k else nm for nm, k in self.signals]})"
+        )
 
     # ---------------------------------------------------------------- numeric (the numeric law)
     def reference_vector(self, reference: Reference, t: float) -> np.ndarray:
@@ -192,8 +199,7 @@ class TrackingLaw:
         (:meth:`NumericTrackingLaw.reference_vector`)."""
         return self.numeric.reference_vector(reference, t)
 
-    def constraint_terms(self, t: float, q: np.ndarray, qd: np.ndarray,
-                         reference: Reference) -> tuple[np.ndarray, np.ndarray]:
+    def constraint_terms(self, t: float, q: np.ndarray, qd: np.ndarray, reference: Reference) -> tuple[np.ndarray, np.ndarray]:
         """Numeric A_t, shape (n_c, n), and b_t, shape (n_c,), of Eq. (78) at (t, q, q')."""
         return self.numeric.constraint_terms(t, q, qd, reference)
 
@@ -201,8 +207,9 @@ class TrackingLaw:
         """Numeric Q_b = applied forces + Q_r (Eq. (69)), shape (n,)."""
         return self.numeric.applied_force(t, q, qd)
 
-    def control(self, t: float, q: np.ndarray, qd: np.ndarray, reference: Reference, *,
-                on_singular: str = "raise") -> tuple[np.ndarray, np.ndarray]:
+    def control(
+        self, t: float, q: np.ndarray, qd: np.ndarray, reference: Reference, *, on_singular: str = "raise"
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Numeric Q_t and u at (t, q, q'), Eqs. (81), (84).
 
         Parameters

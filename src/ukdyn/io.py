@@ -36,8 +36,16 @@ import numpy as np
 
 from .errors import OutputExistsError, OutputPathError
 
-__all__ = ["MARKER", "atomic_output_dir", "check_output_dir", "output_command", "recover_interrupted",
-           "write_csv", "write_json", "write_rows_csv"]
+__all__ = [
+    "MARKER",
+    "atomic_output_dir",
+    "check_output_dir",
+    "output_command",
+    "recover_interrupted",
+    "write_csv",
+    "write_json",
+    "write_rows_csv",
+]
 
 MARKER = ".ukdyn-output"
 """Name of the marker file in every output directory ukdyn writes."""
@@ -55,7 +63,7 @@ def _process_start(pid: int) -> int:
     try:
         with open(f"/proc/{pid}/stat", "rb") as fh:
             stat = fh.read().decode("ascii", "replace")
-        return int(stat[stat.rindex(")") + 2:].split()[19])
+        return int(stat[stat.rindex(")") + 2 :].split()[19])
     except (OSError, ValueError, IndexError):
         return 0
 
@@ -117,10 +125,15 @@ def _foreign(d: Path) -> list[str]:
 def _write_marker(d: Path, **fields: object) -> None:
     from . import __version__
 
-    data = {"writer": "ukdyn", "version": __version__,
-            "command": output_command.get() or "python API",
-            "written": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
-            "pid": os.getpid(), "host": socket.gethostname(), **fields}
+    data = {
+        "writer": "ukdyn",
+        "version": __version__,
+        "command": output_command.get() or "python API",
+        "written": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+        "pid": os.getpid(),
+        "host": socket.gethostname(),
+        **fields,
+    }
     part = d / (MARKER + ".part")
     with open(part, "x", encoding="utf-8") as fh:
         json.dump(data, fh, indent=1)
@@ -222,8 +235,7 @@ def _nearest_existing(p: Path) -> Path:
 
 def _check_writable(d: Path, out: Path) -> None:
     if not d.is_dir():
-        raise OutputPathError(f"cannot create output directory {out}: {d} is a file, not a directory; "
-                              "choose another path")
+        raise OutputPathError(f"cannot create output directory {out}: {d} is a file, not a directory; choose another path")
     ok = os.access(d, os.W_OK | os.X_OK)
     if ok:  # os.access cannot see read-only mounts or everything root is refused: probe
         try:
@@ -231,8 +243,7 @@ def _check_writable(d: Path, out: Path) -> None:
         except OSError:
             ok = False
     if not ok:
-        raise OutputPathError(f"cannot write output directory {out}: {d} is not writable; "
-                              "choose a directory you can write to")
+        raise OutputPathError(f"cannot write output directory {out}: {d} is not writable; choose a directory you can write to")
 
 
 def _check_replaceable(out: Path, overwrite: bool) -> None:
@@ -244,16 +255,22 @@ def _check_replaceable(out: Path, overwrite: bool) -> None:
     if not entries:
         return
     if not overwrite:
-        raise OutputExistsError(f"output directory {out} exists and is not empty; pass --overwrite "
-                                "(overwrite=True) to replace an earlier ukdyn output, or choose another directory")
+        raise OutputExistsError(
+            f"output directory {out} exists and is not empty; pass --overwrite "
+            "(overwrite=True) to replace an earlier ukdyn output, or choose another directory"
+        )
     if _read_marker(out) is None:
-        raise OutputPathError(f"refusing to replace {out}: it has no {MARKER} marker, so ukdyn did not write it; "
-                              "choose a new directory (or delete it yourself)")
+        raise OutputPathError(
+            f"refusing to replace {out}: it has no {MARKER} marker, so ukdyn did not write it; "
+            "choose a new directory (or delete it yourself)"
+        )
     foreign = _foreign(out)
     if foreign:
         shown = ", ".join(foreign[:3]) + (f" and {len(foreign) - 3} more" if len(foreign) > 3 else "")
-        raise OutputPathError(f"refusing to replace {out}: it contains files ukdyn did not write ({shown}); "
-                              "move them out or choose another directory")
+        raise OutputPathError(
+            f"refusing to replace {out}: it contains files ukdyn did not write ({shown}); "
+            "move them out or choose another directory"
+        )
 
 
 def check_output_dir(out: str | os.PathLike[str], *, overwrite: bool = False) -> Path:
@@ -286,8 +303,7 @@ def check_output_dir(out: str | os.PathLike[str], *, overwrite: bool = False) ->
     resolved = absout.resolve()
     why = _protected(resolved)
     if why:
-        raise OutputPathError(f"refusing to write output into {out}: {why}; give a new sub-directory, "
-                              "e.g. --out results")
+        raise OutputPathError(f"refusing to write output into {out}: {why}; give a new sub-directory, e.g. --out results")
     parent = _nearest_existing(absout.parent)
     if parent == absout.parent and parent.is_dir():
         recover_interrupted(parent)
@@ -332,8 +348,7 @@ def _swap_in(tmp: Path, out: Path, overwrite: bool) -> None:
             os.rename(backup, out)
             raise
     if _foreign(backup):  # a file added in the instant between the check and the rename: keep it
-        warnings.warn(f"kept the previous output as {backup}: it holds files ukdyn did not write", RuntimeWarning,
-                      stacklevel=3)
+        warnings.warn(f"kept the previous output as {backup}: it holds files ukdyn did not write", RuntimeWarning, stacklevel=3)
         return
     shutil.rmtree(backup, ignore_errors=True)
 

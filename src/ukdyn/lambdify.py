@@ -89,8 +89,10 @@ def numeric_function(
     callable
     """
     if backend not in _BACKENDS:
-        raise ArgumentError(f"backend must be one of {_BACKENDS} (NumPy for simulation, mpmath for "
-                            f"extended-precision checks), got {backend!r:.60}")
+        raise ArgumentError(
+            f"backend must be one of {_BACKENDS} (NumPy for simulation, mpmath for "
+            f"extended-precision checks), got {backend!r:.60}"
+        )
     if values:
         expr = substitute_values(expr, values)  # type: ignore[arg-type]
     if shape is not None and int(np.prod(shape)) == 0:

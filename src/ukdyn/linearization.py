@@ -78,8 +78,22 @@ Method = Literal["auto", "complex-step", "central"]
 
 _CS_STEP = 1e-30
 _FD_STEP = 2e-3
-_NONANALYTIC = (sp.Abs, sp.sign, sp.Min, sp.Max, sp.Piecewise, sp.Heaviside, sp.floor, sp.ceiling,
-                sp.re, sp.im, sp.arg, sp.conjugate, sp.Mod, sp.atan2)  # atan2: numpy has no complex arctan2
+_NONANALYTIC = (
+    sp.Abs,
+    sp.sign,
+    sp.Min,
+    sp.Max,
+    sp.Piecewise,
+    sp.Heaviside,
+    sp.floor,
+    sp.ceiling,
+    sp.re,
+    sp.im,
+    sp.arg,
+    sp.conjugate,
+    sp.Mod,
+    sp.atan2,
+)  # atan2: numpy has no complex arctan2
 
 
 @dataclass(frozen=True, eq=False)
@@ -172,8 +186,10 @@ class Linearization:
         """Controller ``u = u0 − K (x − x₀)`` for a gain K designed on (A_min, B_min),
         x the named independent coordinates and speeds."""
         if self.minimal_names is None:
-            raise LinearizationError("no independent coordinates/speeds were named; use tangent_feedback "
-                                     "or linearize(..., independent_coordinates=..., independent_speeds=...)")
+            raise LinearizationError(
+                "no independent coordinates/speeds were named; use tangent_feedback "
+                "or linearize(..., independent_coordinates=..., independent_speeds=...)"
+            )
         K = np.asarray(K, dtype=float)
         k = len(self.minimal_names)
         if K.shape != (self.B.shape[1], k):
@@ -205,9 +221,11 @@ class _Terms:
         self.kernels = system._kernels if isinstance(system, MechanicalSystem) else None
         s = self.sysn
         self.has_f = (self.kernels is not None and "f" in self.kernels) or (
-            self.kernels is None and s.position_residual is not None)
+            self.kernels is None and s.position_residual is not None
+        )
         self.has_v = (self.kernels is not None and ("fdot" in self.kernels or "g" in self.kernels)) or (
-            self.kernels is None and s.velocity_residual is not None)
+            self.kernels is None and s.velocity_residual is not None
+        )
         self.deps: dict[str, set[int]] = {}
         self.base: dict[str, np.ndarray] = {}
         if self.kernels is not None:
@@ -231,8 +249,12 @@ class _Terms:
         n = self.n
         q, qd = z[:n], z[n:]
         if self.kernels is not None:
-            return (self._kj("M", z, j, False), self._kj("Q", z, j).reshape(-1), self._kj("A", z, j),
-                    self._kj("b", z, j).reshape(-1))
+            return (
+                self._kj("M", z, j, False),
+                self._kj("Q", z, j).reshape(-1),
+                self._kj("A", z, j),
+                self._kj("b", z, j).reshape(-1),
+            )
         s = self.sysn
         if np.iscomplexobj(z):
             dt = complex
@@ -256,15 +278,20 @@ class _Terms:
             parts = [self._kj(nm, z, j).reshape(-1) for nm in ("fdot", "g") if nm in self.kernels]
             return f, (np.concatenate(parts) if parts else np.zeros(0, dt))
         s = self.sysn
-        f = (np.asarray(s.position_residual(self.t, z[:n]), dtype=dt).reshape(-1)
-             if s.position_residual is not None else np.zeros(0, dt))
-        v = (np.asarray(s.velocity_residual(self.t, z[:n], z[n:]), dtype=dt).reshape(-1)
-             if s.velocity_residual is not None else np.zeros(0, dt))
+        f = (
+            np.asarray(s.position_residual(self.t, z[:n]), dtype=dt).reshape(-1)
+            if s.position_residual is not None
+            else np.zeros(0, dt)
+        )
+        v = (
+            np.asarray(s.velocity_residual(self.t, z[:n], z[n:]), dtype=dt).reshape(-1)
+            if s.velocity_residual is not None
+            else np.zeros(0, dt)
+        )
         return f, v
 
 
-_STRUCTURE: weakref.WeakKeyDictionary[MechanicalSystem, tuple[dict[str, set[int]], bool]] = \
-    weakref.WeakKeyDictionary()
+_STRUCTURE: weakref.WeakKeyDictionary[MechanicalSystem, tuple[dict[str, set[int]], bool]] = weakref.WeakKeyDictionary()
 
 
 def _structure(system: MechanicalSystem) -> tuple[dict[str, set[int]], bool]:
@@ -291,16 +318,23 @@ def _dependencies(system: MechanicalSystem) -> dict[str, set[int]]:
     hol = [con.exprs for con in allc if con.kind == "holonomic"]
     vel = [con.exprs for con in allc if con.kind == "velocity"]
     fq = of(*hol) if hol else set()
-    deps = {"M": of(system.mass_matrix), "Q": of(system.forces), "A": of(system.index_one.A),
-            "b": of(system.index_one.b), "f": fq, "fdot": fq | {i + n for i in fq if i < n},
-            "g": of(*vel) if vel else set()}
+    deps = {
+        "M": of(system.mass_matrix),
+        "Q": of(system.forces),
+        "A": of(system.index_one.A),
+        "b": of(system.index_one.b),
+        "f": fq,
+        "fdot": fq | {i + n for i in fq if i < n},
+        "g": of(*vel) if vel else set(),
+    }
     if system.input_matrix is not None:
         deps["B"] = of(system.input_matrix)
     return deps
 
 
-def _jacobian(fun: Callable[[np.ndarray, int], np.ndarray], z: np.ndarray, cols: Sequence[int], method: str,
-              f0: np.ndarray | None = None) -> np.ndarray:
+def _jacobian(
+    fun: Callable[[np.ndarray, int], np.ndarray], z: np.ndarray, cols: Sequence[int], method: str, f0: np.ndarray | None = None
+) -> np.ndarray:
     """∂fun/∂z_j for j in cols (columns), by complex step or Richardson-extrapolated central differences;
     ``fun(z, j)`` may treat every term that does not depend on z_j as constant."""
     out = []
@@ -326,8 +360,13 @@ def _jacobian(fun: Callable[[np.ndarray, int], np.ndarray], z: np.ndarray, cols:
 
 
 def _analytic(system: MechanicalSystem) -> bool:
-    exprs = [system.mass_matrix, system.forces, system.index_one.A, system.index_one.b,
-             *(c.exprs for c in (*system.constraints, *system.monitored))]
+    exprs = [
+        system.mass_matrix,
+        system.forces,
+        system.index_one.A,
+        system.index_one.b,
+        *(c.exprs for c in (*system.constraints, *system.monitored)),
+    ]
     if system.input_matrix is not None:
         exprs.append(system.input_matrix)
     return not any(sp.Matrix(e).has(*_NONANALYTIC) for e in exprs)
@@ -439,10 +478,11 @@ def linearize(
     if not (np.all(np.isfinite(q)) and np.all(np.isfinite(qd))):
         raise NonFiniteError(f"{sysn.name}: linearization state contains NaN or inf: q = {q}, qd = {qd}")
     t = float(t)
-    bad = ([f"t = {t!r} (must be finite)"] if not np.isfinite(t) else []) \
-        + ([f"manifold_atol = {manifold_atol!r} (must be >= 0; inf accepts any point)"]
-           if not manifold_atol >= 0.0 else []) \
+    bad = (
+        ([f"t = {t!r} (must be finite)"] if not np.isfinite(t) else [])
+        + ([f"manifold_atol = {manifold_atol!r} (must be >= 0; inf accepts any point)"] if not manifold_atol >= 0.0 else [])
         + ([f"rank_rtol = {rank_rtol!r} (must lie in (0, 1))"] if not 0.0 < rank_rtol < 1.0 else [])
+    )
     if bad:  # a NaN t gave NaN Jacobians; a negative manifold_atol called every point off the constraints
         raise ArgumentError(f"{sysn.name}: invalid linearize options: " + "; ".join(bad))
     n_u = sysn.n_inputs
@@ -460,10 +500,12 @@ def linearize(
     # ---- the point: on the manifold?
     f0, v0 = terms.manifold(z)
     if terms.kernels is None and sysn.constraints is not None and not (terms.has_f or terms.has_v):
-        raise ModelError(f"{sysn.name}: the NumericSystem has constraints but no position_residual / "
-                         "velocity_residual; give f(t, q) and (ḟ, g)(t, q, qd) so that the tangent space "
-                         "of the constraint manifold can be computed (with acceleration constraints only, "
-                         "velocity_residual=lambda t, q, qd: np.zeros(0))")
+        raise ModelError(
+            f"{sysn.name}: the NumericSystem has constraints but no position_residual / "
+            "velocity_residual; give f(t, q) and (ḟ, g)(t, q, qd) so that the tangent space "
+            "of the constraint manifold can be computed (with acceleration constraints only, "
+            "velocity_residual=lambda t, q, qd: np.zeros(0))"
+        )
     ef = float(np.max(np.abs(f0))) if f0.size else 0.0
     ev = float(np.max(np.abs(v0))) if v0.size else 0.0
     if ef > manifold_atol or ev > manifold_atol:
@@ -471,7 +513,8 @@ def linearize(
             f"{sysn.name}: the linearization point is off the constraint manifold: max |f| = {ef:.3e} "
             f"(holonomic), max |ḟ, g| = {ev:.3e} (velocity level), > manifold_atol = {manifold_atol:.1e}. "
             "Solve f(q) = 0 for the dependent coordinates and the velocity constraints for the dependent "
-            "speeds first (or pass a larger manifold_atol)")
+            "speeds first (or pass a larger manifold_atol)"
+        )
 
     # ---- Jacobians of N: the derivative of the UK solve is a UK solve (module docstring)
     tr = sysn.evaluate(t, q, qd)
@@ -487,8 +530,11 @@ def linearize(
     def residuals(zz: np.ndarray, j: int) -> np.ndarray:
         M, Q, A, b = terms.mqab(zz, j)
         if n_u:
-            Bz = (terms._kj("B", zz, j, False).reshape(n, n_u) if terms.kernels is not None else
-                  np.asarray(cast(Callable, sysn.input_matrix)(t, zz[:n]), dtype=zz.dtype).reshape(n, n_u))
+            Bz = (
+                terms._kj("B", zz, j, False).reshape(n, n_u)
+                if terms.kernels is not None
+                else np.asarray(cast(Callable, sysn.input_matrix)(t, zz[:n]), dtype=zz.dtype).reshape(n, n_u)
+            )
             Q = Q + Bz @ u
         return np.concatenate([Q - M @ qdd - A.T @ lam, b - A @ qdd])
 
@@ -514,17 +560,19 @@ def linearize(
         bad_cols = np.flatnonzero(resid > 1e-8 * scale)
         if bad_cols.size and on_inconsistent != "ignore":
             j = int(bad_cols[0])
-            msg = (f"{sysn.name}: the derivative of A q'' = b along {(names_z + tuple(sysn.input_names))[j]} is "
-                   f"inconsistent (residual {resid[j]:.3e}, scale {scale[j]:.3e}): the rank of the constraints "
-                   "changes at this point; linearize at a regular point")
+            msg = (
+                f"{sysn.name}: the derivative of A q'' = b along {(names_z + tuple(sysn.input_names))[j]} is "
+                f"inconsistent (residual {resid[j]:.3e}, scale {scale[j]:.3e}): the rank of the constraints "
+                "changes at this point; linearize at a regular point"
+            )
             if on_inconsistent == "raise":
                 raise InconsistentConstraintsError(msg)
             warnings.warn(msg, RuntimeWarning, stacklevel=2)
     A_full = np.zeros((2 * n, 2 * n))
     A_full[:n, n:] = np.eye(n)
-    A_full[n:, :] = dqdd[:, :2 * n]
+    A_full[n:, :] = dqdd[:, : 2 * n]
     B_full = np.zeros((2 * n, n_u))
-    B_full[n:, :] = dqdd[:, 2 * n:]
+    B_full[n:, :] = dqdd[:, 2 * n :]
 
     # ---- tangent space of {f = 0, ḟ = 0, g = 0}
     if f0.size or v0.size:
@@ -539,9 +587,11 @@ def linearize(
             s0 = np.linalg.svd(Jvd, compute_uv=False) if Jvd.size else np.zeros(0)
             tol = 1e-8 * max(1.0, float(sv[0]) if sv.size else 0.0)
             if int(np.sum(sv > tol)) > int(np.sum(s0 > tol)):
-                raise ModelError(f"{sysn.name}: velocity_residual must include the holonomic constraints at "
-                                 "the velocity level, ḟ = f_q q' + f_t, next to g: without them the tangent "
-                                 "space of {f = 0, ḟ = 0, g = 0} is too large")
+                raise ModelError(
+                    f"{sysn.name}: velocity_residual must include the holonomic constraints at "
+                    "the velocity level, ḟ = f_q q' + f_t, next to g: without them the tangent "
+                    "space of {f = 0, ḟ = 0, g = 0} is too large"
+                )
     else:
         Phi = np.zeros((0, 2 * n))
     T = _tangent_basis(Phi, terms, z, method, rank_rtol, sysn.name, f0, v0)
@@ -549,8 +599,21 @@ def linearize(
     B_r = T.T @ B_full
     defect = float(np.linalg.norm(A_full @ T - T @ A_r)) / max(1.0, float(np.linalg.norm(A_full)))
     names = tuple(sysn.coordinate_names) + tuple(f"{c}'" for c in sysn.coordinate_names)
-    lin = {"t": t, "q": q, "qd": qd, "u": u, "A": A_full, "B": B_full, "constraint_jacobian": Phi, "T": T,
-           "A_r": A_r, "B_r": B_r, "tangent_defect": defect, "state_names": names, "method": method}
+    lin = {
+        "t": t,
+        "q": q,
+        "qd": qd,
+        "u": u,
+        "A": A_full,
+        "B": B_full,
+        "constraint_jacobian": Phi,
+        "T": T,
+        "A_r": A_r,
+        "B_r": B_r,
+        "tangent_defect": defect,
+        "state_names": names,
+        "method": method,
+    }
 
     # ---- minimal model in the named independent coordinates and speeds
     ic = _resolve_names(independent_coordinates, sysn.coordinate_names, "independent_coordinates")
@@ -571,7 +634,8 @@ def linearize(
                 f"{sysn.name}: the independent variables {sel} do not parametrize the constraint manifold: "
                 f"on its tangent space (dimension {T.shape[1]}) they have rank {rk} < {k}, so some of them are "
                 "fixed by the others through the constraints (dependent) or by the constraints alone. Name "
-                "fewer or other coordinates/speeds")
+                "fewer or other coordinates/speeds"
+            )
         pinv = Vt[:k].T @ np.diag(1.0 / s[:k]) @ cast(np.ndarray, U)[:, :k].T  # (P T)⁺; U is set as rk = k > 0
         Ker = Vt[k:].T  # directions of the tangent space that the named variables do not see
         PAT = P @ A_full @ T
@@ -582,13 +646,13 @@ def linearize(
                 f"{sysn.name}: the linear model in {sel} is not closed: their derivatives depend on "
                 f"{Ker.shape[1]} tangent directions they do not parametrize (||P A T N|| = {leak:.3e}, "
                 f"relative {leak / scale:.1e}); name further independent coordinates or speeds (all of Kane's "
-                f"independent ones give the full tangent space of dimension {T.shape[1]})")
+                f"independent ones give the full tangent space of dimension {T.shape[1]})"
+            )
         lin.update(minimal_names=tuple(sel), A_min=PAT @ pinv, B_min=P @ B_full, lift=T @ pinv)
     return Linearization(**lin)
 
 
-def _check_complex_step(fun: Callable[[np.ndarray, int], np.ndarray], z: np.ndarray, R: np.ndarray,
-                        name: str) -> None:
+def _check_complex_step(fun: Callable[[np.ndarray, int], np.ndarray], z: np.ndarray, R: np.ndarray, name: str) -> None:
     """User callables may drop the imaginary part (np.asarray(..., float)): compare the complex-step
     Jacobian along one random direction with a Richardson-extrapolated central difference (four real
     evaluations)."""
@@ -606,20 +670,29 @@ def _check_complex_step(fun: Callable[[np.ndarray, int], np.ndarray], z: np.ndar
         raise LinearizationError(
             f"{name}: complex-step derivatives disagree with central differences (max difference {err:.3e}, "
             f"relative {err / scale:.1e}): the system's callables do not carry complex arguments through "
-            "(e.g. they cast to float). Use method='central'")
+            "(e.g. they cast to float). Use method='central'"
+        )
 
 
-def _derivative_solves(M: np.ndarray, A: np.ndarray, res: object, rhs: np.ndarray, *,
-                       rtol: float | None, groups: tuple) -> np.ndarray:
+def _derivative_solves(
+    M: np.ndarray, A: np.ndarray, res: object, rhs: np.ndarray, *, rtol: float | None, groups: tuple
+) -> np.ndarray:
     """dq'' for every column (r₁; r₂) of rhs: the UK solution (Eqs. (22)–(27)) with the M and A
     of the point, a_b = M⁻¹ r₁, e = r₂ − A a_b, dq'' = a_b + M⁻¹ Aᵀ K⁺ e, with the K⁺ (and so the
     rank decision) of the solve at the point.  A singular M (augmented solve) goes column by
     column through :func:`udwadia_kalaba`."""
     n = M.shape[0]
     if res.mass_singular:  # type: ignore[attr-defined]
-        return np.column_stack([udwadia_kalaba(M, rhs[:n, j], A, rhs[n:, j], rtol=rtol, groups=groups,
-                                               on_inconsistent="ignore").qdd for j in range(rhs.shape[1])]) \
-            if rhs.shape[1] else np.zeros((n, 0))
+        return (
+            np.column_stack(
+                [
+                    udwadia_kalaba(M, rhs[:n, j], A, rhs[n:, j], rtol=rtol, groups=groups, on_inconsistent="ignore").qdd
+                    for j in range(rhs.shape[1])
+                ]
+            )
+            if rhs.shape[1]
+            else np.zeros((n, 0))
+        )
     a_b = np.linalg.solve(M, rhs[:n])
     if A.shape[0] == 0:
         return a_b
@@ -627,8 +700,9 @@ def _derivative_solves(M: np.ndarray, A: np.ndarray, res: object, rhs: np.ndarra
     return a_b + np.linalg.solve(M, A.T @ (res.F @ e))  # type: ignore[attr-defined]
 
 
-def constraint_jacobian(system: MechanicalSystem | NumericSystem, q: np.ndarray, qd: np.ndarray, *,
-                        t: float = 0.0, method: Method = "auto") -> tuple[np.ndarray, np.ndarray]:
+def constraint_jacobian(
+    system: MechanicalSystem | NumericSystem, q: np.ndarray, qd: np.ndarray, *, t: float = 0.0, method: Method = "auto"
+) -> tuple[np.ndarray, np.ndarray]:
     """Constraint residuals r = (f, ḟ, g) at (t, q, q') and Φ = ∂r/∂z, shape (m, 2n).
 
     The rows whose null space is the tangent space of the constraint manifold (Eqs. (2)–(3)
@@ -646,13 +720,13 @@ def constraint_jacobian(system: MechanicalSystem | NumericSystem, q: np.ndarray,
     f0, v0 = terms.manifold(z)
     nf = f0.size
     Jf = _jacobian(lambda zz, j: terms.manifold(zz, j)[0], z, range(n), method, f0) if nf else np.zeros((0, n))
-    Jv = (_jacobian(lambda zz, j: terms.manifold(zz, j)[1], z, range(2 * n), method, v0) if v0.size
-          else np.zeros((0, 2 * n)))
+    Jv = _jacobian(lambda zz, j: terms.manifold(zz, j)[1], z, range(2 * n), method, v0) if v0.size else np.zeros((0, 2 * n))
     return np.concatenate([f0, v0]), np.vstack([np.hstack([Jf, np.zeros((nf, n))]), Jv])
 
 
-def _tangent_basis(Phi: np.ndarray, terms: _Terms, z: np.ndarray, method: str, rank_rtol: float,
-                   name: str, f0: np.ndarray, v0: np.ndarray) -> np.ndarray:
+def _tangent_basis(
+    Phi: np.ndarray, terms: _Terms, z: np.ndarray, method: str, rank_rtol: float, name: str, f0: np.ndarray, v0: np.ndarray
+) -> np.ndarray:
     """Orthonormal basis of ker Φ; refuse a point where Φ loses rank (singular tangent space)."""
     N2 = Phi.shape[1]
     if Phi.shape[0] == 0:
@@ -665,7 +739,8 @@ def _tangent_basis(Phi: np.ndarray, terms: _Terms, z: np.ndarray, method: str, r
         raise SingularConfigurationError(
             f"{name}: the tangent space of the constraint manifold is nearly singular: the row-normalized "
             f"constraint Jacobian ∂(f, ḟ, g)/∂z has singular values down to {s[r - 1]:.3e} "
-            f"(largest {smax:.3e}); the constraints are nearly dependent here (a singular configuration)")
+            f"(largest {smax:.3e}); the constraints are nearly dependent here (a singular configuration)"
+        )
     if r < Phi.shape[0]:
         # dependent rows: redundant everywhere (allowed, as in the UK solve) or only here (singular)
         rng = np.random.default_rng(0)
@@ -675,8 +750,7 @@ def _tangent_basis(Phi: np.ndarray, terms: _Terms, z: np.ndarray, method: str, r
         n = N2 // 2
         # every term evaluated (no sparsity shortcut: the point is not the base point)
         Jf = _jacobian(lambda x, j: terms.manifold(x)[0], zz, range(n), method) if nf else np.zeros((0, n))
-        Jv = (_jacobian(lambda x, j: terms.manifold(x)[1], zz, range(N2), method) if v0.size
-              else np.zeros((0, N2)))
+        Jv = _jacobian(lambda x, j: terms.manifold(x)[1], zz, range(N2), method) if v0.size else np.zeros((0, N2))
         Phi2 = _row_normalized(np.vstack([np.hstack([Jf, np.zeros((nf, n))]), Jv]), rank_rtol)
         s2 = np.linalg.svd(Phi2, compute_uv=False)
         r2 = int(np.sum(s2 > 1e-6 * max(s2[0], 1.0))) if s2.size else 0
@@ -685,5 +759,6 @@ def _tangent_basis(Phi: np.ndarray, terms: _Terms, z: np.ndarray, method: str, r
                 f"{name}: singular tangent space: the constraint Jacobian ∂(f, ḟ, g)/∂z has rank {r} of "
                 f"{Phi.shape[0]} rows at the linearization point but rank {r2} nearby; the constraint "
                 "manifold is not smooth here (or a constraint has a vanishing gradient, e.g. a squared "
-                "constraint f² = 0). Linearize at a regular point or rewrite the constraint")
+                "constraint f² = 0). Linearize at a regular point or rewrite the constraint"
+            )
     return Vt[r:].T.copy()

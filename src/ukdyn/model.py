@@ -18,8 +18,17 @@ import sympy as sp
 
 from .constraints import Constraint, IndexOneForm, index_one_form, jacobian
 from .coordinates import Coordinates
-from .errors import (ArgumentError, ConstraintError, InvalidSystemError, ModelError, NotLinearInAccelerationError,
-                     ParameterError, ShapeError, UkdynError, invalid_system_error)
+from .errors import (
+    ArgumentError,
+    ConstraintError,
+    InvalidSystemError,
+    ModelError,
+    NotLinearInAccelerationError,
+    ParameterError,
+    ShapeError,
+    UkdynError,
+    invalid_system_error,
+)
 from .expressions import refuse_text
 from .expressions import as_matrix
 from .lambdify import numeric_function
@@ -29,15 +38,21 @@ from .validation import as_groups, refuses_text
 if TYPE_CHECKING:
     from .compile import Kernel
 
-__all__ = ["MechanicalSystem", "ModelProblem", "NumericSystem", "SystemTerms", "as_numeric", "asymmetric_entries",
-           "validate_system"]
+__all__ = [
+    "MechanicalSystem",
+    "ModelProblem",
+    "NumericSystem",
+    "SystemTerms",
+    "as_numeric",
+    "asymmetric_entries",
+    "validate_system",
+]
 
 # names of MechanicalSystem checks that with_() may skip (the fields they read are unchanged)
 _TRUSTED: ContextVar[frozenset[str]] = ContextVar("ukdyn_model_trusted", default=frozenset())
 
 
-def asymmetric_entries(M: sp.MatrixBase, *, points: int = 3, seed: int = 0,
-                       rtol: float = 1e-9) -> list[tuple[int, int]]:
+def asymmetric_entries(M: sp.MatrixBase, *, points: int = 3, seed: int = 0, rtol: float = 1e-9) -> list[tuple[int, int]]:
     """The index pairs (i, j), i < j, where M[i, j] ≢ M[j, i].
 
     Numbers first: each difference d_ij = M[i, j] - M[j, i] that is not
@@ -194,8 +209,9 @@ class NumericSystem:
         try:
             B = np.asarray(self.input_matrix(0.0, np.zeros(self.n)), dtype=float)
         except Exception as exc:
-            raise ModelError(f"system {self.name!r}: cannot size the inputs from input_matrix(0, 0) ({exc}); "
-                             "give input_names") from exc
+            raise ModelError(
+                f"system {self.name!r}: cannot size the inputs from input_matrix(0, 0) ({exc}); give input_names"
+            ) from exc
         if B.ndim != 2 or B.shape[0] != self.n:
             raise ShapeError(f"input_matrix of {self.name!r} must return shape ({self.n}, n_u), got {B.shape}")
         return int(B.shape[1])
@@ -268,9 +284,16 @@ class MechanicalSystem:
     monitored: tuple[Constraint, ...] = ()
 
     def __post_init__(self) -> None:
-        problems, normalized = _mechanical_checks(self.coords, self.mass_matrix, self.forces, self.parameters,
-                                                  self.constraints, self.input_matrix, self.input_names,
-                                                  self.monitored)
+        problems, normalized = _mechanical_checks(
+            self.coords,
+            self.mass_matrix,
+            self.forces,
+            self.parameters,
+            self.constraints,
+            self.input_matrix,
+            self.input_names,
+            self.monitored,
+        )
         if problems:
             raise _invalid(f"invalid model {self.name!r}", problems)
         for attr, value in normalized.items():
@@ -318,8 +341,7 @@ class MechanicalSystem:
         if form.n_constraints == 0:
             return sp.zeros(self.n, 1)
         om = (self.velocity_level_constraints(), self.coords.qd) if on_manifold else None
-        return symbolic_udwadia_kalaba(self.mass_matrix, self.forces, form.A, form.b,
-                                       simplify=simplify, on_manifold=om).Qc
+        return symbolic_udwadia_kalaba(self.mass_matrix, self.forces, form.A, form.b, simplify=simplify, on_manifold=om).Qc
 
     def eliminate_constraints(self, *, on_manifold: bool = False, simplify: bool = True) -> "MechanicalSystem":
         """The explicit-ODE form M q'' = Q_b + Q_c with Q_c in closed form (Sect. 3.3).
@@ -346,9 +368,12 @@ class MechanicalSystem:
             :func:`ukdyn.symbolic.symbolic_udwadia_kalaba`).
         """
         Qc = self.constraint_force(on_manifold=on_manifold, simplify=simplify)
-        return self.with_(forces=self.forces + Qc, constraints=(),
-                          monitored=self.monitored + self.constraints,
-                          name=f"{self.name} (constraints eliminated)")
+        return self.with_(
+            forces=self.forces + Qc,
+            constraints=(),
+            monitored=self.monitored + self.constraints,
+            name=f"{self.name} (constraints eliminated)",
+        )
 
     def with_(self, **changes: object) -> "MechanicalSystem":
         """A copy with some fields replaced (e.g. ``parameters``, ``constraints``).
@@ -362,20 +387,19 @@ class MechanicalSystem:
         """
         unknown = set(changes) - {f.name for f in fields(self)}
         if unknown:
-            raise ModelError(f"with_() got unknown field(s) {sorted(unknown)}; "
-                             f"fields are {[f.name for f in fields(self)]}")
+            raise ModelError(f"with_() got unknown field(s) {sorted(unknown)}; fields are {[f.name for f in fields(self)]}")
         if "parameters" in changes:
-            changes["parameters"] = {**{k.name: v for k, v in self._parameter_symbols.items()},
-                                     **{(k.name if isinstance(k, sp.Symbol) else k): v
-                                        for k, v in dict(cast(Mapping, changes["parameters"])).items()}}
+            changes["parameters"] = {
+                **{k.name: v for k, v in self._parameter_symbols.items()},
+                **{(k.name if isinstance(k, sp.Symbol) else k): v for k, v in dict(cast(Mapping, changes["parameters"])).items()},
+            }
         changed = set(changes)
         trusted: set[str] = set()
         if not changed & {"coords", "mass_matrix"}:
             trusted.add("mass_matrix")
         if not changed & {"coords", "constraints", "monitored"}:
             trusted.add("constraints")
-        if not changed & {"coords", "mass_matrix", "forces", "constraints", "monitored", "input_matrix",
-                          "parameters"}:
+        if not changed & {"coords", "mass_matrix", "forces", "constraints", "monitored", "input_matrix", "parameters"}:
             trusted.add("parameters")
         token = _TRUSTED.set(frozenset(trusted))
         try:
@@ -396,8 +420,7 @@ class MechanicalSystem:
         for s in self._parameter_symbols:
             if s.name == name:
                 return s
-        raise ParameterError(f"no parameter named {name!r}; parameters are "
-                             f"{sorted(s.name for s in self._parameter_symbols)}")
+        raise ParameterError(f"no parameter named {name!r}; parameters are {sorted(s.name for s in self._parameter_symbols)}")
 
     # ------------------------------------------------------------------ numeric
     @cached_property
@@ -449,8 +472,9 @@ class ModelProblem:
 
 def _invalid(head: str, problems: list[ModelProblem]) -> InvalidSystemError:
     """One error listing every problem; an instance of each problem's error type too."""
-    return invalid_system_error(head + ":\n  - " + "\n  - ".join(p.message for p in problems), tuple(problems),
-                                tuple(p.error for p in problems))
+    return invalid_system_error(
+        head + ":\n  - " + "\n  - ".join(p.message for p in problems), tuple(problems), tuple(p.error for p in problems)
+    )
 
 
 def _numeric_checks(s: NumericSystem) -> tuple[list[ModelProblem], dict[str, object]]:
@@ -500,14 +524,12 @@ def _parsed(value: object, quantity: str, problems: list[ModelProblem]) -> sp.Ma
         return None
 
 
-def _term_problems(c: Coordinates, M: sp.Matrix | None, Q: sp.Matrix | None, *,
-                   mass_checked: bool) -> list[ModelProblem]:
+def _term_problems(c: Coordinates, M: sp.Matrix | None, Q: sp.Matrix | None, *, mass_checked: bool) -> list[ModelProblem]:
     """Shapes of M and Q_b (Eq. (1)), symmetry of M, and the variables each may depend on."""
     n = c.n
     out: list[ModelProblem] = []
     if M is not None and M.shape != (n, n):
-        out.append(ModelProblem("mass_matrix", f"mass_matrix has shape {M.shape}, expected ({n}, {n}) for "
-                                               f"coordinates {c.names}"))
+        out.append(ModelProblem("mass_matrix", f"mass_matrix has shape {M.shape}, expected ({n}, {n}) for coordinates {c.names}"))
     if Q is not None and Q.shape != (n, 1):
         out.append(ModelProblem("forces", f"forces has shape {Q.shape}, expected ({n}, 1)"))
     if M is not None and M.shape == (n, n) and not mass_checked:
@@ -516,8 +538,7 @@ def _term_problems(c: Coordinates, M: sp.Matrix | None, Q: sp.Matrix | None, *,
             out.append(ModelProblem("mass_matrix", f"mass_matrix is not symmetric at entries {asym}"))
         bad = M.free_symbols & (set(c.qd) | set(c.qdd))
         if bad:
-            out.append(ModelProblem("mass_matrix", f"mass_matrix may depend on q and t only, found "
-                                                   f"{sorted(map(str, bad))}"))
+            out.append(ModelProblem("mass_matrix", f"mass_matrix may depend on q and t only, found {sorted(map(str, bad))}"))
     if Q is not None:
         bad = Q.free_symbols & set(c.qdd)
         if bad:
@@ -532,13 +553,11 @@ def _input_matrix_problems(c: Coordinates, B: sp.Matrix) -> list[ModelProblem]:
         out.append(ModelProblem("input_matrix", f"input_matrix has shape {B.shape}, expected ({c.n}, n_u)"))
     bad = B.free_symbols & (set(c.qd) | set(c.qdd))
     if bad:
-        out.append(ModelProblem("input_matrix", f"input_matrix may depend on q and t only, found "
-                                                f"{sorted(map(str, bad))}"))
+        out.append(ModelProblem("input_matrix", f"input_matrix may depend on q and t only, found {sorted(map(str, bad))}"))
     return out
 
 
-def _constraint_problems(c: Coordinates | None, cons: tuple[object, ...],
-                         mons: tuple[object, ...]) -> list[ModelProblem]:
+def _constraint_problems(c: Coordinates | None, cons: tuple[object, ...], mons: tuple[object, ...]) -> list[ModelProblem]:
     """Constraint objects, each at its level (Eqs. (2)–(4)), linear in q'' (Eq. (12)), unique names."""
     out: list[ModelProblem] = []
     for con in (*cons, *mons):
@@ -548,8 +567,9 @@ def _constraint_problems(c: Coordinates | None, cons: tuple[object, ...],
             out.extend(ModelProblem("constraints", msg) for msg in con.check_variables(c))
     enforced = [con for con in cons if isinstance(con, Constraint)]
     if c is not None:
-        out.extend(ModelProblem("constraints", msg, NotLinearInAccelerationError)
-                   for con in enforced for msg in con.check_linear(c))
+        out.extend(
+            ModelProblem("constraints", msg, NotLinearInAccelerationError) for con in enforced for msg in con.check_linear(c)
+        )
     names = [con.name for con in enforced]
     dup = sorted({nm for nm in names if names.count(nm) > 1})
     if dup:
@@ -557,9 +577,16 @@ def _constraint_problems(c: Coordinates | None, cons: tuple[object, ...],
     return out
 
 
-def _mechanical_checks(coords: object, mass_matrix: object, forces: object, parameters: object,
-                       constraints: object, input_matrix: object, input_names: object,
-                       monitored: object) -> tuple[list[ModelProblem], dict[str, object]]:
+def _mechanical_checks(
+    coords: object,
+    mass_matrix: object,
+    forces: object,
+    parameters: object,
+    constraints: object,
+    input_matrix: object,
+    input_names: object,
+    monitored: object,
+) -> tuple[list[ModelProblem], dict[str, object]]:
     """Every problem of the fields of a MechanicalSystem, and the normalized fields.
 
     Text anywhere is one of the problems (refused, never evaluated).  The
@@ -570,11 +597,17 @@ def _mechanical_checks(coords: object, mass_matrix: object, forces: object, para
     trusted = _TRUSTED.get()  # fields that with_() carried over unchanged from an already validated model
     c = coords if isinstance(coords, Coordinates) else None
     if c is None and not _refused(coords, "coords", problems):
-        problems.append(ModelProblem("coords", f"coords must be Coordinates (see ukdyn.coordinates), got "
-                                               f"{type(coords).__name__}", ArgumentError))
+        problems.append(
+            ModelProblem(
+                "coords", f"coords must be Coordinates (see ukdyn.coordinates), got {type(coords).__name__}", ArgumentError
+            )
+        )
     if not isinstance(parameters, Mapping):
-        problems.append(ModelProblem("parameters", f"parameters must be a mapping of names to numbers, got "
-                                                   f"{type(parameters).__name__}", ArgumentError))
+        problems.append(
+            ModelProblem(
+                "parameters", f"parameters must be a mapping of names to numbers, got {type(parameters).__name__}", ArgumentError
+            )
+        )
     M = _parsed(mass_matrix, "mass_matrix", problems)
     Q = _parsed(forces, "forces", problems)
     B = _parsed(input_matrix, "input_matrix", problems) if input_matrix is not None else None
@@ -589,8 +622,9 @@ def _mechanical_checks(coords: object, mass_matrix: object, forces: object, para
         try:
             seqs[quantity] = tuple(cast("tuple[object, ...]", value))
         except TypeError:
-            problems.append(ModelProblem(quantity, f"{quantity} must be a sequence of Constraint objects, got "
-                                                   f"{type(value).__name__}"))
+            problems.append(
+                ModelProblem(quantity, f"{quantity} must be a sequence of Constraint objects, got {type(value).__name__}")
+            )
     cons, mons = seqs.get("constraints", ()), seqs.get("monitored", ())
     if "constraints" not in trusted:
         problems += _constraint_problems(c, cons, mons)
@@ -603,15 +637,30 @@ def _mechanical_checks(coords: object, mass_matrix: object, forces: object, para
         problems.append(ModelProblem("input_names", f"{len(names)} input names for {B.shape[1]} input columns"))
     if input_matrix is None and names:
         problems.append(ModelProblem("input_names", "input_names given without input_matrix"))
-    out: dict[str, object] = {"mass_matrix": M, "forces": Q, "constraints": cons, "monitored": mons,
-                              "input_matrix": B, "input_names": names}
+    out: dict[str, object] = {
+        "mass_matrix": M,
+        "forces": Q,
+        "constraints": cons,
+        "monitored": mons,
+        "input_matrix": B,
+        "input_names": names,
+    }
     # the parameters are judged against the expressions, so only when every one of them was read
-    complete = (M is not None and Q is not None and (B is not None or input_matrix is None)
-                and len(seqs) == 2 and all(isinstance(k, Constraint) for k in (*cons, *mons)))
+    complete = (
+        M is not None
+        and Q is not None
+        and (B is not None or input_matrix is None)
+        and len(seqs) == 2
+        and all(isinstance(k, Constraint) for k in (*cons, *mons))
+    )
     if "parameters" in trusted or c is None or not isinstance(parameters, Mapping) or not complete:
         return problems, out
-    exprs = [*cast(sp.Matrix, M), *cast(sp.Matrix, Q), *(e for k in (*cons, *mons) for e in cast(Constraint, k).exprs),
-             *(B if B is not None else [])]
+    exprs = [
+        *cast(sp.Matrix, M),
+        *cast(sp.Matrix, Q),
+        *(e for k in (*cons, *mons) for e in cast(Constraint, k).exprs),
+        *(B if B is not None else []),
+    ]
     try:
         out["parameters"] = resolve_parameters(exprs, parameters, c.all_symbols())
     except ParameterError as exc:
@@ -620,10 +669,17 @@ def _mechanical_checks(coords: object, mass_matrix: object, forces: object, para
 
 
 @refuses_text(text=("input_names",), keyed=("parameters",))
-def validate_system(coords: Coordinates, mass_matrix: sp.Matrix, forces: sp.Matrix, *,
-                    parameters: Mapping[sp.Symbol | str, float] | None = None,
-                    constraints: tuple[Constraint, ...] = (), input_matrix: sp.Matrix | None = None,
-                    input_names: tuple[str, ...] = (), monitored: tuple[Constraint, ...] = ()) -> list[ModelProblem]:
+def validate_system(
+    coords: Coordinates,
+    mass_matrix: sp.Matrix,
+    forces: sp.Matrix,
+    *,
+    parameters: Mapping[sp.Symbol | str, float] | None = None,
+    constraints: tuple[Constraint, ...] = (),
+    input_matrix: sp.Matrix | None = None,
+    input_names: tuple[str, ...] = (),
+    monitored: tuple[Constraint, ...] = (),
+) -> list[ModelProblem]:
     """Every problem of a symbolic model description, without raising.
 
     The checks :class:`MechanicalSystem` runs on construction (it raises one
@@ -656,8 +712,9 @@ def validate_system(coords: Coordinates, mass_matrix: sp.Matrix, forces: sp.Matr
     list of ModelProblem
         In the order of the fields; empty for a valid description.
     """
-    return _mechanical_checks(coords, mass_matrix, forces, {} if parameters is None else parameters, constraints,
-                              input_matrix, input_names, monitored)[0]
+    return _mechanical_checks(
+        coords, mass_matrix, forces, {} if parameters is None else parameters, constraints, input_matrix, input_names, monitored
+    )[0]
 
 
 def as_numeric(system: "MechanicalSystem | NumericSystem") -> NumericSystem:

@@ -68,11 +68,13 @@ def resolve_parameters(
             problems.append(f"parameter {name!r} appears in no expression of the model{hint}")
             continue
         sym_number = isinstance(val, sp.Basic) and bool(val.is_number) and val.is_real is not False
-        if not sym_number and (isinstance(val, (str, bytes, bool, np.bool_))
-                               or not isinstance(val, (int, float, np.integer, np.floating))):
+        if not sym_number and (
+            isinstance(val, (str, bytes, bool, np.bool_)) or not isinstance(val, (int, float, np.integer, np.floating))
+        ):
             shown = str(val)[:60] if isinstance(val, (str, bytes)) else type(val).__name__
-            problems.append(f"parameter {name!r} has non-numeric value {shown!r} (a real number is needed; "
-                            "text is never evaluated)")
+            problems.append(
+                f"parameter {name!r} has non-numeric value {shown!r} (a real number is needed; text is never evaluated)"
+            )
             continue
         v = float(val)
         if not np.isfinite(v):

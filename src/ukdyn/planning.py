@@ -68,8 +68,10 @@ class Path:
             e = as_expr(getattr(self, nm), f"path component {nm}")
             extra = e.free_symbols - {self.gamma}
             if extra:
-                raise PlanningError(f"path component {nm} may depend on {self.gamma} only, found "
-                                    f"{sorted(map(str, extra))}; substitute the path constants")
+                raise PlanningError(
+                    f"path component {nm} may depend on {self.gamma} only, found "
+                    f"{sorted(map(str, extra))}; substitute the path constants"
+                )
             object.__setattr__(self, nm, e)
 
 
@@ -131,8 +133,9 @@ def eight_path(C: float = 0.0, D: float = 0.0, a: float = 2.0, b: float = 1.0) -
     """
     g = GAMMA
     C, D, a, b = (as_float(v, nm) for v, nm in ((C, "C"), (D, "D"), (a, "a"), (b, "b")))
-    return Path(xi=sp.Float(C) + sp.Float(a) * sp.cos(2 * sp.pi * g),
-                eta=sp.Float(D) + sp.Float(b) * sp.sin(4 * sp.pi * g), name="eight")
+    return Path(
+        xi=sp.Float(C) + sp.Float(a) * sp.cos(2 * sp.pi * g), eta=sp.Float(D) + sp.Float(b) * sp.sin(4 * sp.pi * g), name="eight"
+    )
 
 
 @refuses_text()
@@ -164,8 +167,7 @@ def quadratic_time_law(alpha: float = -0.15, beta: float = -0.01, delta: float =
         Value δ of the path parameter at t = 0 (dimensionless).
     """
     alpha, beta, delta = as_float(alpha, "alpha"), as_float(beta, "beta"), as_float(delta, "delta")
-    return TimeLaw(gamma=sp.Rational(1, 2) * sp.Float(alpha) * T**2 + sp.Float(beta) * T + sp.Float(delta),
-                   name="quadratic")
+    return TimeLaw(gamma=sp.Rational(1, 2) * sp.Float(alpha) * T**2 + sp.Float(beta) * T + sp.Float(delta), name="quadratic")
 
 
 HeadingChoice = Literal["arctan", "forward", "backward"]
@@ -233,8 +235,9 @@ class Plan:
     :class:`dataclasses.FrozenInstanceError` (build a new plan instead).
     """
 
-    def __init__(self, path: Path, law: TimeLaw, *, heading: HeadingChoice | float = "forward",
-                 t0: float = 0.0, name: str | None = None) -> None:
+    def __init__(
+        self, path: Path, law: TimeLaw, *, heading: HeadingChoice | float = "forward", t0: float = 0.0, name: str | None = None
+    ) -> None:
         check_instance(path, Path, "path")
         check_instance(law, TimeLaw, "law")
         if not (isinstance(heading, str) or (isinstance(heading, (int, float)) and not isinstance(heading, bool))):
@@ -258,11 +261,21 @@ class Plan:
         self.phidot = (gd * (xi_p * eta_pp - xi_pp * eta_p) / (xi_p**2 + eta_p**2)).subs(on)
         # Eq. (57) is the time derivative of Eq. (56); derived here, checked in the tests
         self.phiddot = sp.diff(self.phidot, t)
-        exprs = [path.xi.subs(on), self.rdot[0], self.rddot[0],
-                 path.eta.subs(on), self.rdot[1], self.rddot[1],
-                 self.phidot, self.phiddot,
-                 sp.atan2(eta_p, xi_p).subs(on), sp.sqrt(xi_p**2 + eta_p**2).subs(on),
-                 gt, gd, gdd]
+        exprs = [
+            path.xi.subs(on),
+            self.rdot[0],
+            self.rddot[0],
+            path.eta.subs(on),
+            self.rdot[1],
+            self.rddot[1],
+            self.phidot,
+            self.phiddot,
+            sp.atan2(eta_p, xi_p).subs(on),
+            sp.sqrt(xi_p**2 + eta_p**2).subs(on),
+            gt,
+            gd,
+            gdd,
+        ]
         self._fn = numeric_function(t, exprs, cse=True)
         self._speed = numeric_function(g, sp.sqrt(xi_p**2 + eta_p**2), cse=False)
         ratio = (eta_p / xi_p).subs(on)
@@ -353,8 +366,10 @@ class Plan:
                     ratio = float(self._arctan_ratio(t0 + 1e-9))
             target = math.atan(ratio)
             if not math.isfinite(target):
-                raise PlanningError(f"{self.name}: the arctan heading branch is undefined at t0 = {t0:g} "
-                                    "(r'(γ) = 0 there); choose heading 'forward', 'backward' or an angle")
+                raise PlanningError(
+                    f"{self.name}: the arctan heading branch is undefined at t0 = {t0:g} "
+                    "(r'(γ) = 0 there); choose heading 'forward', 'backward' or an angle"
+                )
         elif heading in ("forward", "backward"):
             sig = self._signals(t0)
             vx, vy = float(sig.xi_d), float(sig.eta_d)
@@ -430,9 +445,11 @@ class Plan:
         """Reference provider for :class:`ukdyn.TrackingLaw`: value, first and
         second time derivative of ``xi``, ``eta`` and ``phi``."""
         v = self.evaluate(float(t))
-        return {"xi": [float(v["xi"]), float(v["xi_d"]), float(v["xi_dd"])],
-                "eta": [float(v["eta"]), float(v["eta_d"]), float(v["eta_dd"])],
-                "phi": [float(v["phi"]), float(v["phi_d"]), float(v["phi_dd"])]}
+        return {
+            "xi": [float(v["xi"]), float(v["xi_d"]), float(v["xi_dd"])],
+            "eta": [float(v["eta"]), float(v["eta_d"]), float(v["eta_dd"])],
+            "phi": [float(v["phi"]), float(v["phi_d"]), float(v["phi_dd"])],
+        }
 
     def state(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """Planned state of the unicycle at t: q_r = [ξ, η, φ], q'_r = [ξ̇, η̇, φ̇] (Eqs. (53)–(56)).

@@ -23,10 +23,25 @@ if TYPE_CHECKING:  # pragma: no cover
 
     from .tracking_run import TrackingRun
 
-__all__ = ["time_law_figure", "controls_figure", "configuration_figure", "tracking_error_figure", "save_figure",
-           "save_png", "LOG_FLOOR", "gallery_motion_figure", "gallery_force_figure", "gallery_inputs_figure",
-           "gallery_drift_figure", "gallery_animation", "robustness_figures", "robustness_error_figure",
-           "robustness_paths_figure", "robustness_distribution_figure", "DIVERGED"]
+__all__ = [
+    "time_law_figure",
+    "controls_figure",
+    "configuration_figure",
+    "tracking_error_figure",
+    "save_figure",
+    "save_png",
+    "LOG_FLOOR",
+    "gallery_motion_figure",
+    "gallery_force_figure",
+    "gallery_inputs_figure",
+    "gallery_drift_figure",
+    "gallery_animation",
+    "robustness_figures",
+    "robustness_error_figure",
+    "robustness_paths_figure",
+    "robustness_distribution_figure",
+    "DIVERGED",
+]
 
 
 def _plt():
@@ -46,8 +61,10 @@ def _figure(fig: "Figure | None", figsize: tuple[float, float]) -> "Figure":
     if not isinstance(fig, Figure):
         raise ArgumentError(f"fig must be a matplotlib Figure, got {type(fig).__name__}; pass ax= for one axis")
     if fig.axes or fig.texts:
-        raise ArgumentError(f"fig already holds {len(fig.axes)} axes and {len(fig.texts)} texts; pass an empty "
-                            "figure (matplotlib.pyplot.figure()) or none")
+        raise ArgumentError(
+            f"fig already holds {len(fig.axes)} axes and {len(fig.texts)} texts; pass an empty "
+            "figure (matplotlib.pyplot.figure()) or none"
+        )
     return fig
 
 
@@ -228,13 +245,21 @@ def _floor_note(ax, floor: float = LOG_FLOOR) -> None:
 
 
 def _floor_footnote(fig, floor: float) -> None:
-    fig.text(0.99, 0.005, f"dotted line: log-axis floor {floor:.0e}; smaller values (round-off, exact zeros) "
-             "are drawn on it", ha="right", va="bottom", fontsize=7, color="0.3")
+    fig.text(
+        0.99,
+        0.005,
+        f"dotted line: log-axis floor {floor:.0e}; smaller values (round-off, exact zeros) are drawn on it",
+        ha="right",
+        va="bottom",
+        fontsize=7,
+        color="0.3",
+    )
 
 
 def _legend_right(ax, n: int) -> None:
-    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, ncol=1 if n <= 10 else 2,
-              frameon=False, borderaxespad=0.0)
+    ax.legend(
+        loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, ncol=1 if n <= 10 else 2, frameon=False, borderaxespad=0.0
+    )
 
 
 def _note_figure(title: str, text: str, fig: "Figure | None" = None) -> "Figure":
@@ -254,8 +279,10 @@ def _grouped(units: list[str]) -> list[tuple[str, list[int]]]:
 
 # --------------------------------------------------------------------------- gallery figures
 
-def gallery_motion_figure(t: np.ndarray, q: np.ndarray, names: list[str], units: list[str], *,
-                          title: str, fig: "Figure | None" = None) -> "Figure":
+
+def gallery_motion_figure(
+    t: np.ndarray, q: np.ndarray, names: list[str], units: list[str], *, title: str, fig: "Figure | None" = None
+) -> "Figure":
     """q(t), one axis per unit (lengths in m, angles in rad), legends beside the axes.
 
     Parameters
@@ -287,8 +314,16 @@ def gallery_motion_figure(t: np.ndarray, q: np.ndarray, names: list[str], units:
     return fig
 
 
-def gallery_force_figure(t: np.ndarray, Qc: np.ndarray, names: list[str], units: list[str], *, title: str,
-                         constrained: bool, fig: "Figure | None" = None) -> "Figure":
+def gallery_force_figure(
+    t: np.ndarray,
+    Qc: np.ndarray,
+    names: list[str],
+    units: list[str],
+    *,
+    title: str,
+    constrained: bool,
+    fig: "Figure | None" = None,
+) -> "Figure":
     """Q_c(t) of Eq. (26): forces (N) along lengths and moments (N m) along angles on separate axes.
 
     Parameters
@@ -308,8 +343,11 @@ def gallery_force_figure(t: np.ndarray, Qc: np.ndarray, names: list[str], units:
     Figure
     """
     if not constrained:
-        return _note_figure(f"{title}: constraint force Q_c, Eq. (26)",
-                            "No physical constraints: Q_c ≡ 0 (the inputs and the applied forces act alone).", fig)
+        return _note_figure(
+            f"{title}: constraint force Q_c, Eq. (26)",
+            "No physical constraints: Q_c ≡ 0 (the inputs and the applied forces act alone).",
+            fig,
+        )
     groups = _grouped(units)
     fig = _figure(fig, (8, 2.4 + 2.0 * len(groups)))
     axs = fig.subplots(len(groups), 1, sharex=True, squeeze=False)
@@ -326,8 +364,9 @@ def gallery_force_figure(t: np.ndarray, Qc: np.ndarray, names: list[str], units:
     return fig
 
 
-def gallery_inputs_figure(t: np.ndarray, u: np.ndarray, names: list[str], units: list[str], *,
-                          title: str, fig: "Figure | None" = None) -> "Figure":
+def gallery_inputs_figure(
+    t: np.ndarray, u: np.ndarray, names: list[str], units: list[str], *, title: str, fig: "Figure | None" = None
+) -> "Figure":
     """u(t), one axis per input unit (N for forces, N m for torques).
 
     Parameters
@@ -361,10 +400,18 @@ def gallery_inputs_figure(t: np.ndarray, u: np.ndarray, names: list[str], units:
     return fig
 
 
-def gallery_drift_figure(t: np.ndarray, *, f: np.ndarray | None, g: np.ndarray | None,
-                         energy_error: np.ndarray | None, title: str, stabilization: str,
-                         tracking_error: tuple[np.ndarray, str] | None = None,
-                         floor: float = LOG_FLOOR, fig: "Figure | None" = None) -> "Figure":
+def gallery_drift_figure(
+    t: np.ndarray,
+    *,
+    f: np.ndarray | None,
+    g: np.ndarray | None,
+    energy_error: np.ndarray | None,
+    title: str,
+    stabilization: str,
+    tracking_error: tuple[np.ndarray, str] | None = None,
+    floor: float = LOG_FLOOR,
+    fig: "Figure | None" = None,
+) -> "Figure":
     """Constraint drift, energy error and tracking error, each on its own log axis with a stated floor.
 
     Parameters
@@ -393,14 +440,20 @@ def gallery_drift_figure(t: np.ndarray, *, f: np.ndarray | None, g: np.ndarray |
     track = None
     if tracking_error is not None:
         track = (tracking_error[0], f"tracking error\nmax |q − q_d| ({tracking_error[1]})")
-    panels = [(y, lab) for y, lab in ((f, "position level ‖f(q, t)‖\n(units of f)"),
-                                      (g, "velocity level ‖[ḟ; g]‖\n(units of f/s, of g)"),
-                                      (energy_error, "energy error\n|E(t) − E(0)| (J)"),
-                                      (None if track is None else track[0], "" if track is None else track[1]))
-              if y is not None]
+    panels = [
+        (y, lab)
+        for y, lab in (
+            (f, "position level ‖f(q, t)‖\n(units of f)"),
+            (g, "velocity level ‖[ḟ; g]‖\n(units of f/s, of g)"),
+            (energy_error, "energy error\n|E(t) − E(0)| (J)"),
+            (None if track is None else track[0], "" if track is None else track[1]),
+        )
+        if y is not None
+    ]
     if not panels:
-        return _note_figure(f"{title}: drift", "No physical constraints and no conserved energy to monitor "
-                            "(the inputs do work).", fig)
+        return _note_figure(
+            f"{title}: drift", "No physical constraints and no conserved energy to monitor (the inputs do work).", fig
+        )
     fig = _figure(fig, (8, 1.4 + 2.1 * len(panels)))
     axs = fig.subplots(len(panels), 1, sharex=True, squeeze=False)
     clipped = False
@@ -421,8 +474,16 @@ def gallery_drift_figure(t: np.ndarray, *, f: np.ndarray | None, g: np.ndarray |
     return fig
 
 
-def gallery_animation(path: Path, t: np.ndarray, q: np.ndarray, draw, *, title: str, fps: int,
-                      extent: tuple[float, float, float, float] | None = None) -> Path:
+def gallery_animation(
+    path: Path,
+    t: np.ndarray,
+    q: np.ndarray,
+    draw,
+    *,
+    title: str,
+    fps: int,
+    extent: tuple[float, float, float, float] | None = None,
+) -> Path:
     """Animated GIF of ``draw(q)`` polylines, the axes framed to the motion and sized to its aspect.
 
     The time stamp is in the title, outside the axes.  ``extent`` (xmin, xmax, ymin, ymax)
@@ -517,9 +578,11 @@ def robustness_figures(res, out: Path, *, floor: float = 1e-12) -> list[str]:
         The file names written.
     """
     names = []
-    for fig, name in ((robustness_error_figure(res, floor=floor), "error_vs_time.png"),
-                      (robustness_paths_figure(res), "paths.png"),
-                      (robustness_distribution_figure(res), "error_distribution.png")):
+    for fig, name in (
+        (robustness_error_figure(res, floor=floor), "error_vs_time.png"),
+        (robustness_paths_figure(res), "paths.png"),
+        (robustness_distribution_figure(res), "error_distribution.png"),
+    ):
         save_png(fig, out / name, dpi=110)
         names.append(name)
     return names
@@ -563,26 +626,50 @@ def robustness_error_figure(res, *, floor: float = 1e-12, fig: "Figure | None" =
             good = E[ok]
             tt = getattr(res, "times", {}).get(tr, res.t)  # each trajectory has its own T and grid
             clipped |= _log_with_floor(ax, tt, np.median(good, axis=0), floor=floor, color=colours[c], lw=1.5)
-            ax.fill_between(tt, np.maximum(good.min(axis=0), floor), np.maximum(good.max(axis=0), floor),
-                            color=colours[c], alpha=0.2, lw=0)
+            ax.fill_between(
+                tt, np.maximum(good.min(axis=0), floor), np.maximum(good.max(axis=0), floor), color=colours[c], alpha=0.2, lw=0
+            )
             handles.setdefault(c, ax.lines[-1])
         if clipped:
             _floor_note(ax, floor)
             any_clipped = True
         if notes:
-            ax.text(0.02, 0.97, "\n".join(notes), transform=ax.transAxes, va="top", fontsize=8, color="C3",
-                    bbox={"boxstyle": "round,pad=0.3", "fc": "white", "ec": "C3"})
+            ax.text(
+                0.02,
+                0.97,
+                "\n".join(notes),
+                transform=ax.transAxes,
+                va="top",
+                fontsize=8,
+                color="C3",
+                bbox={"boxstyle": "round,pad=0.3", "fc": "white", "ec": "C3"},
+            )
         ax.set(title=tr, xlabel="time t (s)")
         ax.grid(True, which="major", alpha=0.3)
     axes[0, 0].set_ylabel("position error ‖p − r‖ (m)")
-    labels = [f"{c}: median (line) and min–max (band) of the bounded runs — {', '.join(counts[c])}"
-              for c in ctrls if c in handles]
-    fig.legend([handles[c] for c in ctrls if c in handles], labels, loc="upper center",
-               bbox_to_anchor=(0.5, 0.0), ncol=1, fontsize=8, frameon=False)
-    fig.text(0.5, -0.02 - 0.04 * (len(labels) + 1), f"a run counts as diverged when its error is non-finite or "
-             f"exceeds {limit:g} m; diverged runs are left out of the lines and bands"
-             + (f"; dotted line: log-axis floor {floor:.0e}, smaller values are drawn on it" if any_clipped else ""),
-             ha="center", va="top", fontsize=7.5, color="0.3")
+    labels = [
+        f"{c}: median (line) and min–max (band) of the bounded runs — {', '.join(counts[c])}" for c in ctrls if c in handles
+    ]
+    fig.legend(
+        [handles[c] for c in ctrls if c in handles],
+        labels,
+        loc="upper center",
+        bbox_to_anchor=(0.5, 0.0),
+        ncol=1,
+        fontsize=8,
+        frameon=False,
+    )
+    fig.text(
+        0.5,
+        -0.02 - 0.04 * (len(labels) + 1),
+        f"a run counts as diverged when its error is non-finite or "
+        f"exceeds {limit:g} m; diverged runs are left out of the lines and bands"
+        + (f"; dotted line: log-axis floor {floor:.0e}, smaller values are drawn on it" if any_clipped else ""),
+        ha="center",
+        va="top",
+        fontsize=7.5,
+        color="0.3",
+    )
     fig.tight_layout()
     return fig
 
@@ -661,11 +748,18 @@ def robustness_distribution_figure(res, *, fig: "Figure | None" = None) -> "Figu
         ax.boxplot(data, tick_labels=labels)
         ax.set_yscale("log")
         for pos, n in empty:
-            ax.text(pos, 0.5, f"all {n} runs\ndiverged", transform=ax.get_xaxis_transform(), ha="center",
-                    va="center", fontsize=9, color="C3",
-                    bbox={"boxstyle": "round,pad=0.3", "fc": "white", "ec": "C3"})
-        ax.set(title=f"{tr}: position RMS over t ∈ [{window[0]:g}, {window[1]:g}] s",
-               ylabel="position RMS (m)")
+            ax.text(
+                pos,
+                0.5,
+                f"all {n} runs\ndiverged",
+                transform=ax.get_xaxis_transform(),
+                ha="center",
+                va="center",
+                fontsize=9,
+                color="C3",
+                bbox={"boxstyle": "round,pad=0.3", "fc": "white", "ec": "C3"},
+            )
+        ax.set(title=f"{tr}: position RMS over t ∈ [{window[0]:g}, {window[1]:g}] s", ylabel="position RMS (m)")
         ax.grid(True, axis="y", which="major", alpha=0.3)
     fig.tight_layout()
     return fig

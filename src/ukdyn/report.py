@@ -27,6 +27,7 @@ __all__ = ["ReportFigure", "ReportTable", "write_html_report"]
 
 # --------------------------------------------------------------------------- HTML report
 
+
 @dataclass(frozen=True)
 class ReportFigure:
     """A figure of a report: an image file (``.svg`` or ``.png``) and its caption."""
@@ -96,7 +97,7 @@ def _image_size(data: bytes, suffix: str) -> tuple[int, int]:
         dpi = 96.0
         i = data.find(b"pHYs", 8)
         if i > 0:
-            ppx, _, unit = struct.unpack(">IIB", data[i + 4:i + 13])
+            ppx, _, unit = struct.unpack(">IIB", data[i + 4 : i + 13])
             if unit == 1 and ppx > 0:
                 dpi = ppx * 0.0254
         return round(w * 96.0 / dpi), round(h * 96.0 / dpi)
@@ -118,8 +119,10 @@ def _embed(fig: ReportFigure, index: int) -> str:
     mime = "image/svg+xml" if suffix == ".svg" else "image/png"
     b64 = base64.b64encode(data).decode("ascii")
     cap = html.escape(fig.caption)
-    return (f'<figure id="figure-{index}"><img src="data:{mime};base64,{b64}" width="{w}" height="{h}" '
-            f'alt="{cap}"><figcaption><b>Figure {index}.</b> {cap}</figcaption></figure>')
+    return (
+        f'<figure id="figure-{index}"><img src="data:{mime};base64,{b64}" width="{w}" height="{h}" '
+        f'alt="{cap}"><figcaption><b>Figure {index}.</b> {cap}</figcaption></figure>'
+    )
 
 
 def _cell(v: object, fmt: str) -> str:
@@ -132,8 +135,10 @@ def _table(t: ReportTable, index: int) -> str:
     head = "".join(f"<th>{html.escape(str(c))}</th>" for c in t.columns)
     body = "".join("<tr>" + "".join(f"<td>{_cell(v, t.float_format)}</td>" for v in r) + "</tr>" for r in t.rows)
     note = f'<p class="note">{html.escape(t.note)}</p>' if t.note else ""
-    return (f'<section class="table" id="table-{index}"><h3>{html.escape(t.title)}</h3>'
-            f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>{note}</section>")
+    return (
+        f'<section class="table" id="table-{index}"><h3>{html.escape(t.title)}</h3>'
+        f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>{note}</section>"
+    )
 
 
 def _flatten(d: Mapping[str, object], prefix: str = "") -> list[tuple[str, str]]:
@@ -147,9 +152,16 @@ def _flatten(d: Mapping[str, object], prefix: str = "") -> list[tuple[str, str]]
     return out
 
 
-def write_html_report(directory: str | os.PathLike, title: str, figures: Sequence[ReportFigure],
-                      tables: Sequence[ReportTable], settings: Mapping[str, object], *,
-                      intro: str = "", filename: str = "report.html") -> Path:
+def write_html_report(
+    directory: str | os.PathLike,
+    title: str,
+    figures: Sequence[ReportFigure],
+    tables: Sequence[ReportTable],
+    settings: Mapping[str, object],
+    *,
+    intro: str = "",
+    filename: str = "report.html",
+) -> Path:
     """Write one self-contained HTML report into ``directory``.
 
     Figures are embedded as base64 data URIs (SVG preferred, PNG accepted),
@@ -194,7 +206,8 @@ def write_html_report(directory: str | os.PathLike, title: str, figures: Sequenc
             raise TypeError(f"tables must be ReportTable objects, got {type(t).__name__}")
     created = _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
     parts = [
-        "<!DOCTYPE html>", '<html lang="en"><head><meta charset="utf-8">',
+        "<!DOCTYPE html>",
+        '<html lang="en"><head><meta charset="utf-8">',
         f'<meta http-equiv="Content-Security-Policy" content="{_CSP}">',
         '<meta name="viewport" content="width=device-width, initial-scale=1">',
         f"<title>{html.escape(title)}</title><style>{_CSS}</style></head><body>",
@@ -212,11 +225,17 @@ def write_html_report(directory: str | os.PathLike, title: str, figures: Sequenc
         parts += [_embed(f, i + 1) for i, f in enumerate(figures)]
     rows = _flatten(settings)
     parts.append("<h2>Settings</h2>")
-    parts.append('<dl class="settings" id="settings">' + "".join(
-        f"<dt>{html.escape(k)}</dt><dd>{html.escape(v)}</dd>" for k, v in rows) + "</dl>")
+    parts.append(
+        '<dl class="settings" id="settings">'
+        + "".join(f"<dt>{html.escape(k)}</dt><dd>{html.escape(v)}</dd>" for k, v in rows)
+        + "</dl>"
+    )
     parts.append("<h2>Software</h2>")
-    parts.append('<dl class="settings" id="versions">' + "".join(
-        f"<dt>{html.escape(k)}</dt><dd>{html.escape(v)}</dd>" for k, v in software_versions().items()) + "</dl>")
+    parts.append(
+        '<dl class="settings" id="versions">'
+        + "".join(f"<dt>{html.escape(k)}</dt><dd>{html.escape(v)}</dd>" for k, v in software_versions().items())
+        + "</dl>"
+    )
     parts.append("</body></html>")
     out = d / filename
     out.write_text("\n".join(parts) + "\n", encoding="utf-8")

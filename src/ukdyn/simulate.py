@@ -9,8 +9,16 @@ from typing import Any, Callable, cast
 import numpy as np
 
 from .divergence import DEFAULT_BLOWUP, DEFAULT_DRIFT_TOL, Divergence, DivergenceMonitor
-from .dynamics import (Controller, SampledController, _state, call_controller, forward_dynamics, is_sampled,
-                       state_function, uncallable_law_hint)
+from .dynamics import (
+    Controller,
+    SampledController,
+    _state,
+    call_controller,
+    forward_dynamics,
+    is_sampled,
+    state_function,
+    uncallable_law_hint,
+)
 from .errors import ArgumentError, ConstraintError, NonFiniteError, UkdynError
 from .integrators import RK4, ButcherTableau, integrate_fixed_step
 from .model import MechanicalSystem, NumericSystem, as_numeric
@@ -187,8 +195,9 @@ def simulate(
     ode_rtol, ode_atol = as_positive_float(ode_rtol, "ode_rtol"), as_positive_float(ode_atol, "ode_atol")
     initial_atol = as_float(initial_atol, "initial_atol", low=0.0)
     check_initial = as_bool(check_initial, "check_initial")
-    if not (isinstance(method, ButcherTableau) or (isinstance(method, str) and (
-            method.lower() == "rk4" or method in _SCIPY_METHODS))):
+    if not (
+        isinstance(method, ButcherTableau) or (isinstance(method, str) and (method.lower() == "rk4" or method in _SCIPY_METHODS))
+    ):
         raise ArgumentError(f"unknown method {str(method)[:40]!r}; use 'rk4', a ButcherTableau, or one of {_SCIPY_METHODS}")
     if progress is not None and not callable(progress):
         raise ArgumentError(f"progress must be callable (done, total), got {type(progress).__name__}")
@@ -197,8 +206,9 @@ def simulate(
     sampled = is_sampled(controller)
     if controller is not None and not callable(controller) and not sampled:
         hint = uncallable_law_hint(controller)
-        raise ArgumentError(f"controller must be callable (t, q, qd) -> u or a sampled controller, "
-                            f"got {type(controller).__name__}{hint}")
+        raise ArgumentError(
+            f"controller must be callable (t, q, qd) -> u or a sampled controller, got {type(controller).__name__}{hint}"
+        )
     held: list = [None]  # a sampled controller's correction, held over each step
     if sampled:
         ctl = cast(SampledController, controller)
@@ -215,6 +225,7 @@ def simulate(
             if str(exc).startswith("at t = "):
                 raise
             raise type(exc)(f"at t = {t:.6g}: {exc}") from exc
+
     z0 = np.concatenate([q0, qd0])
     status, message = Status.SUCCESS, "integration finished"
     monitor = DivergenceMonitor(sysn, t0, q0, qd0, drift_tol=drift_tol, blowup=blowup)
@@ -222,12 +233,14 @@ def simulate(
     failure: BaseException | None = None  # a run-time error that ended the run (ukdyn.status)
     fixed = isinstance(method, ButcherTableau) or (isinstance(method, str) and method.lower() == "rk4")
     if sampled and not fixed:
-        raise ValueError(f"the controller is sampled (it has sample() and apply()), which needs a fixed-step "
-                         f"method with the step as sampling period; got method={method!r}: use 'rk4'")
+        raise ValueError(
+            f"the controller is sampled (it has sample() and apply()), which needs a fixed-step "
+            f"method with the step as sampling period; got method={method!r}: use 'rk4'"
+        )
 
     def step_hook(tt: float, zz: np.ndarray) -> None:
         try:
-            held[0] = ctl.sample(tt, zz[:sysn.n], zz[sysn.n:])
+            held[0] = ctl.sample(tt, zz[: sysn.n], zz[sysn.n :])
         except UkdynError as exc:
             raise type(exc)(f"at t = {tt:.6g} (sampling the controller): {exc}") from exc
 
@@ -248,8 +261,7 @@ def simulate(
                 step_hook(tt, zz)
 
         try:
-            t, Z = integrate_fixed_step(f, z0, t0=t0, dt=dt, n_steps=n_steps, tableau=tab, progress=progress,
-                                        before_step=watch)
+            t, Z = integrate_fixed_step(f, z0, t0=t0, dt=dt, n_steps=n_steps, tableau=tab, progress=progress, before_step=watch)
         except _Diverged:
             div = found[0]
             Z = np.array(rows)
@@ -274,8 +286,7 @@ def simulate(
         grid[-1] = min(grid[-1], t_final)
 
         def run_ivp(t_eval: np.ndarray) -> Any:
-            return solve_ivp(f, (t0, float(t_eval[-1])), z0, method=method, t_eval=t_eval, rtol=ode_rtol,
-                             atol=ode_atol)
+            return solve_ivp(f, (t0, float(t_eval[-1])), z0, method=method, t_eval=t_eval, rtol=ode_rtol, atol=ode_atol)
 
         try:
             sol = run_ivp(grid)
@@ -313,9 +324,11 @@ def simulate(
         if sol is not None and failure is None:
             if not sol.success:
                 status = Status.FAILED
-                message = (f"{method} stopped at t = {t[-1] if t.size else t0:.6g}: {sol.message}. "
-                           "The dynamics may be singular there (check the controller near that time), "
-                           "or try method='rk4' with a smaller dt, or method='Radau' for stiff problems")
+                message = (
+                    f"{method} stopped at t = {t[-1] if t.size else t0:.6g}: {sol.message}. "
+                    "The dynamics may be singular there (check the controller near that time), "
+                    "or try method='rk4' with a smaller dt, or method='Radau' for stiff problems"
+                )
     else:
         raise ValueError(f"unknown method {method!r}; use 'rk4', a ButcherTableau, or one of {_SCIPY_METHODS}")
     finite = np.all(np.isfinite(Z), axis=1)
@@ -326,8 +339,10 @@ def simulate(
         t, Z = t[:bad], Z[:bad]
     record_hook: Callable[[int], None] | None = None
     if sampled:
+
         def record_hook(i: int) -> None:
             step_hook(t[i], Z[i])
+
     if failure is not None:
         return _record_failed(sysn, t, Z, controller, rtol, monitor, failure, method_name, record_hook, t0, z0)
     if div is not None:
@@ -340,9 +355,18 @@ class _Diverged(Exception):
     """Ends the fixed-step loop at the grid point where the run diverged (never leaves simulate)."""
 
 
-def _record_diverged(sysn: NumericSystem, t: np.ndarray, Z: np.ndarray, controller: Controller | None,
-                     rtol: float | None, monitor: DivergenceMonitor, div: Divergence, dt: float, method: str,
-                     before: Callable[[int], None] | None) -> SimulationResult:
+def _record_diverged(
+    sysn: NumericSystem,
+    t: np.ndarray,
+    Z: np.ndarray,
+    controller: Controller | None,
+    rtol: float | None,
+    monitor: DivergenceMonitor,
+    div: Divergence,
+    dt: float,
+    method: str,
+    before: Callable[[int], None] | None,
+) -> SimulationResult:
     """The result up to and including the diverged grid point (without it when it cannot be evaluated)."""
     message = monitor.message(div, dt=dt, method=method)
     try:
@@ -351,15 +375,24 @@ def _record_diverged(sysn: NumericSystem, t: np.ndarray, Z: np.ndarray, controll
     except UkdynError as exc:
         rf, rg = monitor.residuals(t.shape[0] - 1)
         message += f" (the diverged state itself cannot be evaluated: {exc})"
-        res = _record(sysn, t[:-1], Z[:-1], controller, rtol, div.status, message, method, before=before,
-                      rf=rf, rg=rg)
+        res = _record(sysn, t[:-1], Z[:-1], controller, rtol, div.status, message, method, before=before, rf=rf, rg=rg)
     info = {**res.info, "divergence": dataclasses.asdict(div)}
     return dataclasses.replace(res, info=info)
 
 
-def _record_failed(sysn: NumericSystem, t: np.ndarray, Z: np.ndarray, controller: Controller | None,
-                   rtol: float | None, monitor: DivergenceMonitor, exc: BaseException, method: str,
-                   before: Callable[[int], None] | None, t0: float, z0: np.ndarray) -> SimulationResult:
+def _record_failed(
+    sysn: NumericSystem,
+    t: np.ndarray,
+    Z: np.ndarray,
+    controller: Controller | None,
+    rtol: float | None,
+    monitor: DivergenceMonitor,
+    exc: BaseException,
+    method: str,
+    before: Callable[[int], None] | None,
+    t0: float,
+    z0: np.ndarray,
+) -> SimulationResult:
     """The result of a run ended by a run-time error: the grid points that can be evaluated.
 
     A grid state at which the dynamics fail (the failing step started there) is dropped; when
@@ -380,8 +413,10 @@ def _record_failed(sysn: NumericSystem, t: np.ndarray, Z: np.ndarray, controller
     else:
         rows = 0
     end = float(res.t[-1]) if rows >= 1 else t0
-    message = (f"the run failed ({type(exc).__name__}): {exc}. The result ends at t = {end:.6g}, the last grid "
-               f"point that could be evaluated. {st.hint[:1].upper()}{st.hint[1:]}")
+    message = (
+        f"the run failed ({type(exc).__name__}): {exc}. The result ends at t = {end:.6g}, the last grid "
+        f"point that could be evaluated. {st.hint[:1].upper()}{st.hint[1:]}"
+    )
     if rows >= 1:
         return dataclasses.replace(res, message=message)
     n = sysn.n
@@ -389,9 +424,22 @@ def _record_failed(sysn: NumericSystem, t: np.ndarray, Z: np.ndarray, controller
     nan = np.full((1, n), np.nan)
     rf0, rg0 = monitor.residuals(1)
     return SimulationResult(
-        t=np.array([t0]), q=z0[None, :n].copy(), qd=z0[None, n:].copy(), qdd=nan, lam=np.full((1, n_c), np.nan),
-        Qc=nan.copy(), u=None, residual_f=rf0, residual_g=rg0, residual_acc=np.full(1, np.nan), status=st,
-        message=message, method=method, coordinate_names=sysn.coordinate_names, input_names=sysn.input_names)
+        t=np.array([t0]),
+        q=z0[None, :n].copy(),
+        qd=z0[None, n:].copy(),
+        qdd=nan,
+        lam=np.full((1, n_c), np.nan),
+        Qc=nan.copy(),
+        u=None,
+        residual_f=rf0,
+        residual_g=rg0,
+        residual_acc=np.full(1, np.nan),
+        status=st,
+        message=message,
+        method=method,
+        coordinate_names=sysn.coordinate_names,
+        input_names=sysn.input_names,
+    )
 
 
 def _check_initial_state(sysn: NumericSystem, t0: float, q0: np.ndarray, qd0: np.ndarray, atol: float) -> None:
@@ -408,17 +456,27 @@ def _check_initial_state(sysn: NumericSystem, t0: float, q0: np.ndarray, qd0: np
             problems.append(f"velocity-level constraints (f_q q' + f_t, g) = {g.tolist()} (tolerance {tol:.1e})")
     if problems:
         raise ConstraintError(
-            f"{sysn.name}: the initial state violates the constraints: " + "; ".join(problems)
+            f"{sysn.name}: the initial state violates the constraints: "
+            + "; ".join(problems)
             + f". q0 = {q0.tolist()}, qd0 = {qd0.tolist()}. The index-one form (Eqs. 13-17) keeps a "
             "violation constant, it never removes it: start on the constraint manifold, or pass "
             "check_initial=False to simulate the violated case on purpose"
         )
 
 
-def _record(sysn: NumericSystem, t: np.ndarray, Z: np.ndarray, controller: Controller | None,
-            rtol: float | None, status: Status, message: str, method: str,
-            before: Callable[[int], None] | None = None, rf: np.ndarray | None = None,
-            rg: np.ndarray | None = None) -> SimulationResult:
+def _record(
+    sysn: NumericSystem,
+    t: np.ndarray,
+    Z: np.ndarray,
+    controller: Controller | None,
+    rtol: float | None,
+    status: Status,
+    message: str,
+    method: str,
+    before: Callable[[int], None] | None = None,
+    rf: np.ndarray | None = None,
+    rg: np.ndarray | None = None,
+) -> SimulationResult:
     n = sysn.n
     N = t.shape[0]
     q, qd = Z[:, :n], Z[:, n:]
@@ -447,8 +505,19 @@ def _record(sysn: NumericSystem, t: np.ndarray, Z: np.ndarray, controller: Contr
     if rg is None and sysn.velocity_residual:
         rg = np.array([sysn.velocity_residual(t[i], q[i], qd[i]) for i in range(N)])
     return SimulationResult(
-        t=t, q=q, qd=qd, qdd=qdd, lam=np.array(lam_rows).reshape(N, -1), Qc=Qc,
-        u=np.array(u_rows) if u_rows else None, residual_f=rf, residual_g=rg, residual_acc=racc,
-        status=status, message=message, method=method, coordinate_names=sysn.coordinate_names,
+        t=t,
+        q=q,
+        qd=qd,
+        qdd=qdd,
+        lam=np.array(lam_rows).reshape(N, -1),
+        Qc=Qc,
+        u=np.array(u_rows) if u_rows else None,
+        residual_f=rf,
+        residual_g=rg,
+        residual_acc=racc,
+        status=status,
+        message=message,
+        method=method,
+        coordinate_names=sysn.coordinate_names,
         input_names=sysn.input_names,
     )

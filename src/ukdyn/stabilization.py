@@ -38,8 +38,7 @@ from .model import MechanicalSystem, NumericSystem
 from .simulate import SimulationResult, time_grid
 from .status import Status
 
-__all__ = ["ConstraintFunctions", "constraint_functions", "baumgarte_system", "project",
-           "simulate_projected", "drift"]
+__all__ = ["ConstraintFunctions", "constraint_functions", "baumgarte_system", "project", "simulate_projected", "drift"]
 
 
 def _compiled(expr: sp.Matrix, args: list, params: dict):
@@ -68,7 +67,8 @@ class ConstraintFunctions:
         argv = [c.t, *c.q, *c.qd]
         p = dict(s.parameters)
         return {
-            "n_f": f.shape[0], "n_g": g.shape[0],
+            "n_f": f.shape[0],
+            "n_g": g.shape[0],
             "f": _compiled(f, argq, p),
             "f_q": _compiled(f.jacobian(c.q_vec) if hol else sp.zeros(0, c.n), argq, p),
             "f_t": _compiled(f.diff(c.t), argq, p),
@@ -114,8 +114,7 @@ def constraint_functions(system: MechanicalSystem) -> ConstraintFunctions:
     Compiled once per system (cached while the system is alive).
     """
     if not isinstance(system, MechanicalSystem):
-        raise ModelError(f"constraint stabilization needs a MechanicalSystem (symbolic constraints), "
-                         f"got {type(system).__name__}")
+        raise ModelError(f"constraint stabilization needs a MechanicalSystem (symbolic constraints), got {type(system).__name__}")
     try:
         return _CACHE[system]
     except KeyError:
@@ -134,8 +133,9 @@ def drift(system: MechanicalSystem, result: SimulationResult) -> dict[str, np.nd
     """
     cf = constraint_functions(system)
     nf = np.array([np.linalg.norm(cf.f(t, q)) for t, q in zip(result.t, result.q)])
-    ng = np.array([np.linalg.norm(np.concatenate([cf.fdot(t, q, v), cf.g(t, q, v)]))
-                   for t, q, v in zip(result.t, result.q, result.qd)])
+    ng = np.array(
+        [np.linalg.norm(np.concatenate([cf.fdot(t, q, v), cf.g(t, q, v)])) for t, q, v in zip(result.t, result.q, result.qd)]
+    )
     return {"f": nf, "g": ng}
 
 
@@ -175,14 +175,22 @@ def baumgarte_system(system: MechanicalSystem, *, alpha: float, beta: float | No
         if nf:
             b[:nf] -= 2.0 * alpha * cf.fdot(t, q, qd) + beta**2 * cf.f(t, q)
         if ng:
-            b[nf:nf + ng] -= 2.0 * alpha * cf.g(t, q, qd)
+            b[nf : nf + ng] -= 2.0 * alpha * cf.g(t, q, qd)
         return A, b
 
     return NumericSystem(
-        n=base.n, mass_matrix=base.mass_matrix, forces=base.forces, constraints=constraints,
-        groups=base.groups, input_matrix=base.input_matrix, position_residual=base.position_residual,
-        velocity_residual=base.velocity_residual, coordinate_names=base.coordinate_names,
-        input_names=base.input_names, name=f"{base.name} (Baumgarte α={alpha:g}, β={beta:g})")
+        n=base.n,
+        mass_matrix=base.mass_matrix,
+        forces=base.forces,
+        constraints=constraints,
+        groups=base.groups,
+        input_matrix=base.input_matrix,
+        position_residual=base.position_residual,
+        velocity_residual=base.velocity_residual,
+        coordinate_names=base.coordinate_names,
+        input_names=base.input_names,
+        name=f"{base.name} (Baumgarte α={alpha:g}, β={beta:g})",
+    )
 
 
 def _weighted_correction(M: np.ndarray, J: np.ndarray, r: np.ndarray) -> np.ndarray:
@@ -194,8 +202,9 @@ def _weighted_correction(M: np.ndarray, J: np.ndarray, r: np.ndarray) -> np.ndar
     return -np.linalg.solve(L.T, np.linalg.solve(L, J.T @ y))
 
 
-def project(system: MechanicalSystem, t: float, q: np.ndarray, qd: np.ndarray, *,
-            tol: float = 1e-13, max_iter: int = 20) -> tuple[np.ndarray, np.ndarray]:
+def project(
+    system: MechanicalSystem, t: float, q: np.ndarray, qd: np.ndarray, *, tol: float = 1e-13, max_iter: int = 20
+) -> tuple[np.ndarray, np.ndarray]:
     """Project (q, q') onto f = 0 and [f'; g] = 0 in the metric of M.
 
     Parameters
@@ -227,8 +236,9 @@ def project(system: MechanicalSystem, t: float, q: np.ndarray, qd: np.ndarray, *
                 break
             q = q + _weighted_correction(num.mass_matrix(t, q), cf.f_q(t, q), f)
         else:
-            raise ConstraintError(f"position projection did not converge at t = {t:.6g}: "
-                                  f"||f|| = {np.linalg.norm(cf.f(t, q)):.3e} > {tol:.1e}")
+            raise ConstraintError(
+                f"position projection did not converge at t = {t:.6g}: ||f|| = {np.linalg.norm(cf.f(t, q)):.3e} > {tol:.1e}"
+            )
     if cf.n_f + cf.n_g:
         M = num.mass_matrix(t, q)
         for _ in range(max_iter):
@@ -238,14 +248,23 @@ def project(system: MechanicalSystem, t: float, q: np.ndarray, qd: np.ndarray, *
             J = np.vstack([cf.f_q(t, q), cf.g_qd(t, q, qd)])
             qd = qd + _weighted_correction(M, J, r)
         else:
-            raise ConstraintError(f"velocity projection did not converge at t = {t:.6g}: "
-                                  f"||[f'; g]|| = {np.linalg.norm(r):.3e} > {tol:.1e}")
+            raise ConstraintError(
+                f"velocity projection did not converge at t = {t:.6g}: ||[f'; g]|| = {np.linalg.norm(r):.3e} > {tol:.1e}"
+            )
     return q, qd
 
 
-def simulate_projected(system: MechanicalSystem, q0: np.ndarray, qd0: np.ndarray, *,
-                       t_final: float, dt: float, t0: float = 0.0, controller=None,
-                       tol: float = 1e-13) -> SimulationResult:
+def simulate_projected(
+    system: MechanicalSystem,
+    q0: np.ndarray,
+    qd0: np.ndarray,
+    *,
+    t_final: float,
+    dt: float,
+    t0: float = 0.0,
+    controller=None,
+    tol: float = 1e-13,
+) -> SimulationResult:
     """RK4 simulation with projection onto the constraint manifold after each step.
 
     Parameters
@@ -292,16 +311,23 @@ def simulate_projected(system: MechanicalSystem, q0: np.ndarray, qd0: np.ndarray
     for i in range(n_steps + 1):
         u = controller(t[i], Q[i], V[i]) if controller is not None else None
         rows.append((forward_dynamics(num, t[i], Q[i], V[i], u=u), u))
-    rf = (np.array([num.position_residual(ti, qi) for ti, qi in zip(t, Q)])
-          if num.position_residual else None)
-    rg = (np.array([num.velocity_residual(ti, qi, vi) for ti, qi, vi in zip(t, Q, V)])
-          if num.velocity_residual else None)
+    rf = np.array([num.position_residual(ti, qi) for ti, qi in zip(t, Q)]) if num.position_residual else None
+    rg = np.array([num.velocity_residual(ti, qi, vi) for ti, qi, vi in zip(t, Q, V)]) if num.velocity_residual else None
     us = [u for _, u in rows if u is not None]
     return SimulationResult(
-        t=t, q=Q, qd=V, qdd=np.array([r.qdd for r, _ in rows]),
+        t=t,
+        q=Q,
+        qd=V,
+        qdd=np.array([r.qdd for r, _ in rows]),
         lam=np.array([r.lam for r, _ in rows]).reshape(n_steps + 1, -1),
-        Qc=np.array([r.Qc for r, _ in rows]), u=np.array(us) if us else None,
-        residual_f=rf, residual_g=rg, residual_acc=np.array([r.residual for r, _ in rows]),
-        status=Status.SUCCESS, message="integration finished (projected onto the constraint manifold every step)",
-        method="classical RK4 + projection", coordinate_names=num.coordinate_names,
-        input_names=num.input_names)
+        Qc=np.array([r.Qc for r, _ in rows]),
+        u=np.array(us) if us else None,
+        residual_f=rf,
+        residual_g=rg,
+        residual_acc=np.array([r.residual for r, _ in rows]),
+        status=Status.SUCCESS,
+        message="integration finished (projected onto the constraint manifold every step)",
+        method="classical RK4 + projection",
+        coordinate_names=num.coordinate_names,
+        input_names=num.input_names,
+    )

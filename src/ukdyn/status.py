@@ -57,8 +57,10 @@ class Status(enum.IntEnum):
 
     @classmethod
     def _missing_(cls, value: object) -> Status:
-        raise _errors.ArgumentError(f"{value!r:.60} is not a ukdyn status code; the codes are "
-                                    f"{sorted(int(m) for m in cls)} ({', '.join(m.name for m in cls)})")
+        raise _errors.ArgumentError(
+            f"{value!r:.60} is not a ukdyn status code; the codes are "
+            f"{sorted(int(m) for m in cls)} ({', '.join(m.name for m in cls)})"
+        )
 
     @property
     def success(self) -> bool:
@@ -88,34 +90,47 @@ class Status(enum.IntEnum):
 
 _TEXT: dict[Status, tuple[str, str]] = {
     Status.SUCCESS: ("the run finished", ""),
-    Status.FAILED: ("the run stopped on a numerical failure",
-                    "read the message for the time and the cause; the dynamics may be singular there (check "
-                    "the controller near that time), or try a smaller dt (method='Radau' for stiff problems)"),
-    Status.DIVERGED: ("the closed loop diverged: it left the plan by more than divergence_error, or demanded "
-                      "an input beyond divergence_torque",
-                      "try a smaller initial error or disturbance, gentler gains, a smaller dt, or a larger "
-                      "divergence_error if the excursion is expected"),
-    Status.TRACKING_MASS_MATRIX: ("the mass matrix of the tracking law is not positive definite",
-                                  "check the model parameters of the law (masses, inertias) and the "
-                                  "configuration at that time"),
-    Status.SINGULAR_CONFIGURATION: ("the tracking constraints A_t q'' = b_t are inconsistent: the prescribed "
-                                    "motion needs an unbounded control force here",
-                                    "choose a trajectory that avoids this configuration (Eq. (79))"),
-    Status.UNREALIZABLE: ("the actuators cannot produce the required control force (B_u u ≠ Q_t)",
-                          "add the underactuation constraint (UEP) or prescribe fewer coordinates"),
-    Status.MASS_MATRIX: ("the mass matrix of the plant is not positive definite",
-                         "check the parameters and the configuration at that time (the compiled path has no "
-                         "singular-mass augmentation; use ukdyn.simulate)"),
-    Status.INCONSISTENT_CONSTRAINTS: ("the physical constraints A q'' = b of the plant are inconsistent",
-                                      "remove redundant or contradictory constraints, or start on the "
-                                      "constraint manifold"),
+    Status.FAILED: (
+        "the run stopped on a numerical failure",
+        "read the message for the time and the cause; the dynamics may be singular there (check "
+        "the controller near that time), or try a smaller dt (method='Radau' for stiff problems)",
+    ),
+    Status.DIVERGED: (
+        "the closed loop diverged: it left the plan by more than divergence_error, or demanded an input beyond divergence_torque",
+        "try a smaller initial error or disturbance, gentler gains, a smaller dt, or a larger "
+        "divergence_error if the excursion is expected",
+    ),
+    Status.TRACKING_MASS_MATRIX: (
+        "the mass matrix of the tracking law is not positive definite",
+        "check the model parameters of the law (masses, inertias) and the configuration at that time",
+    ),
+    Status.SINGULAR_CONFIGURATION: (
+        "the tracking constraints A_t q'' = b_t are inconsistent: the prescribed motion needs an unbounded control force here",
+        "choose a trajectory that avoids this configuration (Eq. (79))",
+    ),
+    Status.UNREALIZABLE: (
+        "the actuators cannot produce the required control force (B_u u ≠ Q_t)",
+        "add the underactuation constraint (UEP) or prescribe fewer coordinates",
+    ),
+    Status.MASS_MATRIX: (
+        "the mass matrix of the plant is not positive definite",
+        "check the parameters and the configuration at that time (the compiled path has no "
+        "singular-mass augmentation; use ukdyn.simulate)",
+    ),
+    Status.INCONSISTENT_CONSTRAINTS: (
+        "the physical constraints A q'' = b of the plant are inconsistent",
+        "remove redundant or contradictory constraints, or start on the constraint manifold",
+    ),
     Status.NON_FINITE: ("the state became NaN/inf", "try a smaller dt"),
-    Status.BLOWUP: ("the state blew up: ||z|| grew beyond blowup times max(1, ||z0||)",
-                    "the explicit Runge-Kutta step is unstable for these dynamics: try a smaller dt (or an "
-                    "adaptive method such as method='RK45' in ukdyn.simulate)"),
-    Status.DRIFT: ("constraint drift: max |f - f0| or |g - g0| grew beyond drift_tol",
-                   "try a smaller dt, or constraint stabilization (ukdyn.systems.stabilization), or a larger "
-                   "drift_tol"),
+    Status.BLOWUP: (
+        "the state blew up: ||z|| grew beyond blowup times max(1, ||z0||)",
+        "the explicit Runge-Kutta step is unstable for these dynamics: try a smaller dt (or an "
+        "adaptive method such as method='RK45' in ukdyn.simulate)",
+    ),
+    Status.DRIFT: (
+        "constraint drift: max |f - f0| or |g - g0| grew beyond drift_tol",
+        "try a smaller dt, or constraint stabilization (ukdyn.systems.stabilization), or a larger drift_tol",
+    ),
 }
 
 _EXCEPTION: dict[Status, type[Exception]] = {
@@ -132,12 +147,15 @@ _EXCEPTION: dict[Status, type[Exception]] = {
     Status.DRIFT: _errors.DivergenceError,
 }
 
-INPUT_ERRORS: tuple[type[Exception], ...] = (_errors.ArgumentError, _errors.ShapeError, _errors.ModelError,
-                                             _errors.ExpressionError)
+INPUT_ERRORS: tuple[type[Exception], ...] = (
+    _errors.ArgumentError,
+    _errors.ShapeError,
+    _errors.ModelError,
+    _errors.ExpressionError,
+)
 """ukdyn errors that mean bad input (also when met during a run, e.g. a controller's wrong shape): raised."""
 
-RUN_TIME_ERRORS: tuple[type[Exception], ...] = (_errors.UkdynError, np.linalg.LinAlgError, FloatingPointError,
-                                                OverflowError)
+RUN_TIME_ERRORS: tuple[type[Exception], ...] = (_errors.UkdynError, np.linalg.LinAlgError, FloatingPointError, OverflowError)
 """Exceptions that end a run with a failure status (except those of :data:`INPUT_ERRORS`)."""
 
 # most specific first: DivergenceError is a NonFiniteError

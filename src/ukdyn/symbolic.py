@@ -12,8 +12,14 @@ from .expressions import as_expr, as_matrix
 from .lambdify import numeric_function
 from .validation import as_bool, refuses_text
 
-__all__ = ["SymbolicUK", "symbolic_udwadia_kalaba", "simplify_matrix", "drop_manifold_terms", "generic_rank",
-           "expression_tree_size"]
+__all__ = [
+    "SymbolicUK",
+    "symbolic_udwadia_kalaba",
+    "simplify_matrix",
+    "drop_manifold_terms",
+    "generic_rank",
+    "expression_tree_size",
+]
 
 
 def simplify_matrix(m: sp.MatrixBase) -> sp.Matrix:
@@ -49,8 +55,7 @@ class SymbolicUK:
     a_b: sp.Matrix
 
 
-def drop_manifold_terms(e: sp.MatrixBase, constraints: Sequence[sp.Expr],
-                        velocities: Sequence[sp.Symbol]) -> sp.Matrix:
+def drop_manifold_terms(e: sp.MatrixBase, constraints: Sequence[sp.Expr], velocities: Sequence[sp.Symbol]) -> sp.Matrix:
     """Remove from each entry of e its part that vanishes on g = 0.
 
     Only the part of degree one in the velocities is examined: when it equals
@@ -76,8 +81,7 @@ def drop_manifold_terms(e: sp.MatrixBase, constraints: Sequence[sp.Expr],
     for entry in e:
         ex = sp.expand(entry)
         poly = sp.Poly(ex, *v)
-        lin = sp.Add(*[coef * sp.Mul(*[vi**k for vi, k in zip(v, mon)])
-                       for mon, coef in poly.terms() if sum(mon) == 1])
+        lin = sp.Add(*[coef * sp.Mul(*[vi**k for vi, k in zip(v, mon)]) for mon, coef in poly.terms() if sum(mon) == 1])
         if lin == 0:
             out.append(entry)
             continue
@@ -172,10 +176,16 @@ def generic_rank(K: sp.MatrixBase, *, points: int = 3, seed: int = 0, rtol: floa
 
 
 @refuses_text()
-def symbolic_udwadia_kalaba(M: sp.MatrixBase, Q: sp.MatrixBase, A: sp.MatrixBase, b: sp.MatrixBase,
-                            *, simplify: bool = True,
-                            on_manifold: tuple[Sequence[sp.Expr], Sequence[sp.Symbol]] | None = None,
-                            max_tree_size: int = 2_000_000) -> SymbolicUK:
+def symbolic_udwadia_kalaba(
+    M: sp.MatrixBase,
+    Q: sp.MatrixBase,
+    A: sp.MatrixBase,
+    b: sp.MatrixBase,
+    *,
+    simplify: bool = True,
+    on_manifold: tuple[Sequence[sp.Expr], Sequence[sp.Symbol]] | None = None,
+    max_tree_size: int = 2_000_000,
+) -> SymbolicUK:
     """Closed-form Udwadia–Kalaba solution for a symbolic model.
 
     K⁺ is the regular inverse when K is generically nonsingular (the case
@@ -230,8 +240,7 @@ def symbolic_udwadia_kalaba(M: sp.MatrixBase, Q: sp.MatrixBase, A: sp.MatrixBase
     e = b - A * a_b
     if on_manifold is not None:
         if not (isinstance(on_manifold, (tuple, list)) and len(on_manifold) == 2):
-            raise ConstraintError("on_manifold must be a pair (constraints, velocities), got "
-                                  f"{type(on_manifold).__name__}")
+            raise ConstraintError(f"on_manifold must be a pair (constraints, velocities), got {type(on_manifold).__name__}")
         e = drop_manifold_terms(e, *on_manifold)
     K = A * MiAT
     if K.shape[0] == 0:
@@ -249,7 +258,8 @@ def symbolic_udwadia_kalaba(M: sp.MatrixBase, Q: sp.MatrixBase, A: sp.MatrixBase
             f"the closed-form constraint force Q_c (Eq. (26)) would have {size:.2g} operations written out "
             f"(n = {n}, n_c = {A.shape[0]}; limit max_tree_size = {max_tree_size:.2g}): too large for any symbolic "
             "step. Keep the constraints and use the numeric Udwadia-Kalaba solve (forward_dynamics, simulate) "
-            "and a numeric linearization of the constrained system instead of eliminating them symbolically")
+            "and a numeric linearization of the constrained system instead of eliminating them symbolically"
+        )
     qdd = a_b - MiAT * lam
     if simplify:
         qdd, Qc, lam, K, e, a_b = (simplify_matrix(x) for x in (qdd, Qc, lam, K, e, a_b))

@@ -195,8 +195,9 @@ class TrackingDerivation:
         if self.kernel.shape[1] == 0:
             return None
         s = self.system
-        return underactuation_constraint(s.mass_matrix, self.total_force, self.extended_input_matrix, s.coords,
-                                         name="uep", null_space=self.kernel)
+        return underactuation_constraint(
+            s.mass_matrix, self.total_force, self.extended_input_matrix, s.coords, name="uep", null_space=self.kernel
+        )
 
     @cached_property
     def index_one(self) -> IndexOneForm:
@@ -204,7 +205,7 @@ class TrackingDerivation:
         Eqs. (78)–(80) (physical rows first in the augmented formulation)."""
         c = self.system.coords
         forms = [self.system.index_one] if self.formulation == "augmented" else []
-        forms += ([self.underactuation.index_one(c)] if self.underactuation is not None else [])
+        forms += [self.underactuation.index_one(c)] if self.underactuation is not None else []
         forms += [tc.index_one(c) for tc in self.trajectory]
         return stack_index_one(forms, c.n)
 
@@ -251,12 +252,10 @@ class TrackingDerivation:
         underactuated), ``"A_t (79)"``, ``"b_t (80)"``, ``"Q_t (81)"``, ``"u_t (87)"``.
         """
         form = self.index_one
-        out = {"Q_r (51)": self.physical_constraint_force, "Q_b (69)": self.total_force,
-               "N_u (72)": self.kernel}
+        out = {"Q_r (51)": self.physical_constraint_force, "Q_b (69)": self.total_force, "N_u (72)": self.kernel}
         if self.underactuation is not None:
             out["h_t (75)"] = self.underactuation.exprs
-        out.update({"A_t (79)": form.A, "b_t (80)": form.b, "Q_t (81)": self.control_force,
-                    "u_t (87)": self.inputs})
+        out.update({"A_t (79)": form.A, "b_t (80)": form.b, "Q_t (81)": self.control_force, "u_t (87)": self.inputs})
         return out
 
     def __repr__(self) -> str:

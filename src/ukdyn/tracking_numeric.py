@@ -114,13 +114,10 @@ class NumericTrackingLaw:
             try:
                 out[i] = vals[name][k]
             except (KeyError, IndexError) as exc:
-                raise ConstraintError(
-                    f"the reference gives no value for d^{k} {name}/dt^{k} (has {sorted(vals)})"
-                ) from exc
+                raise ConstraintError(f"the reference gives no value for d^{k} {name}/dt^{k} (has {sorted(vals)})") from exc
         return out
 
-    def constraint_terms(self, t: float, q: np.ndarray, qd: np.ndarray,
-                         reference: Reference) -> tuple[np.ndarray, np.ndarray]:
+    def constraint_terms(self, t: float, q: np.ndarray, qd: np.ndarray, reference: Reference) -> tuple[np.ndarray, np.ndarray]:
         """Numeric A_t, shape (n_c, n), and b_t, shape (n_c,), of Eq. (78) at (t, q, q').
 
         Parameters
@@ -148,8 +145,9 @@ class NumericTrackingLaw:
         """
         return self.kernels["Q"](t, q, qd).reshape(-1)
 
-    def control(self, t: float, q: np.ndarray, qd: np.ndarray, reference: Reference, *,
-                on_singular: str = "raise") -> tuple[np.ndarray, np.ndarray]:
+    def control(
+        self, t: float, q: np.ndarray, qd: np.ndarray, reference: Reference, *, on_singular: str = "raise"
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Numeric Q_t and u at (t, q, q'), Eqs. (81), (84).
 
         Parameters
@@ -186,8 +184,9 @@ class NumericTrackingLaw:
         M = s.numeric.mass_matrix(t, q)
         Qb = self.applied_force(t, q, qd)
         try:
-            res = udwadia_kalaba(M, Qb, A, b, rtol=self.singular_rtol, equilibrate=True,
-                                 on_inconsistent="ignore" if lsq else "raise")
+            res = udwadia_kalaba(
+                M, Qb, A, b, rtol=self.singular_rtol, equilibrate=True, on_inconsistent="ignore" if lsq else "raise"
+            )
         except InconsistentConstraintsError as exc:
             raise SingularConfigurationError(
                 f"the tracking constraints are singular at t = {t:.6g}, q = {np.asarray(q).tolist()}, "
@@ -245,11 +244,11 @@ class TrackingController:
         if not callable(reference) and callable(provider):
             reference = provider
         if not callable(reference):
-            raise ArgumentError(f"reference must be callable t -> {{name: [value, d/dt, d2/dt2]}} or a Plan, "
-                            f"got {type(reference).__name__}")
+            raise ArgumentError(
+                f"reference must be callable t -> {{name: [value, d/dt, d2/dt2]}} or a Plan, got {type(reference).__name__}"
+            )
         object.__setattr__(self, "reference", reference)
-        object.__setattr__(self, "on_singular", as_choice(self.on_singular, "on_singular",
-                                                          ("raise", "least_squares")))
+        object.__setattr__(self, "on_singular", as_choice(self.on_singular, "on_singular", ("raise", "least_squares")))
 
     def force(self, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """Q_t, shape (n,), Eq. (81), at (t, q, q').

@@ -67,9 +67,19 @@ from .errors import (
 )
 from .validation import as_float, as_float_array, as_groups, as_tolerance
 
-__all__ = ["UKResult", "udwadia_kalaba", "InconsistencyPolicy", "consistency_scale", "check_inputs", "factor_mass",
-           "augment_singular_mass", "scaled_constraint_matrix", "kinetic_pseudoinverse", "constraint_forces",
-           "check_consistency"]
+__all__ = [
+    "UKResult",
+    "udwadia_kalaba",
+    "InconsistencyPolicy",
+    "consistency_scale",
+    "check_inputs",
+    "factor_mass",
+    "augment_singular_mass",
+    "scaled_constraint_matrix",
+    "kinetic_pseudoinverse",
+    "constraint_forces",
+    "check_consistency",
+]
 
 InconsistencyPolicy = Literal["raise", "warn", "ignore"]
 
@@ -195,13 +205,11 @@ def _check_finite(a: np.ndarray, name: str) -> None:
     if not np.all(np.isfinite(a)):
         bad = np.argwhere(~np.isfinite(a))[:5].tolist()
         raise NonFiniteError(
-            f"{name} contains NaN or inf at index/indices {bad}; check the state "
-            "and the model functions that produced it"
+            f"{name} contains NaN or inf at index/indices {bad}; check the state and the model functions that produced it"
         )
 
 
-def _groups_to_slices(groups: Mapping[str, int] | Sequence[tuple[str, int]] | None,
-                      m: int) -> dict[str, slice]:
+def _groups_to_slices(groups: Mapping[str, int] | Sequence[tuple[str, int]] | None, m: int) -> dict[str, slice]:
     if groups is None:
         return {"constraints": slice(0, m)} if m else {}
     items = list(as_groups(groups, "groups"))
@@ -318,8 +326,7 @@ def consistency_scale(A: np.ndarray, a_b: np.ndarray, qdd: np.ndarray, b: np.nda
     """
     # vector norms as sqrt(x·x): this gates a check on the hot path of every solve (multibody too)
     nA = float(np.linalg.norm(A))
-    return nA * (float(np.sqrt(a_b @ a_b)) + float(np.sqrt(qdd @ qdd))) + float(np.sqrt(b @ b)) \
-        + np.finfo(float).tiny
+    return nA * (float(np.sqrt(a_b @ a_b)) + float(np.sqrt(qdd @ qdd))) + float(np.sqrt(b @ b)) + np.finfo(float).tiny
 
 
 def check_inputs(M: object, Q: object, A: object, b: object) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -358,8 +365,9 @@ def check_inputs(M: object, Q: object, A: object, b: object) -> tuple[np.ndarray
     if Q.shape != (n,):
         k = Q.shape[0]
         if A.ndim == 2 and A.size and A.shape[1] == k:
-            raise ShapeError(f"mass matrix M must have shape ({k}, {k}) to match Q of shape ({k},) and A of "
-                             f"shape {A.shape}, got {M.shape}")
+            raise ShapeError(
+                f"mass matrix M must have shape ({k}, {k}) to match Q of shape ({k},) and A of shape {A.shape}, got {M.shape}"
+            )
         raise ShapeError(f"force vector Q must have shape ({n},) to match M of shape {M.shape}, got {Q.shape}")
     if A.size == 0 and b.size == 0:
         A = np.zeros((0, n))
@@ -373,8 +381,7 @@ def check_inputs(M: object, Q: object, A: object, b: object) -> tuple[np.ndarray
     return M, Q, A, b
 
 
-def augment_singular_mass(M: np.ndarray, Q: np.ndarray, A: np.ndarray,
-                          b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def augment_singular_mass(M: np.ndarray, Q: np.ndarray, A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """M̃ = M + α AᵀA and Q̃ = Q + α Aᵀb for a singular M with C = [M; A] of full column rank.
 
     Since A q'' = b, the (q'', λ) of Eq. (19) also solves the problem with
@@ -415,8 +422,7 @@ def augment_singular_mass(M: np.ndarray, Q: np.ndarray, A: np.ndarray,
     return M + alpha * (A.T @ A), Q + alpha * (A.T @ b)
 
 
-def scaled_constraint_matrix(L: np.ndarray, A: np.ndarray, *,
-                             equilibrate: bool = False) -> tuple[np.ndarray, np.ndarray | None]:
+def scaled_constraint_matrix(L: np.ndarray, A: np.ndarray, *, equilibrate: bool = False) -> tuple[np.ndarray, np.ndarray | None]:
     """G = A L⁻ᵀ, so that K = A M⁻¹ Aᵀ = G Gᵀ (Eq. (25)) without forming M⁻¹.
 
     Parameters
@@ -482,8 +488,9 @@ def kinetic_pseudoinverse(G: np.ndarray, rtol: float) -> tuple[np.ndarray, np.nd
     return K, (Ur / sK[keep]) @ Ur.T, int(np.sum(keep)), sK  # K⁺, Eq. (25)
 
 
-def constraint_forces(L: np.ndarray, A: np.ndarray, a_b: np.ndarray, e: np.ndarray, F: np.ndarray,
-                      d: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def constraint_forces(
+    L: np.ndarray, A: np.ndarray, a_b: np.ndarray, e: np.ndarray, F: np.ndarray, d: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """λ, Q_c, a_c and q'' from the pseudoinverse F of the (scaled) K, Eqs. (21)–(27).
 
     Parameters
@@ -519,9 +526,17 @@ def constraint_forces(L: np.ndarray, A: np.ndarray, a_b: np.ndarray, e: np.ndarr
     return lam, Qc, a_c, a_b + a_c
 
 
-def check_consistency(A: np.ndarray, qdd: np.ndarray, b: np.ndarray, a_b: np.ndarray, rank: int, *,
-                      consistency_rtol: float = 1e-8, on_inconsistent: InconsistencyPolicy = "raise",
-                      stacklevel: int = 2) -> float:
+def check_consistency(
+    A: np.ndarray,
+    qdd: np.ndarray,
+    b: np.ndarray,
+    a_b: np.ndarray,
+    rank: int,
+    *,
+    consistency_rtol: float = 1e-8,
+    on_inconsistent: InconsistencyPolicy = "raise",
+    stacklevel: int = 2,
+) -> float:
     """The residual ||A q'' - b||, and the verdict on it when rank(K) < n_c.
 
     With rank(K) = n_c a solution always exists and the residual is rounding;
@@ -630,8 +645,7 @@ def udwadia_kalaba(
     n = M.shape[0]
     m = A.shape[0]
     slices = _groups_to_slices(groups, m)
-    rtol = as_tolerance(rtol, "rtol (pseudoinverse tolerance on the singular values of K)",
-                        default=max(m, n, 1) * _EPS)
+    rtol = as_tolerance(rtol, "rtol (pseudoinverse tolerance on the singular values of K)", default=max(m, n, 1) * _EPS)
     consistency_rtol = as_float(consistency_rtol, "consistency_rtol", low=0.0)
     symmetry_rtol = as_float(symmetry_rtol, "symmetry_rtol", low=0.0)
     if not isinstance(equilibrate, (bool, np.bool_)):
@@ -650,9 +664,24 @@ def udwadia_kalaba(
     e = b - A @ a_b  # Eq. (24)
     if m == 0:
         K = np.zeros((0, 0))
-        return UKResult(qdd=a_b, lam=np.zeros(0), Qc=np.zeros(n), a_b=a_b, a_c=np.zeros(n), e=e,
-                        K=K, F=K, rank=0, sv=np.zeros(0), residual=0.0, rtol=rtol,
-                        groups=slices, mass_singular=mass_singular, M=M, A=A)
+        return UKResult(
+            qdd=a_b,
+            lam=np.zeros(0),
+            Qc=np.zeros(n),
+            a_b=a_b,
+            a_c=np.zeros(n),
+            e=e,
+            K=K,
+            F=K,
+            rank=0,
+            sv=np.zeros(0),
+            residual=0.0,
+            rtol=rtol,
+            groups=slices,
+            mass_singular=mass_singular,
+            M=M,
+            A=A,
+        )
 
     G, d = scaled_constraint_matrix(L, A, equilibrate=bool(equilibrate))
     K, F, r, sK = kinetic_pseudoinverse(G, rtol)
@@ -662,9 +691,26 @@ def udwadia_kalaba(
         K_solved = K
         K = K / np.outer(d, d)
         F = F * np.outer(d, d)
-    residual = check_consistency(A, qdd, b, a_b, r, consistency_rtol=consistency_rtol,
-                                 on_inconsistent=on_inconsistent, stacklevel=3)
+    residual = check_consistency(
+        A, qdd, b, a_b, r, consistency_rtol=consistency_rtol, on_inconsistent=on_inconsistent, stacklevel=3
+    )
     _check_finite(qdd, "constrained acceleration q''")
-    return UKResult(qdd=qdd, lam=lam, Qc=Qc, a_b=a_b, a_c=a_c, e=e, K=K, F=F, rank=r,
-                    sv=sK, residual=residual, rtol=rtol, groups=slices,
-                    mass_singular=mass_singular, M=M, A=A, K_solved=K_solved)
+    return UKResult(
+        qdd=qdd,
+        lam=lam,
+        Qc=Qc,
+        a_b=a_b,
+        a_c=a_c,
+        e=e,
+        K=K,
+        F=F,
+        rank=r,
+        sv=sK,
+        residual=residual,
+        rtol=rtol,
+        groups=slices,
+        mass_singular=mass_singular,
+        M=M,
+        A=A,
+        K_solved=K_solved,
+    )

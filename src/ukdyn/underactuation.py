@@ -73,8 +73,9 @@ def input_null_space_numeric(B_u: np.ndarray, *, rtol: float | None = None) -> n
     return sla.null_space(B.T, rcond=rtol)
 
 
-def underactuation_terms(M: np.ndarray, Q_b: np.ndarray, B_u: np.ndarray, *,
-                         rtol: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+def underactuation_terms(
+    M: np.ndarray, Q_b: np.ndarray, B_u: np.ndarray, *, rtol: float | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """Numeric A_h = N_uᵀ M and b_h = N_uᵀ Q_b of Eq. (35).
 
     Parameters
@@ -98,9 +99,15 @@ def underactuation_terms(M: np.ndarray, Q_b: np.ndarray, B_u: np.ndarray, *,
 
 
 @refuses_text(text=("name",))
-def underactuation_constraint(M: sp.MatrixBase, Q_b: sp.MatrixBase, B_u: sp.MatrixBase,
-                              coords: Coordinates, *, name: str = "uep",
-                              null_space: sp.MatrixBase | None = None) -> Constraint:
+def underactuation_constraint(
+    M: sp.MatrixBase,
+    Q_b: sp.MatrixBase,
+    B_u: sp.MatrixBase,
+    coords: Coordinates,
+    *,
+    name: str = "uep",
+    null_space: sp.MatrixBase | None = None,
+) -> Constraint:
     """The UEP acceleration constraint h = N_uᵀ (M q'' - Q_b) = 0, Eqs. (33)–(35), (75).
 
     Parameters
@@ -131,8 +138,16 @@ def underactuation_constraint(M: sp.MatrixBase, Q_b: sp.MatrixBase, B_u: sp.Matr
 
 
 @refuses_text(text=("name",))
-def ratio_constraint(M: sp.MatrixBase, Q_b: sp.MatrixBase, B: sp.MatrixBase, coords: Coordinates,
-                     *, rows: tuple[int, int], column: int, name: str = "uep_ratio") -> Constraint:
+def ratio_constraint(
+    M: sp.MatrixBase,
+    Q_b: sp.MatrixBase,
+    B: sp.MatrixBase,
+    coords: Coordinates,
+    *,
+    rows: tuple[int, int],
+    column: int,
+    name: str = "uep_ratio",
+) -> Constraint:
     """UEP constraint by eliminating one input between two equations, Eq. (68).
 
     When rows i and j of the (transformed) input matrix B have their only
@@ -193,8 +208,7 @@ class InputRecovery:
     relative_residual: float
 
 
-def recover_inputs(B_u: np.ndarray, Q_t: np.ndarray, *, rtol: float = 1e-8,
-                   atol: float = 1e-10) -> InputRecovery:
+def recover_inputs(B_u: np.ndarray, Q_t: np.ndarray, *, rtol: float = 1e-8, atol: float = 1e-10) -> InputRecovery:
     """Solve B_u u = Q_t for the actuator inputs (Eq. (84)).
 
     Parameters

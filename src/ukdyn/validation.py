@@ -19,8 +19,21 @@ import numpy as np
 
 from .errors import ArgumentError, NonFiniteError, ShapeError
 
-__all__ = ["as_float_array", "as_float", "as_positive_float", "as_tolerance", "as_int", "time_steps",
-           "MAX_STEPS", "refuses_text", "check_instance", "check_callable", "as_bool", "as_choice", "as_groups"]
+__all__ = [
+    "as_float_array",
+    "as_float",
+    "as_positive_float",
+    "as_tolerance",
+    "as_int",
+    "time_steps",
+    "MAX_STEPS",
+    "refuses_text",
+    "check_instance",
+    "check_callable",
+    "as_bool",
+    "as_choice",
+    "as_groups",
+]
 
 T = TypeVar("T")
 
@@ -32,8 +45,7 @@ def _kind(value: object) -> str:
     return type(value).__name__
 
 
-def as_float_array(value: object, what: str, shape: tuple[int | None, ...] | None = None, *,
-                   finite: bool = True) -> np.ndarray:
+def as_float_array(value: object, what: str, shape: tuple[int | None, ...] | None = None, *, finite: bool = True) -> np.ndarray:
     """A float ndarray from real numbers; text, complex, booleans-as-arrays of objects refused.
 
     Parameters
@@ -97,8 +109,16 @@ def _checked(a: np.ndarray, what: str, shape: tuple[int | None, ...] | None, fin
     return a
 
 
-def as_float(value: object, what: str, *, low: float | None = None, high: float | None = None,
-             low_open: bool = False, high_open: bool = False, finite: bool = True) -> float:
+def as_float(
+    value: object,
+    what: str,
+    *,
+    low: float | None = None,
+    high: float | None = None,
+    low_open: bool = False,
+    high_open: bool = False,
+    finite: bool = True,
+) -> float:
     """A real scalar (int, float or NumPy real; not bool, not text) within optional bounds.
 
     Raises
@@ -168,8 +188,10 @@ def time_steps(t_final: object, dt: object, *, t0: object = 0.0, max_steps: int 
         raise ArgumentError(f"final time T must be finite and greater than t0 = {t0}, got {t_final}")
     ratio = span / dt
     if not math.isfinite(ratio) or ratio > max_steps + 0.5:
-        raise ArgumentError(f"(T - t0)/dt = {ratio:.3g} steps is more than the limit of {max_steps:.0e}; "
-                            "use a larger dt or a shorter T (the trajectory is stored at every step)")
+        raise ArgumentError(
+            f"(T - t0)/dt = {ratio:.3g} steps is more than the limit of {max_steps:.0e}; "
+            "use a larger dt or a shorter T (the trajectory is stored at every step)"
+        )
     n = round(ratio)
     if n < 1 or abs(n * dt - span) > 1e-9 * max(1.0, span):
         raise ArgumentError(f"T - t0 = {span} is not an integer multiple of dt = {dt}; choose dt = T/N")
@@ -177,6 +199,7 @@ def time_steps(t_final: object, dt: object, *, t0: object = 0.0, max_steps: int 
 
 
 # ---------------------------------------------------------------------------- arguments of entry points
+
 
 def refuses_text(*, text: tuple[str, ...] = (), keyed: tuple[str, ...] = ()) -> Callable[[T], T]:
     """Decorator for public entry points: no argument may contain text, except the named ones.

@@ -16,9 +16,21 @@ import time
 from collections.abc import Callable
 from typing import Any
 
-__all__ = ["add_deprecated_alias", "add_output_options", "add_progress_option", "add_time_options", "api_to_cli",
-           "bounded_int", "default_out", "finite_float", "nonzero_float", "phase", "positive_float",
-           "progress_printer"]
+__all__ = [
+    "add_deprecated_alias",
+    "add_output_options",
+    "add_progress_option",
+    "add_time_options",
+    "api_to_cli",
+    "bounded_int",
+    "default_out",
+    "finite_float",
+    "nonzero_float",
+    "phase",
+    "positive_float",
+    "progress_printer",
+]
+
 
 # --------------------------------------------------------------------- types
 def _number(text: str) -> float:
@@ -81,28 +93,31 @@ class _DeprecatedAlias(argparse.Action):
         setattr(namespace, self.dest, self.const if self.nargs == 0 else values)
 
 
-def add_deprecated_alias(parser: argparse.ArgumentParser, old: str, new: str, *, dest: str,
-                         flag: bool = False, type: Callable | None = None) -> None:  # noqa: A002
+def add_deprecated_alias(
+    parser: argparse.ArgumentParser, old: str, new: str, *, dest: str, flag: bool = False, type: Callable | None = None
+) -> None:  # noqa: A002
     """Accept ``old`` as a hidden, warning alias of option ``new`` (same ``dest``)."""
     kw: dict = {"nargs": 0, "const": True} if flag else {"type": type}
-    parser.add_argument(old, dest=dest, action=_DeprecatedAlias, new=new, default=argparse.SUPPRESS,
-                        help=argparse.SUPPRESS, **kw)
+    parser.add_argument(old, dest=dest, action=_DeprecatedAlias, new=new, default=argparse.SUPPRESS, help=argparse.SUPPRESS, **kw)
 
 
-def add_time_options(parser: argparse.ArgumentParser, *, t_final: float | None, dt: float | None,
-                     what: str = "RK4 time step") -> None:
+def add_time_options(
+    parser: argparse.ArgumentParser, *, t_final: float | None, dt: float | None, what: str = "RK4 time step"
+) -> None:
     """``--t-final`` (alias ``--T``, deprecated) and ``--dt``, both positive and finite."""
     dflt = lambda v: f"(default: {v} s)" if v is not None else "(default: the entry's)"  # noqa: E731
-    parser.add_argument("--t-final", type=positive_float, default=t_final, metavar="T",
-                        help=f"final time T in s {dflt(t_final)}")
+    parser.add_argument("--t-final", type=positive_float, default=t_final, metavar="T", help=f"final time T in s {dflt(t_final)}")
     add_deprecated_alias(parser, "--T", "--t-final", dest="t_final", type=positive_float)
     parser.add_argument("--dt", type=positive_float, default=dt, help=f"{what} Δt in s {dflt(dt)}")
 
 
 def add_progress_option(parser: argparse.ArgumentParser) -> None:
     """``--no-progress`` (alias ``--quiet``, deprecated)."""
-    parser.add_argument("--no-progress", action="store_true",
-                        help="no progress bars or phase messages on stderr (warnings and errors still appear)")
+    parser.add_argument(
+        "--no-progress",
+        action="store_true",
+        help="no progress bars or phase messages on stderr (warnings and errors still appear)",
+    )
     add_deprecated_alias(parser, "--quiet", "--no-progress", dest="no_progress", flag=True)
 
 
@@ -117,10 +132,18 @@ def _directory_name(text: str) -> str:
 def add_output_options(parser: argparse.ArgumentParser, *, default: str | None, required_note: str = "") -> None:
     """``--out DIR`` and ``--overwrite`` with the same meaning everywhere."""
     where = f"(default: {default})" if default else required_note
-    parser.add_argument("--out", default=default, metavar="DIR", type=_directory_name,
-                        help=f"output directory, created whole or not at all {where}".rstrip())
-    parser.add_argument("--overwrite", action="store_true",
-                        help="replace DIR if an earlier ukdyn run wrote it (never a directory with other files)")
+    parser.add_argument(
+        "--out",
+        default=default,
+        metavar="DIR",
+        type=_directory_name,
+        help=f"output directory, created whole or not at all {where}".rstrip(),
+    )
+    parser.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="replace DIR if an earlier ukdyn run wrote it (never a directory with other files)",
+    )
 
 
 def default_out(command: str, name: str | None = None) -> str:
@@ -134,8 +157,9 @@ _API_TO_CLI = {
     "method='rk4'": "--method rk4",
     "method='Radau'": "--method Radau",
     "pass --overwrite (overwrite=True)": "pass --overwrite",
-    "or pass on_inconsistent='warn' to accept the least-squares acceleration":
-        "or, in Python, pass on_inconsistent='warn' to accept the least-squares acceleration (no CLI flag)",
+    "or pass on_inconsistent='warn' to accept the least-squares acceleration": (
+        "or, in Python, pass on_inconsistent='warn' to accept the least-squares acceleration (no CLI flag)"
+    ),
 }
 
 
@@ -163,8 +187,7 @@ def phase(prog: str, text: str, *, enabled: bool = True) -> None:
     sys.stderr.flush()
 
 
-def progress_printer(label: str, *, enabled: bool = True, bar: bool | None = None
-                     ) -> Callable[[int, int], None] | None:
+def progress_printer(label: str, *, enabled: bool = True, bar: bool | None = None) -> Callable[[int, int], None] | None:
     """A ``(done, total)`` callback showing progress on stderr.
 
     A bar redrawn in place when stderr is a terminal (and ``bar`` is not False);
@@ -181,8 +204,7 @@ def progress_printer(label: str, *, enabled: bool = True, bar: bool | None = Non
         frac = min(done / total, 1.0) if total else 1.0
         if not tty:
             if frac >= state["next"] - 1e-12 or done >= total:
-                sys.stderr.write(f"  {label}: {100 * frac:.0f}% ({done}/{total}, "
-                                 f"{time.perf_counter() - state['t0']:.1f} s)\n")
+                sys.stderr.write(f"  {label}: {100 * frac:.0f}% ({done}/{total}, {time.perf_counter() - state['t0']:.1f} s)\n")
                 sys.stderr.flush()
                 while state["next"] <= frac + 1e-12:
                     state["next"] += 0.1

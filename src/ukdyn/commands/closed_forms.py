@@ -17,8 +17,9 @@ def run(args: argparse.Namespace) -> int:
 
     from ..robots import unicycle_tracking
 
-    phase("ukdyn closed-forms", "deriving the tracking law (Eqs. 51-87) symbolically (about 10 s) ...",
-          enabled=not args.no_progress)
+    phase(
+        "ukdyn closed-forms", "deriving the tracking law (Eqs. 51-87) symbolically (about 10 s) ...", enabled=not args.no_progress
+    )
     forms = unicycle_tracking().closed_forms()
     phase("ukdyn closed-forms", f"printing {len(forms)} closed forms ...", enabled=not args.no_progress)
     for label, expr in forms.items():

@@ -24,20 +24,30 @@ from ..robots.unicycle_robustness import MAX_RUNS  # noqa: E402 -- the library's
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of the sub-command."""
-    parser.add_argument("--trajectory", choices=["ellipse", "eight", "both", "custom"], default="both",
-                        help="paper plans, or custom (--xi/--eta/--gamma-law, as ukdyn simulate)")
+    parser.add_argument(
+        "--trajectory",
+        choices=["ellipse", "eight", "both", "custom"],
+        default="both",
+        help="paper plans, or custom (--xi/--eta/--gamma-law, as ukdyn simulate)",
+    )
     parser.add_argument("--xi", help="custom path abscissa ξ(gamma), e.g. '1.5*cos(gamma)'")
     parser.add_argument("--eta", help="custom path ordinate η(gamma), e.g. '0.5*sin(gamma)'")
     parser.add_argument("--gamma-law", help="custom time law γ(t), e.g. '2*t'")
-    parser.add_argument("--plan-heading", default=None,
-                        help="heading branch of the custom plan: forward (default), backward, arctan or an angle")
-    parser.add_argument("--runs", type=bounded_int(1, MAX_RUNS), default=10,
-                        help=f"Monte-Carlo runs per trajectory, 1 to {MAX_RUNS} (default 10)")
+    parser.add_argument(
+        "--plan-heading", default=None, help="heading branch of the custom plan: forward (default), backward, arctan or an angle"
+    )
+    parser.add_argument(
+        "--runs", type=bounded_int(1, MAX_RUNS), default=10, help=f"Monte-Carlo runs per trajectory, 1 to {MAX_RUNS} (default 10)"
+    )
     parser.add_argument("--seed", type=bounded_int(0, 2**63 - 1), default=0)
-    parser.add_argument("--controllers", type=_controller_list, default="paper,regular,lqr",
-                        help="comma list of paper, paper-stabilized, regular (sampled feedforward + feedback), "
-                             "regular-continuous, lqr (feedforward + sampled discrete LQR), regular-bounded, "
-                             "lqr-bounded (capped corrections), kanayama, dfl (classic baselines)")
+    parser.add_argument(
+        "--controllers",
+        type=_controller_list,
+        default="paper,regular,lqr",
+        help="comma list of paper, paper-stabilized, regular (sampled feedforward + feedback), "
+        "regular-continuous, lqr (feedforward + sampled discrete LQR), regular-bounded, "
+        "lqr-bounded (capped corrections), kanayama, dfl (classic baselines)",
+    )
     parser.add_argument("--mass-error", type=_relative_error, default=0.10, help="relative plant error of m")
     parser.add_argument("--inertia-error", type=_relative_error, default=0.10, help="relative plant error of I_zz")
     parser.add_argument("--sigma-error", type=_relative_error, default=0.0, help="relative plant error of sigma")
@@ -49,31 +59,45 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_deprecated_alias(parser, "--heading", "--heading-offset", dest="heading_offset", type=finite_float)
     parser.add_argument("--position-noise", type=_nonnegative, default=1e-3, help="pose noise (m); 0 = no EKF")
     parser.add_argument("--heading-noise", type=_nonnegative, default=1e-3, help="heading noise (rad)")
-    parser.add_argument("--measure-every", type=bounded_int(1, 10**6), default=1,
-                        help="pose sampling period in steps")
+    parser.add_argument("--measure-every", type=bounded_int(1, 10**6), default=1, help="pose sampling period in steps")
     parser.add_argument("--process-noise", type=_nonnegative, default=0.0, help="random force std (N, N, N m)")
     parser.add_argument("--torque-limit", type=positive_float, default=None, help="wheel torque saturation (N m)")
-    parser.add_argument("--delay-steps", type=bounded_int(0, 1000), default=0,
-                        help="actuation delay in steps (declared to the designs)")
+    parser.add_argument(
+        "--delay-steps", type=bounded_int(0, 1000), default=0, help="actuation delay in steps (declared to the designs)"
+    )
     parser.add_argument("--external-force", type=_gains, default=None, help="constant force 'Fx,Fy' (N, world frame)")
     parser.add_argument("--force-arm", type=finite_float, default=0.0, help="its point ahead of the axle (m)")
-    parser.add_argument("--divergence-error", type=positive_float, default=1.0,
-                        help="position error (m) counted as diverged")
+    parser.add_argument("--divergence-error", type=positive_float, default=1.0, help="position error (m) counted as diverged")
     add_time_options(parser, t_final=5.0, dt=5e-3)
-    parser.add_argument("--window", type=_gains, default=None,
-                        help="'start,end' of the position-RMS window in s (default: the last 60%% of the run, "
-                             "2,5 for T = 5)")
-    parser.add_argument("--omega", type=_gains, default=40.0,
-                        help="constraint-error natural frequency in rad/s, or 'tangential,heading'")
+    parser.add_argument(
+        "--window",
+        type=_gains,
+        default=None,
+        help="'start,end' of the position-RMS window in s (default: the last 60%% of the run, 2,5 for T = 5)",
+    )
+    parser.add_argument(
+        "--omega", type=_gains, default=40.0, help="constraint-error natural frequency in rad/s, or 'tangential,heading'"
+    )
     parser.add_argument("--zeta", type=_gains, default=1.0, help="damping ratio, or 'tangential,heading'")
     parser.add_argument("--kappa", type=finite_float, default=8.0, help="lateral gain (1/m)")
-    parser.add_argument("--max-heading-correction", type=positive_float, default=None,
-                        help="bound of the lateral heading correction in rad (default: atan, bounded by π/2)")
-    parser.add_argument("--workers", type=bounded_int(1, 1024), default=None,
-                        help="worker processes for the Monte-Carlo runs (default: one per CPU; 1 = in this process)")
-    parser.add_argument("--scheduler", metavar="ADDRESS", default=None,
-                        help="run the rollouts on an existing Dask cluster (tcp://host:8786) instead of this machine; "
-                             "needs the sweep extra")
+    parser.add_argument(
+        "--max-heading-correction",
+        type=positive_float,
+        default=None,
+        help="bound of the lateral heading correction in rad (default: atan, bounded by π/2)",
+    )
+    parser.add_argument(
+        "--workers",
+        type=bounded_int(1, 1024),
+        default=None,
+        help="worker processes for the Monte-Carlo runs (default: one per CPU; 1 = in this process)",
+    )
+    parser.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        default=None,
+        help="run the rollouts on an existing Dask cluster (tcp://host:8786) instead of this machine; needs the sweep extra",
+    )
     add_output_options(parser, default=default_out("robustness"))
     parser.add_argument("--no-figures", action="store_true", help="write the tables only")
     add_progress_option(parser)
@@ -94,8 +118,7 @@ def _controller_list(text: str) -> tuple[str, ...]:
         raise argparse.ArgumentTypeError(f"no controller in {text!r}; give a comma list of {', '.join(ALL_CONTROLLERS)}")
     unknown = [c for c in names if c not in ALL_CONTROLLERS]
     if unknown:
-        raise argparse.ArgumentTypeError(f"unknown controller(s) {', '.join(unknown)}; "
-                                         f"choose from {', '.join(ALL_CONTROLLERS)}")
+        raise argparse.ArgumentTypeError(f"unknown controller(s) {', '.join(unknown)}; choose from {', '.join(ALL_CONTROLLERS)}")
     if len(set(names)) != len(names):
         raise argparse.ArgumentTypeError(f"controller listed twice in {text!r}")
     return tuple(names)
@@ -155,19 +178,33 @@ def run(args: argparse.Namespace) -> int:
     from ..control.closed_loop import Disturbances
     from ..sweep.robustness import robustness_scenario, run_robustness
 
-    scale = {"m": 1 + args.mass_error, "I_zz": 1 + args.inertia_error, "sigma": 1 + args.sigma_error,
-             "R": 1 + args.radius_error, "L": 1 + args.track_error}
-    dist = Disturbances(parameter_scale={k: v for k, v in scale.items() if v != 1.0}, lateral=args.lateral,
-                        longitudinal=args.longitudinal, heading=args.heading_offset,
-                        position_noise=args.position_noise, heading_noise=args.heading_noise,
-                        measure_every=args.measure_every,
-                        process_noise=(args.process_noise,) * 3 if args.process_noise else (),
-                        torque_limit=args.torque_limit, delay_steps=args.delay_steps,
-                        external_force=_pair("--external-force", args.external_force), force_arm=args.force_arm,
-                        divergence_error=args.divergence_error)
+    scale = {
+        "m": 1 + args.mass_error,
+        "I_zz": 1 + args.inertia_error,
+        "sigma": 1 + args.sigma_error,
+        "R": 1 + args.radius_error,
+        "L": 1 + args.track_error,
+    }
+    dist = Disturbances(
+        parameter_scale={k: v for k, v in scale.items() if v != 1.0},
+        lateral=args.lateral,
+        longitudinal=args.longitudinal,
+        heading=args.heading_offset,
+        position_noise=args.position_noise,
+        heading_noise=args.heading_noise,
+        measure_every=args.measure_every,
+        process_noise=(args.process_noise,) * 3 if args.process_noise else (),
+        torque_limit=args.torque_limit,
+        delay_steps=args.delay_steps,
+        external_force=_pair("--external-force", args.external_force),
+        force_arm=args.force_arm,
+        divergence_error=args.divergence_error,
+    )
     if args.trajectory in ("ellipse", "eight") and (args.xi or args.eta or args.gamma_law):
-        raise ValueError(f"--xi/--eta/--gamma-law describe a custom plan; they cannot be combined with "
-                         f"--trajectory {args.trajectory} (use --trajectory custom)")
+        raise ValueError(
+            f"--xi/--eta/--gamma-law describe a custom plan; they cannot be combined with "
+            f"--trajectory {args.trajectory} (use --trajectory custom)"
+        )
     if args.trajectory == "custom" or args.xi or args.eta or args.gamma_law:
         from .simulate import _heading
 
@@ -179,27 +216,55 @@ def run(args: argparse.Namespace) -> int:
         trajs: tuple = (custom,)
     else:
         trajs = ("ellipse", "eight") if args.trajectory == "both" else (args.trajectory,)
-    sc = robustness_scenario(trajectories=trajs, runs=args.runs, seed=args.seed, disturbances=dist,
-                             controllers=args.controllers, t_final=args.t_final, dt=args.dt, omega=args.omega,
-                             zeta=args.zeta, kappa=args.kappa, max_heading_correction=args.max_heading_correction,
-                             window=_window(args.window))
+    sc = robustness_scenario(
+        trajectories=trajs,
+        runs=args.runs,
+        seed=args.seed,
+        disturbances=dist,
+        controllers=args.controllers,
+        t_final=args.t_final,
+        dt=args.dt,
+        omega=args.omega,
+        zeta=args.zeta,
+        kappa=args.kappa,
+        max_heading_correction=args.max_heading_correction,
+        window=_window(args.window),
+    )
     n_cases = len(trajs) * (args.runs + 1)
-    phase("ukdyn robustness", f"deriving the unicycle model, then {n_cases} cases (ideal + {args.runs} perturbed "
-                              f"per trajectory) x {len(args.controllers)} controller(s) ...", enabled=talk)
+    phase(
+        "ukdyn robustness",
+        f"deriving the unicycle model, then {n_cases} cases (ideal + {args.runs} perturbed "
+        f"per trajectory) x {len(args.controllers)} controller(s) ...",
+        enabled=talk,
+    )
     import os
 
     workers = args.workers or os.cpu_count() or 1  # as robustness_study: one per CPU
-    res, out = run_robustness(sc, args.out, workers=workers, scheduler=args.scheduler, progress=talk,
-                              figures=not args.no_figures, overwrite=args.overwrite)
+    res, out = run_robustness(
+        sc,
+        args.out,
+        workers=workers,
+        scheduler=args.scheduler,
+        progress=talk,
+        figures=not args.no_figures,
+        overwrite=args.overwrite,
+    )
     summ = res.summary()
-    print(f"{'trajectory/controller':28s} {'ideal x_rms':>11s} {'ideal y_rms':>11s} {'med rms':>9s} "
-          f"{'worst rms':>9s} {'med final':>9s} {'worst fin':>9s} {'peak u':>9s} {'diverged':>9s}")
+    print(
+        f"{'trajectory/controller':28s} {'ideal x_rms':>11s} {'ideal y_rms':>11s} {'med rms':>9s} "
+        f"{'worst rms':>9s} {'med final':>9s} {'worst fin':>9s} {'peak u':>9s} {'diverged':>9s}"
+    )
     for key, d in summ.items():
         i, md, wr = d["ideal"], d["median"], d["worst"]
-        bad = sum(1 for r in res.rows if f"{r['trajectory']}/{r['controller']}" == key and r["case"] != "ideal"
-                  and (r.get("diverged") or r.get("failed")))
-        print(f"{key:28s} {i.get('x_rms', float('nan')):11.3e} {i.get('y_rms', float('nan')):11.3e} "
-              f"{md['pos_rms']:9.3e} {wr['pos_rms']:9.3e} {md['final_error']:9.3e} {wr['final_error']:9.3e} "
-              f"{wr['peak_torque']:9.3e} {str(bad) + '/' + str(d['runs']):>9s}")
+        bad = sum(
+            1
+            for r in res.rows
+            if f"{r['trajectory']}/{r['controller']}" == key and r["case"] != "ideal" and (r.get("diverged") or r.get("failed"))
+        )
+        print(
+            f"{key:28s} {i.get('x_rms', float('nan')):11.3e} {i.get('y_rms', float('nan')):11.3e} "
+            f"{md['pos_rms']:9.3e} {wr['pos_rms']:9.3e} {md['final_error']:9.3e} {wr['final_error']:9.3e} "
+            f"{wr['peak_torque']:9.3e} {str(bad) + '/' + str(d['runs']):>9s}"
+        )
     print(f"wrote {out}")
     return 0

@@ -63,12 +63,17 @@ METHOD_HELP = (
     "LSODA. The adaptive scipy methods cannot run the paper's law on the paper's paths: they probe states "
     "just off the reference next to cos θ = 0, where that law (Eq. 79) needs an unbounded force, and stop "
     "there with a singular-configuration error (RK45: t = 1.5708 s on the ellipse); use rk4 for the paper's "
-    "law (README, 'Which integrators work')")
+    "law (README, 'Which integrators work')"
+)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--trajectory", choices=_TRAJ, default="ellipse",
-                   help="ellipse (Eqs. 96-97), eight (Eqs. 98-99) or custom (--xi/--eta/--gamma-law)")
+    p.add_argument(
+        "--trajectory",
+        choices=_TRAJ,
+        default="ellipse",
+        help="ellipse (Eqs. 96-97), eight (Eqs. 98-99) or custom (--xi/--eta/--gamma-law)",
+    )
     p.add_argument("--xi", help="custom path abscissa ξ(gamma), e.g. '1.5*cos(gamma)'")
     p.add_argument("--eta", help="custom path ordinate η(gamma), e.g. '0.5*sin(gamma)'")
     p.add_argument("--gamma-law", help="custom time law γ(t), e.g. '2*t'")
@@ -77,20 +82,31 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     for k in ("a", "b"):
         p.add_argument(f"--{k}", type=nonzero_float, help=f"path semi-axis {k} of Eq. (96)/(98), nonzero")
     p.add_argument("--alpha", type=finite_float, help="time-law constant α of Eq. (99) (eight only)")
-    p.add_argument("--beta", type=nonzero_float,
-                   help="time-law constant β of Eq. (97)/(99), nonzero (β = 0 starts the robot at rest, where "
-                        "the heading of Eq. (55) is undefined)")
+    p.add_argument(
+        "--beta",
+        type=nonzero_float,
+        help="time-law constant β of Eq. (97)/(99), nonzero (β = 0 starts the robot at rest, where "
+        "the heading of Eq. (55) is undefined)",
+    )
     p.add_argument("--delta", type=finite_float, help="time-law constant δ of Eq. (97)/(99)")
-    p.add_argument("--heading", type=_heading, default=None,
-                   help="initial heading branch: forward, backward, arctan or an angle "
-                        "(default: Table 2/3 value, -pi/2, for the paper's paths; forward otherwise)")
+    p.add_argument(
+        "--heading",
+        type=_heading,
+        default=None,
+        help="initial heading branch: forward, backward, arctan or an angle "
+        "(default: Table 2/3 value, -pi/2, for the paper's paths; forward otherwise)",
+    )
     add_time_options(p, t_final=5.0, dt=5e-3, what="time step")
     p.add_argument("--q0", type=_vector3, help="initial x,y,theta (default: from the plan)")
     p.add_argument("--qd0", type=_vector3, help="initial xdot,ydot,thetadot (default: from the plan)")
-    p.add_argument("--no-check-initial", action="store_true",
-                   help="simulate initial conditions that violate pure rolling (refused by default)")
-    p.add_argument("--param", type=_param, action="append", default=[],
-                   help="robot parameter NAME=VALUE (L, R, m, I_zz, sigma); repeatable")
+    p.add_argument(
+        "--no-check-initial",
+        action="store_true",
+        help="simulate initial conditions that violate pure rolling (refused by default)",
+    )
+    p.add_argument(
+        "--param", type=_param, action="append", default=[], help="robot parameter NAME=VALUE (L, R, m, I_zz, sigma); repeatable"
+    )
     p.add_argument("--method", default="rk4", choices=METHODS, metavar="METHOD", help=METHOD_HELP)
     add_output_options(p, default=None, required_note="(default: write nothing, print the summary)")
     add_progress_option(p)
@@ -108,8 +124,9 @@ def build_plan(args: argparse.Namespace):
             raise ValueError("--trajectory custom needs --xi, --eta and --gamma-law")
         if consts or law:
             raise ValueError("path/time-law constants apply to ellipse and eight only; write them into the custom expressions")
-        path = pl.Path(parse_expression(args.xi, {"gamma": pl.GAMMA}), parse_expression(args.eta, {"gamma": pl.GAMMA}),
-                       name="custom")
+        path = pl.Path(
+            parse_expression(args.xi, {"gamma": pl.GAMMA}), parse_expression(args.eta, {"gamma": pl.GAMMA}), name="custom"
+        )
         tl = pl.TimeLaw(parse_expression(args.gamma_law, {"t": pl.T}), name="custom")
         return pl.Plan(path, tl, heading=args.heading if args.heading is not None else "forward", name="custom")
     if args.xi or args.eta or args.gamma_law:
@@ -152,15 +169,26 @@ def _run(args: argparse.Namespace) -> int:
     plan = build_plan(args)
     phase("ukdyn simulate", "deriving the tracking law (Eqs. 50-88) symbolically ...", enabled=not args.no_progress)
     tracking = unicycle_tracking(params)
-    phase("ukdyn simulate", f"simulating {plan.name} to T = {args.t_final:g} s with {args.method}, "
-                            f"dt = {args.dt:g} s ...", enabled=not args.no_progress)
-    run_ = run_tracking(plan, name=plan.name, dt=args.dt, t_final=args.t_final, q0=args.q0, qd0=args.qd0,
-                        tracking=tracking, method=args.method, check_initial=not args.no_check_initial,
-                        progress=progress_printer(plan.name, enabled=not args.no_progress))
+    phase(
+        "ukdyn simulate",
+        f"simulating {plan.name} to T = {args.t_final:g} s with {args.method}, dt = {args.dt:g} s ...",
+        enabled=not args.no_progress,
+    )
+    run_ = run_tracking(
+        plan,
+        name=plan.name,
+        dt=args.dt,
+        t_final=args.t_final,
+        q0=args.q0,
+        qd0=args.qd0,
+        tracking=tracking,
+        method=args.method,
+        check_initial=not args.no_check_initial,
+        progress=progress_printer(plan.name, enabled=not args.no_progress),
+    )
     from ..robots.paper_outputs import run_record, write_run_outputs
 
-    summary = run_record(run_, settings={"dt": args.dt, "T": args.t_final, "method": args.method,
-                                         "parameters": params})
+    summary = run_record(run_, settings={"dt": args.dt, "T": args.t_final, "method": args.method, "parameters": params})
     if out is not None:
         import matplotlib
 
@@ -171,7 +199,8 @@ def _run(args: argparse.Namespace) -> int:
     if not run_.result.success:
         import sys
 
-        sys.stderr.write(f"ukdyn simulate: the run failed (status {run_.result.status}): "
-                         f"{' '.join(str(run_.result.message).split())}\n")
+        sys.stderr.write(
+            f"ukdyn simulate: the run failed (status {run_.result.status}): {' '.join(str(run_.result.message).split())}\n"
+        )
         return 1
     return 0

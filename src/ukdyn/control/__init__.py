@@ -24,13 +24,31 @@
 from typing import TYPE_CHECKING
 
 from .baselines import DFL_GAINS, INNER_GAINS, KANAYAMA_GAINS, DFLTracking, KanayamaTracking, computed_torque
-from .closed_loop import (DIVERGENCE_ERROR, SETTLING_ERROR, Disturbances, Rollout, make_ekf, perturbed_initial_state,
-                          rollout, tracking_metrics)
+from .closed_loop import (
+    DIVERGENCE_ERROR,
+    SETTLING_ERROR,
+    Disturbances,
+    Rollout,
+    make_ekf,
+    perturbed_initial_state,
+    rollout,
+    tracking_metrics,
+)
 from .metrics import TrackingMetrics
 from .ekf import ExtendedKalmanFilter, Sensor, observability_matrix, odometry_sensor, pose_sensor
 from .errors import EstimatorError, GainDesignError, ObservabilityError
-from .linear import (LQRTracking, constraint_sensor, dlqr_gain, linearize, lqr_gain, manifold_basis, manifold_lqr,
-                     place_gain, uk_ekf_step, zoh_discretize)
+from .linear import (
+    LQRTracking,
+    constraint_sensor,
+    dlqr_gain,
+    linearize,
+    lqr_gain,
+    manifold_basis,
+    manifold_lqr,
+    place_gain,
+    uk_ekf_step,
+    zoh_discretize,
+)
 from .constrained_plant import ConstrainedPlant, consistent_state
 from .plant import FastLaw, ParametricPlant
 from .plant_protocol import Plant as Plant  # a typing.Protocol: importable, not in __all__ (no constructor)
@@ -41,21 +59,80 @@ from .stabilized import check_second_order_gains, stabilized_constraint
 
 if TYPE_CHECKING:  # pragma: no cover -- for type checkers only; at run time see __getattr__ below
     from ..robots.unicycle_laws import paper_law, regular_law, travel_direction
-    from ..robots.unicycle_robustness import (ALL_CONTROLLERS, BASELINES, COMBINED, LQR_Q, LQR_R, REGULAR_GAINS,
-                                              StudyResult, make_controller, robustness_study, write_study)
+    from ..robots.unicycle_robustness import (
+        ALL_CONTROLLERS,
+        BASELINES,
+        COMBINED,
+        LQR_Q,
+        LQR_R,
+        REGULAR_GAINS,
+        StudyResult,
+        make_controller,
+        robustness_study,
+        write_study,
+    )
 
 __all__ = [
-    "COMBINED", "ConstrainedPlant", "consistent_state",
-    "Disturbances", "EstimatorError", "ExtendedKalmanFilter", "FastLaw", "GainDesignError",
-    "LQRTracking", "ObservabilityError", "ParametricPlant", "Rollout", "SampledFeedback", "SamplingError", "Sensor",
-    "StudyResult", "TrackingMetrics", "stabilized_constraint",
-    "check_second_order_gains", "dlqr_gain", "zoh_discretize", "linearize", "lqr_gain", "make_ekf", "manifold_basis",
-    "manifold_lqr", "uk_ekf_step", "constraint_sensor", "observability_matrix",
-    "odometry_sensor", "paper_law", "perturbed_initial_state", "place_gain", "pose_sensor", "regular_law",
-    "is_sampled", "robustness_study", "rollout", "tracking_metrics", "travel_direction", "write_study",
-    "ALL_CONTROLLERS", "BASELINES", "CorrectionBound", "DFLTracking", "DFL_GAINS", "DIVERGENCE_ERROR", "INNER_GAINS",
-    "KANAYAMA_GAINS", "KanayamaTracking", "LQR_Q", "LQR_R", "REGULAR_GAINS", "SETTLING_ERROR", "SamplingDesignError",
-    "UNICYCLE_CORRECTION_CAPS", "computed_torque", "make_controller", "unicycle_channels", "LateralErrorBound",
+    "COMBINED",
+    "ConstrainedPlant",
+    "consistent_state",
+    "Disturbances",
+    "EstimatorError",
+    "ExtendedKalmanFilter",
+    "FastLaw",
+    "GainDesignError",
+    "LQRTracking",
+    "ObservabilityError",
+    "ParametricPlant",
+    "Rollout",
+    "SampledFeedback",
+    "SamplingError",
+    "Sensor",
+    "StudyResult",
+    "TrackingMetrics",
+    "stabilized_constraint",
+    "check_second_order_gains",
+    "dlqr_gain",
+    "zoh_discretize",
+    "linearize",
+    "lqr_gain",
+    "make_ekf",
+    "manifold_basis",
+    "manifold_lqr",
+    "uk_ekf_step",
+    "constraint_sensor",
+    "observability_matrix",
+    "odometry_sensor",
+    "paper_law",
+    "perturbed_initial_state",
+    "place_gain",
+    "pose_sensor",
+    "regular_law",
+    "is_sampled",
+    "robustness_study",
+    "rollout",
+    "tracking_metrics",
+    "travel_direction",
+    "write_study",
+    "ALL_CONTROLLERS",
+    "BASELINES",
+    "CorrectionBound",
+    "DFLTracking",
+    "DFL_GAINS",
+    "DIVERGENCE_ERROR",
+    "INNER_GAINS",
+    "KANAYAMA_GAINS",
+    "KanayamaTracking",
+    "LQR_Q",
+    "LQR_R",
+    "REGULAR_GAINS",
+    "SETTLING_ERROR",
+    "SamplingDesignError",
+    "UNICYCLE_CORRECTION_CAPS",
+    "computed_torque",
+    "make_controller",
+    "unicycle_channels",
+    "LateralErrorBound",
     "LQR_HEADING_CORRECTION",
 ]
 
@@ -63,8 +140,21 @@ __all__ = [
 # generic control code); their names stay importable from here, loaded on first use (PEP 562).
 _CASE_STUDY = {
     **dict.fromkeys(("paper_law", "regular_law", "travel_direction"), "unicycle_laws"),
-    **dict.fromkeys(("ALL_CONTROLLERS", "BASELINES", "COMBINED", "LQR_Q", "LQR_R", "REGULAR_GAINS", "StudyResult",
-                     "make_controller", "robustness_study", "write_study"), "unicycle_robustness"),
+    **dict.fromkeys(
+        (
+            "ALL_CONTROLLERS",
+            "BASELINES",
+            "COMBINED",
+            "LQR_Q",
+            "LQR_R",
+            "REGULAR_GAINS",
+            "StudyResult",
+            "make_controller",
+            "robustness_study",
+            "write_study",
+        ),
+        "unicycle_robustness",
+    ),
 }
 
 

@@ -67,8 +67,16 @@ from ..validation import refuses_text
 from .errors import GainDesignError
 from .plant import ParametricPlant
 
-__all__ = ["KANAYAMA_GAINS", "DFL_GAINS", "DFL_MIN_SPEED", "INNER_GAINS", "computed_torque", "KanayamaTracking",
-           "DFLTracking", "reference_velocities"]
+__all__ = [
+    "KANAYAMA_GAINS",
+    "DFL_GAINS",
+    "DFL_MIN_SPEED",
+    "INNER_GAINS",
+    "computed_torque",
+    "KanayamaTracking",
+    "DFLTracking",
+    "reference_velocities",
+]
 
 KANAYAMA_GAINS: dict[str, float] = {"K_x": 10.0, "K_y": 64.0, "K_theta": 16.0}
 """Kanayama et al. (1990): K_x (1/s), K_y (1/m²), K_θ (1/m); K_y = K_θ²/4 (critically damped)."""
@@ -87,9 +95,11 @@ def _positive(name: str, gains: Mapping[str, float], keys: tuple[str, ...]) -> d
     missing = [k for k in keys if k not in gains]
     if missing:
         raise GainDesignError(f"{name}: missing gain(s) {missing}")
-    bad = {k: gains[k] for k in keys
-           if isinstance(gains[k], bool) or not isinstance(gains[k], (int, float)) or not (math.isfinite(gains[k])
-                                                                                         and gains[k] > 0)}
+    bad = {
+        k: gains[k]
+        for k in keys
+        if isinstance(gains[k], bool) or not isinstance(gains[k], (int, float)) or not (math.isfinite(gains[k]) and gains[k] > 0)
+    }
     if bad:
         raise GainDesignError(f"{name}: gains must be finite and > 0 for stable error dynamics, got {bad}")
     return {k: float(gains[k]) for k in keys}
@@ -101,14 +111,25 @@ def reference_velocities(plan: Plan, t: float) -> dict[str, float]:
     phi = float(r["phi"])
     c, s = math.cos(phi), math.sin(phi)
     xd, yd, xdd, ydd = (float(r[k]) for k in ("xi_d", "eta_d", "xi_dd", "eta_dd"))
-    return {"xi": float(r["xi"]), "eta": float(r["eta"]), "phi": phi, "v": c * xd + s * yd,
-            "v_d": c * xdd + s * ydd, "w": float(r["phi_d"]), "w_d": float(r["phi_dd"]),
-            "xi_d": xd, "eta_d": yd, "xi_dd": xdd, "eta_dd": ydd}
+    return {
+        "xi": float(r["xi"]),
+        "eta": float(r["eta"]),
+        "phi": phi,
+        "v": c * xd + s * yd,
+        "v_d": c * xdd + s * ydd,
+        "w": float(r["phi_d"]),
+        "w_d": float(r["phi_dd"]),
+        "xi_d": xd,
+        "eta_d": yd,
+        "xi_dd": xdd,
+        "eta_dd": ydd,
+    }
 
 
 @refuses_text()
-def computed_torque(plant: ParametricPlant, t: float, q: np.ndarray, qd: np.ndarray, a_v: float,
-                    a_w: float, parameters: np.ndarray | None = None) -> np.ndarray:
+def computed_torque(
+    plant: ParametricPlant, t: float, q: np.ndarray, qd: np.ndarray, a_v: float, a_w: float, parameters: np.ndarray | None = None
+) -> np.ndarray:
     """Wheel torques u, shape (2,), giving forward acceleration a_v and yaw acceleration a_w.
 
     Solves Tᵀ B_u u = Tᵀ (M q̈_d − Q) (module docstring) with the model's M, Q, B_u.
@@ -164,10 +185,12 @@ class KanayamaTracking:
     inner: Mapping[str, float] = None  # type: ignore[assignment]
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "gains", _positive("Kanayama", KANAYAMA_GAINS if self.gains is None else self.gains,
-                                                    ("K_x", "K_y", "K_theta")))
-        object.__setattr__(self, "inner", _positive("inner loop", INNER_GAINS if self.inner is None else self.inner,
-                                                    ("k_v", "k_omega")))
+        object.__setattr__(
+            self, "gains", _positive("Kanayama", KANAYAMA_GAINS if self.gains is None else self.gains, ("K_x", "K_y", "K_theta"))
+        )
+        object.__setattr__(
+            self, "inner", _positive("inner loop", INNER_GAINS if self.inner is None else self.inner, ("k_v", "k_omega"))
+        )
 
     def commands(self, t: float, q: np.ndarray, qd: np.ndarray) -> tuple[float, float, float, float]:
         """(v_c, ω_c, v̇_c, ω̇_c) of the kinematic law, derivatives along the current motion."""
@@ -232,10 +255,10 @@ class DFLTracking:
     _jerk_fn: Callable[[float], Any] = field(init=False, repr=False, compare=False)  # set by __post_init__
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "gains", _positive("DFL", DFL_GAINS if self.gains is None else self.gains,
-                                                    ("K_p", "K_d")))
-        object.__setattr__(self, "inner", _positive("inner loop", INNER_GAINS if self.inner is None else self.inner,
-                                                    ("k_v", "k_omega")))
+        object.__setattr__(self, "gains", _positive("DFL", DFL_GAINS if self.gains is None else self.gains, ("K_p", "K_d")))
+        object.__setattr__(
+            self, "inner", _positive("inner loop", INNER_GAINS if self.inner is None else self.inner, ("k_v", "k_omega"))
+        )
         if not (math.isfinite(self.min_speed) and self.min_speed > 0):
             raise GainDesignError(f"min_speed must be > 0 (m/s), got {self.min_speed}")
         import sympy as sp

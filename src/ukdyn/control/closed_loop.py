@@ -36,8 +36,17 @@ from .sampled import is_sampled
 from .plant_protocol import Plant
 from ..validation import refuses_text
 
-__all__ = ["Disturbances", "Rollout", "rollout", "perturbed_initial_state", "tracking_metrics", "make_ekf",
-           "DIVERGENCE_ERROR", "SETTLING_ERROR", "TrackingMetrics"]
+__all__ = [
+    "Disturbances",
+    "Rollout",
+    "rollout",
+    "perturbed_initial_state",
+    "tracking_metrics",
+    "make_ekf",
+    "DIVERGENCE_ERROR",
+    "SETTLING_ERROR",
+    "TrackingMetrics",
+]
 
 
 DIVERGENCE_ERROR = 1.0
@@ -112,16 +121,16 @@ class Disturbances:
 
     def __post_init__(self) -> None:
         problems = []
-        for nm in ("lateral", "longitudinal", "heading", "position_noise", "heading_noise", "heading_bias",
-                   "force_arm"):
+        for nm in ("lateral", "longitudinal", "heading", "position_noise", "heading_noise", "heading_bias", "force_arm"):
             v = getattr(self, nm)
             if not math.isfinite(v):
                 problems.append(f"{nm} must be finite, got {v}")
         if self.position_noise < 0 or self.heading_noise < 0:
             problems.append("noise levels must be >= 0")
         if (self.position_noise > 0) != (self.heading_noise > 0):
-            problems.append("give both position_noise and heading_noise (> 0) or neither: with one of them "
-                            "zero the EKF's R is singular")
+            problems.append(
+                "give both position_noise and heading_noise (> 0) or neither: with one of them zero the EKF's R is singular"
+            )
         if self.torque_limit is not None and not self.torque_limit > 0:
             problems.append(f"torque_limit must be > 0, got {self.torque_limit}")
         if any(s < 0 for s in self.process_noise):
@@ -134,8 +143,7 @@ class Disturbances:
             if len(v) != size or not all(isinstance(x, (int, float)) and math.isfinite(x) for x in v):
                 problems.append(f"{nm} must be {size} finite numbers, got {v!r}")
         if (any(self.position_bias) or self.heading_bias) and not self.position_noise > 0:
-            problems.append("a sensor bias needs the pose sensor in the loop: give position_noise and "
-                            "heading_noise > 0")
+            problems.append("a sensor bias needs the pose sensor in the loop: give position_noise and heading_noise > 0")
         if isinstance(self.delay_steps, bool) or not isinstance(self.delay_steps, int) or self.delay_steps < 0:
             problems.append(f"delay_steps must be an integer >= 0, got {self.delay_steps!r}")
         if not (self.divergence_error > 0):
@@ -238,8 +246,14 @@ def perturbed_initial_state(plan: Plan, dist: Disturbances) -> tuple[np.ndarray,
 
 
 @refuses_text()
-def make_ekf(plant: ParametricPlant | Plant, dt: float, dist: Disturbances, *, accel_std: float = 20.0,
-             sensors: Sequence[Sensor] | None = None) -> ExtendedKalmanFilter:
+def make_ekf(
+    plant: ParametricPlant | Plant,
+    dt: float,
+    dist: Disturbances,
+    *,
+    accel_std: float = 20.0,
+    sensors: Sequence[Sensor] | None = None,
+) -> ExtendedKalmanFilter:
     """EKF on the nominal model, pose sensor from ``dist`` unless ``sensors`` are given.
 
     Parameters
@@ -259,8 +273,7 @@ def make_ekf(plant: ParametricPlant | Plant, dt: float, dist: Disturbances, *, a
     n = plant.n
     p = plant.nominal
     if sensors is None:
-        sensors = [pose_sensor(n, sigma=[dist.position_noise, dist.position_noise, dist.heading_noise],
-                               every=dist.measure_every)]
+        sensors = [pose_sensor(n, sigma=[dist.position_noise, dist.position_noise, dist.heading_noise], every=dist.measure_every)]
     G = np.vstack([0.5 * dt**2 * np.eye(n), dt * np.eye(n)])
     Qd = (accel_std**2) * (G @ G.T)
 
@@ -276,15 +289,30 @@ def make_ekf(plant: ParametricPlant | Plant, dt: float, dist: Disturbances, *, a
 
 
 @refuses_text()
-def rollout(plant: ParametricPlant | Plant, controller: Controller, q0: np.ndarray, qd0: np.ndarray, *,
-            t_final: float, dt: float, t0: float = 0.0, true_parameters: np.ndarray | None = None,
-            estimator: ExtendedKalmanFilter | None = None, zhat0: np.ndarray | None = None,
-            P0: np.ndarray | None = None, sensor_noise: np.ndarray | None = None,
-            process_force: np.ndarray | None = None, torque_limit: float | None = None,
-            divergence_torque: float = 1e9, external_force: Callable | None = None,
-            delay_steps: int = 0, measurement_bias: np.ndarray | None = None,
-            reference_path: np.ndarray | None = None, divergence_error: float | None = None,
-            blowup: float | None = DEFAULT_BLOWUP) -> Rollout:
+def rollout(
+    plant: ParametricPlant | Plant,
+    controller: Controller,
+    q0: np.ndarray,
+    qd0: np.ndarray,
+    *,
+    t_final: float,
+    dt: float,
+    t0: float = 0.0,
+    true_parameters: np.ndarray | None = None,
+    estimator: ExtendedKalmanFilter | None = None,
+    zhat0: np.ndarray | None = None,
+    P0: np.ndarray | None = None,
+    sensor_noise: np.ndarray | None = None,
+    process_force: np.ndarray | None = None,
+    torque_limit: float | None = None,
+    divergence_torque: float = 1e9,
+    external_force: Callable | None = None,
+    delay_steps: int = 0,
+    measurement_bias: np.ndarray | None = None,
+    reference_path: np.ndarray | None = None,
+    divergence_error: float | None = None,
+    blowup: float | None = DEFAULT_BLOWUP,
+) -> Rollout:
     """Integrate the closed loop by RK4 (module docstring).
 
     Parameters
@@ -362,8 +390,9 @@ def rollout(plant: ParametricPlant | Plant, controller: Controller, q0: np.ndarr
     """
     if not callable(controller) and not is_sampled(controller):
         hint = uncallable_law_hint(controller)
-        raise ArgumentError(f"controller must be callable (t, q, qd) -> u or a sampled controller, "
-                            f"got {type(controller).__name__}{hint}")
+        raise ArgumentError(
+            f"controller must be callable (t, q, qd) -> u or a sampled controller, got {type(controller).__name__}{hint}"
+        )
     if not isinstance(plant, Plant):  # ParametricPlant, ConstrainedPlant
         raise ArgumentError(f"plant must be a ParametricPlant or ConstrainedPlant, got {type(plant).__name__}")
     if isinstance(delay_steps, bool) or not isinstance(delay_steps, (int, np.integer)) or delay_steps < 0:
@@ -378,12 +407,10 @@ def rollout(plant: ParametricPlant | Plant, controller: Controller, q0: np.ndarr
     if blowup is not None:
         blowup = as_positive_float(blowup, "blowup")
         if not blowup > 1.0:
-            raise ArgumentError(f"blowup is a growth factor of ||z|| and must be greater than 1 (or None), "
-                                f"got {blowup!r}")
+            raise ArgumentError(f"blowup is a growth factor of ||z|| and must be greater than 1 (or None), got {blowup!r}")
     if torque_limit is not None:
         torque_limit = as_positive_float(torque_limit, "torque_limit")
-    p_true = plant.nominal if true_parameters is None else as_float_array(
-        true_parameters, "true_parameters", plant.nominal.shape)
+    p_true = plant.nominal if true_parameters is None else as_float_array(true_parameters, "true_parameters", plant.nominal.shape)
     if process_force is not None:
         process_force = as_float_array(process_force, "process_force", (N, n))
     if sensor_noise is not None:
@@ -455,8 +482,9 @@ def rollout(plant: ParametricPlant | Plant, controller: Controller, q0: np.ndarr
             if reference_path is not None and divergence_error is not None:
                 e_k = math.hypot(z[0] - reference_path[k, 0], z[1] - reference_path[k, 1])
                 if not e_k <= divergence_error:
-                    raise _Stopped(Status.DIVERGED, f"diverged: position error {e_k:.3g} m > {divergence_error:.3g} m "
-                                             f"at t = {t[k]:.6g}")
+                    raise _Stopped(
+                        Status.DIVERGED, f"diverged: position error {e_k:.3g} m > {divergence_error:.3g} m at t = {t[k]:.6g}"
+                    )
             if sampled:
                 if not np.all(np.isfinite(zh)):
                     raise _Stopped(Status.NON_FINITE, f"state estimate became NaN/inf at t = {t[k]:.6g}")
@@ -464,7 +492,7 @@ def rollout(plant: ParametricPlant | Plant, controller: Controller, q0: np.ndarr
                     held = sampler.sample(t[k], zh[:n], zh[n:], pending=tuple(helds))
                 else:
                     held = sampler.sample(t[k], zh[:n], zh[n:])
-                helds = ([*helds, held])[-max(d, 1):]
+                helds = ([*helds, held])[-max(d, 1) :]
             ud = demand(t[k], zh)
             if d and k == 0:
                 u_first = ud
@@ -474,32 +502,42 @@ def rollout(plant: ParametricPlant | Plant, controller: Controller, q0: np.ndarr
             if not (np.all(np.isfinite(z)) and np.all(np.isfinite(zh)) and np.all(np.isfinite(u))):
                 raise _Stopped(Status.NON_FINITE, f"state or input became NaN/inf at t = {t[k]:.6g}")
             if np.max(np.abs(ud)) > divergence_torque:
-                raise _Stopped(Status.DIVERGED, f"diverged: demanded input {np.max(np.abs(ud)):.3g} N m "
-                                                f"> {divergence_torque:.1g} at t = {t[k]:.6g}")
+                raise _Stopped(
+                    Status.DIVERGED,
+                    f"diverged: demanded input {np.max(np.abs(ud)):.3g} N m > {divergence_torque:.1g} at t = {t[k]:.6g}",
+                )
             if z_limit is not None and not float(np.linalg.norm(z)) <= z_limit:
-                raise _Stopped(Status.BLOWUP, f"the state blew up: ||z|| = {float(np.linalg.norm(z)):.3g} exceeds "
-                                              f"{z_limit:.3g} (blowup = {blowup:g} times max(1, ||z0||)) at "
-                                              f"t = {t[k]:.6g}; {Status.BLOWUP.hint}")
+                raise _Stopped(
+                    Status.BLOWUP,
+                    f"the state blew up: ||z|| = {float(np.linalg.norm(z)):.3g} exceeds "
+                    f"{z_limit:.3g} (blowup = {blowup:g} times max(1, ||z0||)) at "
+                    f"t = {t[k]:.6g}; {Status.BLOWUP.hint}",
+                )
             if k == N:
                 break
             w = None if process_force is None else process_force[k]
             h, tk = dt, t[k]
             if estimator is None:
+
                 def F(s: int, tt: float, zz: np.ndarray, k: int = k, w: np.ndarray | None = w) -> np.ndarray:
                     uu = applied(k, s, tt, zz)
                     return plant.rhs(tt, zz, uu, p_true, push(tt, zz, w))
+
                 y0 = z
             else:
+
                 def F(s: int, tt: float, zz: np.ndarray, k: int = k, w: np.ndarray | None = w) -> np.ndarray:
-                    uu = applied(k, s, tt, zz[2 * n:])
-                    return np.concatenate([plant.rhs(tt, zz[:2 * n], uu, p_true, push(tt, zz[:2 * n], w)),
-                                           plant.rhs(tt, zz[2 * n:], uu, p_mod)])
+                    uu = applied(k, s, tt, zz[2 * n :])
+                    return np.concatenate(
+                        [plant.rhs(tt, zz[: 2 * n], uu, p_true, push(tt, zz[: 2 * n], w)), plant.rhs(tt, zz[2 * n :], uu, p_mod)]
+                    )
+
                 y0 = np.concatenate([z, zh])
             y1 = rk4_step(F, tk, y0, h)[0]
             if estimator is None:
                 z = zh = y1
             else:
-                z, zh_pred = y1[:2 * n], y1[2 * n:]
+                z, zh_pred = y1[: 2 * n], y1[2 * n :]
                 _, Phi = estimator.step(tk, ZH[k], u)  # Φ of the model at the step start
                 P = Phi @ P @ Phi.T + estimator.process_cov
                 active = [i for i, sn in enumerate(estimator.sensors) if (k + 1) % sn.every == 0]
@@ -507,8 +545,8 @@ def rollout(plant: ParametricPlant | Plant, controller: Controller, q0: np.ndarr
                 for i in active:
                     sn = estimator.sensors[i]
                     y_true = sn.h(t[k + 1], z)[0]
-                    noise = 0.0 if sensor_noise is None else sensor_noise[k + 1, offs[i]:offs[i + 1]] * sn.sigma
-                    bias = 0.0 if measurement_bias is None else measurement_bias[offs[i]:offs[i + 1]]
+                    noise = 0.0 if sensor_noise is None else sensor_noise[k + 1, offs[i] : offs[i + 1]] * sn.sigma
+                    bias = 0.0 if measurement_bias is None else measurement_bias[offs[i] : offs[i + 1]]
                     ys.append(y_true + noise + bias)
                 zh, P = estimator.update(t[k + 1], zh_pred, P, np.concatenate(ys) if ys else np.zeros(0), active)
     except _Stopped as stop:

@@ -41,8 +41,9 @@ __all__ = ["ConstrainedPlant", "consistent_state"]
 _CACHE = 16  # parameter vectors whose numeric model is kept (true plant and nominal model of a run, ...)
 
 
-def _parameter_vector(names: tuple[str, ...], nominal: np.ndarray, overrides: Mapping[str, float] | None,
-                      scale: Mapping[str, float] | None) -> np.ndarray:
+def _parameter_vector(
+    names: tuple[str, ...], nominal: np.ndarray, overrides: Mapping[str, float] | None, scale: Mapping[str, float] | None
+) -> np.ndarray:
     p = nominal.copy()
     for what, mapping in (("override", overrides), ("scale", scale)):
         for k, v in (mapping or {}).items():
@@ -113,15 +114,19 @@ class ConstrainedPlant:
             raise ArgumentError(f"values must be a mapping of parameter names to numbers, got {type(self.values).__name__}")
         if isinstance(s, MechanicalSystem):
             if self.family is not None or self.values:
-                raise ArgumentError("family and values are for a NumericSystem; the parameters of a "
-                                    "MechanicalSystem are its own (system.parameters)")
+                raise ArgumentError(
+                    "family and values are for a NumericSystem; the parameters of a "
+                    "MechanicalSystem are its own (system.parameters)"
+                )
             syms = sorted(s._parameter_symbols, key=lambda x: x.name)
             names = tuple(x.name for x in syms)
             nominal = np.array([float(s._parameter_symbols[x]) for x in syms])
         else:
             if self.values and self.family is None:
-                raise ArgumentError("values without family: a NumericSystem's parameters are run-time only "
-                                    "through family(values) -> NumericSystem")
+                raise ArgumentError(
+                    "values without family: a NumericSystem's parameters are run-time only "
+                    "through family(values) -> NumericSystem"
+                )
             names = tuple(str(k) for k in self.values)
             nominal = _parameter_vector(names, np.zeros(len(names)), self.values, None)
         object.__setattr__(self, "parameter_names", names)
@@ -137,8 +142,7 @@ class ConstrainedPlant:
     def n_inputs(self) -> int:
         return self.system.n_inputs
 
-    def parameters(self, overrides: Mapping[str, float] | None = None, *,
-                   scale: Mapping[str, float] | None = None) -> np.ndarray:
+    def parameters(self, overrides: Mapping[str, float] | None = None, *, scale: Mapping[str, float] | None = None) -> np.ndarray:
         """Parameter vector, shape (n_p,): nominal values with some replaced or scaled.
 
         Parameters
@@ -173,8 +177,14 @@ class ConstrainedPlant:
             got = "central"
             if isinstance(self.system, MechanicalSystem):
                 s = self.system
-                exprs = [s.mass_matrix, s.forces, s.index_one.A, s.index_one.b, s.input_matrix,
-                         *(c.exprs for c in (*s.constraints, *s.monitored))]
+                exprs = [
+                    s.mass_matrix,
+                    s.forces,
+                    s.index_one.A,
+                    s.index_one.b,
+                    s.input_matrix,
+                    *(c.exprs for c in (*s.constraints, *s.monitored)),
+                ]
                 got = "central" if any(sp.Matrix(e).has(*_NONANALYTIC) for e in exprs) else "complex-step"
             self.__dict__["_method"] = got
         return got
@@ -189,8 +199,9 @@ class ConstrainedPlant:
         """
         p = np.asarray(p, dtype=float).reshape(-1)
         if p.shape != self.nominal.shape:
-            raise ShapeError(f"parameter vector must have shape {self.nominal.shape} "
-                             f"({list(self.parameter_names)}), got {p.shape}")
+            raise ShapeError(
+                f"parameter vector must have shape {self.nominal.shape} ({list(self.parameter_names)}), got {p.shape}"
+            )
         key = p.tobytes()
         got = self._models.get(key)
         if got is not None:
@@ -205,10 +216,11 @@ class ConstrainedPlant:
             got = s
         else:
             got = self.family(dict(zip(self.parameter_names, map(float, p))))
-            if not isinstance(got, (MechanicalSystem, NumericSystem)) or got.n != s.n \
-                    or got.n_inputs != s.n_inputs:
-                raise ModelError(f"family must return a system with n = {s.n} and {s.n_inputs} inputs, like "
-                                 f"the nominal model, got {type(got).__name__}")
+            if not isinstance(got, (MechanicalSystem, NumericSystem)) or got.n != s.n or got.n_inputs != s.n_inputs:
+                raise ModelError(
+                    f"family must return a system with n = {s.n} and {s.n_inputs} inputs, like "
+                    f"the nominal model, got {type(got).__name__}"
+                )
         self._models[key] = got
         if len(self._models) > _CACHE:
             self._models.popitem(last=False)
@@ -220,8 +232,7 @@ class ConstrainedPlant:
         return m, m.evaluate(t, z[:n], z[n:])
 
     # ------------------------------------------------------------ numeric
-    def rhs(self, t: float, z: np.ndarray, u: np.ndarray, p: np.ndarray,
-            extra_force: np.ndarray | None = None) -> np.ndarray:
+    def rhs(self, t: float, z: np.ndarray, u: np.ndarray, p: np.ndarray, extra_force: np.ndarray | None = None) -> np.ndarray:
         """z' = N(z, u; p) = (q', q''), shape (2n,), q'' from the Udwadia–Kalaba solve (Eq. (22));
         ``extra_force`` (n,) is added to Q before the solve (so it acts through the constraints).
 
@@ -257,9 +268,17 @@ class ConstrainedPlant:
         # at the nominal parameters a MechanicalSystem's own kernels serve (linearize then skips the
         # terms that do not depend on z_j); elsewhere the model bound to p
         m = s if isinstance(s, MechanicalSystem) and np.array_equal(p, self.nominal) else self.model(p)
-        lin = linearize(m, z[:n], z[n:], t=t, u=np.asarray(u, dtype=float),
-                        method=cast(Any, self.jacobian_method), rtol=self.rtol, manifold_atol=np.inf,
-                        on_inconsistent="ignore")
+        lin = linearize(
+            m,
+            z[:n],
+            z[n:],
+            t=t,
+            u=np.asarray(u, dtype=float),
+            method=cast(Any, self.jacobian_method),
+            rtol=self.rtol,
+            manifold_atol=np.inf,
+            on_inconsistent="ignore",
+        )
         return lin.A, lin.B
 
     def input_matrix(self, t: float, q: np.ndarray, p: np.ndarray) -> np.ndarray:
@@ -328,8 +347,9 @@ class ConstrainedPlant:
         lam = np.linalg.lstsq(tr.A @ MiAt, tr.A @ np.linalg.solve(tr.M, F), rcond=None)[0]
         return F - tr.A.T @ lam
 
-    def rk4_step(self, t: float, z: np.ndarray, u: np.ndarray, p: np.ndarray, dt: float,
-                 *, jacobian: bool = False) -> tuple[np.ndarray, np.ndarray | None]:
+    def rk4_step(
+        self, t: float, z: np.ndarray, u: np.ndarray, p: np.ndarray, dt: float, *, jacobian: bool = False
+    ) -> tuple[np.ndarray, np.ndarray | None]:
         """One RK4 step (Eq. (94)) of z' = N(z, u; p) with u held, and optionally its Jacobian.
 
         Parameters
@@ -373,8 +393,12 @@ def _compile(s: MechanicalSystem, names: tuple[str, ...]) -> dict[str, Callable[
     signals = [(p.name, 0) for p in psyms]
     form = s.index_one
     exprs: dict[str, tuple[sp.Matrix, bool]] = {
-        "M": (s.mass_matrix, False), "Q": (s.forces, True), "B": (cast(sp.Matrix, s.input_matrix), False),
-        "A": (form.A, True), "b": (form.b, True)}
+        "M": (s.mass_matrix, False),
+        "Q": (s.forces, True),
+        "B": (cast(sp.Matrix, s.input_matrix), False),
+        "A": (form.A, True),
+        "b": (form.b, True),
+    }
     allc = (*s.constraints, *s.monitored)
     hol = [e for con in allc if con.kind == "holonomic" for e in con.exprs]
     vel = [e for con in allc if con.kind == "velocity" for e in con.exprs]
@@ -390,8 +414,10 @@ def _compile(s: MechanicalSystem, names: tuple[str, ...]) -> dict[str, Callable[
         e = sp.Matrix(e)
         extra = {x for x in e.free_symbols if x not in allowed}
         if extra or e.atoms(sp.core.function.AppliedUndef):
-            raise ModelError(f"model {s.name!r}: {nm} contains {sorted(map(str, extra)) or 'functions of time'} "
-                             "besides the coordinates and parameters; a plant cannot evaluate it")
+            raise ModelError(
+                f"model {s.name!r}: {nm} contains {sorted(map(str, extra)) or 'functions of time'} "
+                "besides the coordinates and parameters; a plant cannot evaluate it"
+            )
         k = compile_kernel(e.xreplace(as_signal), c, {}, velocities=velocities, signals=signals)
         out[nm] = _shaped(k.func, k.shape)
     return out
@@ -418,8 +444,9 @@ def _bind(s: MechanicalSystem, k: dict[str, Callable[..., np.ndarray]], p: np.nd
         n=s.n,
         mass_matrix=lambda t, q: M_k(t, *q, *pv),
         forces=lambda t, q, qd: Q_k(t, *q, *qd, *pv).reshape(-1),
-        constraints=((lambda t, q, qd: (A_k(t, *q, *qd, *pv), b_k(t, *q, *qd, *pv).reshape(-1)))
-                     if s.index_one.n_constraints else None),
+        constraints=(
+            (lambda t, q, qd: (A_k(t, *q, *qd, *pv), b_k(t, *q, *qd, *pv).reshape(-1))) if s.index_one.n_constraints else None
+        ),
         groups=s.index_one.groups,
         input_matrix=lambda t, q: B_k(t, *q, *pv),
         position_residual=(lambda t, q: f_k(t, *q, *pv).reshape(-1)) if f_k is not None else None,
@@ -431,9 +458,17 @@ def _bind(s: MechanicalSystem, k: dict[str, Callable[..., np.ndarray]], p: np.nd
 
 
 @refuses_text(text=("independent_coordinates", "independent_speeds"))
-def consistent_state(system: MechanicalSystem | NumericSystem, q: np.ndarray, qd: np.ndarray, *,
-                     independent_coordinates: Sequence[str | int] = (), independent_speeds: Sequence[str | int] = (),
-                     t: float = 0.0, tol: float = 1e-12, max_iter: int = 30) -> tuple[np.ndarray, np.ndarray]:
+def consistent_state(
+    system: MechanicalSystem | NumericSystem,
+    q: np.ndarray,
+    qd: np.ndarray,
+    *,
+    independent_coordinates: Sequence[str | int] = (),
+    independent_speeds: Sequence[str | int] = (),
+    t: float = 0.0,
+    tol: float = 1e-12,
+    max_iter: int = 30,
+) -> tuple[np.ndarray, np.ndarray]:
     """A state on the constraint manifold with the named coordinates and speeds as given.
 
     The other coordinates are corrected by Gauss–Newton on f(q) = 0 (Eq. (2)), the other
@@ -499,6 +534,8 @@ def consistent_state(system: MechanicalSystem | NumericSystem, q: np.ndarray, qd
             q[free_q] -= np.linalg.lstsq(Phi[:nf][:, free_q], f, rcond=None)[0]
         else:
             qd[free_s] -= np.linalg.lstsq(Phi[nf:][:, [n + i for i in free_s]], v, rcond=None)[0]
-    raise ConstraintError(f"{sysn.name}: no consistent state near the given one within {max_iter} iterations: "
-                          f"max |f| = {ef:.3e}, max |ḟ, g| = {ev:.3e} > tol = {tol:.1e}; free more coordinates "
-                          "or speeds, or start closer to the constraint manifold")
+    raise ConstraintError(
+        f"{sysn.name}: no consistent state near the given one within {max_iter} iterations: "
+        f"max |f| = {ef:.3e}, max |ḟ, g| = {ev:.3e} > tol = {tol:.1e}; free more coordinates "
+        "or speeds, or start closer to the constraint manifold"
+    )

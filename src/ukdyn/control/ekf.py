@@ -47,8 +47,10 @@ class Sensor:
     def __post_init__(self) -> None:
         s = np.atleast_1d(np.asarray(self.sigma, dtype=float))
         if s.ndim != 1 or not np.all(np.isfinite(s)) or np.any(s <= 0):
-            raise EstimatorError(f"sensor {self.name!r}: sigma must be positive and finite, got {s.tolist()} "
-                                 "(a zero noise level makes R singular; use a tiny positive value)")
+            raise EstimatorError(
+                f"sensor {self.name!r}: sigma must be positive and finite, got {s.tolist()} "
+                "(a zero noise level makes R singular; use a tiny positive value)"
+            )
         if not isinstance(self.every, (int, np.integer)) or self.every < 1:
             raise EstimatorError(f"sensor {self.name!r}: every must be an integer >= 1, got {self.every!r}")
         object.__setattr__(self, "sigma", s)
@@ -60,8 +62,9 @@ class Sensor:
 
 
 @refuses_text(text=("name",))
-def pose_sensor(n: int, *, sigma: Sequence[float], indices: Sequence[int] | None = None,
-                every: int = 1, name: str = "pose") -> Sensor:
+def pose_sensor(
+    n: int, *, sigma: Sequence[float], indices: Sequence[int] | None = None, every: int = 1, name: str = "pose"
+) -> Sensor:
     """Direct noisy measurement of some generalized coordinates (default all q).
 
     Parameters
@@ -172,8 +175,9 @@ class ExtendedKalmanFilter:
         if not np.allclose(Q, Q.T, atol=1e-14 * max(1.0, np.abs(Q).max())):
             raise EstimatorError("process_cov must be symmetric")
         if np.linalg.eigvalsh(Q)[0] < -1e-12 * max(1.0, np.abs(Q).max()):
-            raise EstimatorError(f"process_cov must be positive semi-definite, smallest eigenvalue "
-                                 f"{np.linalg.eigvalsh(Q)[0]:.3e}")
+            raise EstimatorError(
+                f"process_cov must be positive semi-definite, smallest eigenvalue {np.linalg.eigvalsh(Q)[0]:.3e}"
+            )
         if not self.sensors:
             raise ObservabilityError("no sensors: the state is unobservable; add a pose sensor")
         object.__setattr__(self, "sensors", tuple(self.sensors))
@@ -195,7 +199,8 @@ class ExtendedKalmanFilter:
             raise ObservabilityError(
                 f"the measurement set {[s.name for s in self.sensors]} leaves the state unobservable: rank "
                 f"{rank} of {N} for the observability matrix; unobservable directions are dominated by state "
-                f"entries {sorted(set(worst))}. Add a sensor of those entries (e.g. a pose sensor)")
+                f"entries {sorted(set(worst))}. Add a sensor of those entries (e.g. a pose sensor)"
+            )
 
     def predict(self, t: float, x: np.ndarray, P: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """x⁻ = F(x, u), P⁻ = Φ P Φᵀ + Q_d."""
@@ -203,8 +208,9 @@ class ExtendedKalmanFilter:
         Pn = Phi @ P @ Phi.T + self.process_cov
         return xn, 0.5 * (Pn + Pn.T)
 
-    def update(self, t: float, x: np.ndarray, P: np.ndarray, y: np.ndarray,
-               active: Sequence[int]) -> tuple[np.ndarray, np.ndarray]:
+    def update(
+        self, t: float, x: np.ndarray, P: np.ndarray, y: np.ndarray, active: Sequence[int]
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Measurement update with the stacked sensors ``active`` (indices); y is their stack."""
         if not len(active):
             return x, P

@@ -30,8 +30,18 @@ if TYPE_CHECKING:  # pragma: no cover
     from ..model import MechanicalSystem, NumericSystem
     from .ekf import Sensor
 
-__all__ = ["linearize", "manifold_basis", "lqr_gain", "dlqr_gain", "zoh_discretize", "place_gain", "LQRTracking",
-           "manifold_lqr", "uk_ekf_step", "constraint_sensor"]
+__all__ = [
+    "linearize",
+    "manifold_basis",
+    "lqr_gain",
+    "dlqr_gain",
+    "zoh_discretize",
+    "place_gain",
+    "LQRTracking",
+    "manifold_lqr",
+    "uk_ekf_step",
+    "constraint_sensor",
+]
 
 
 def _control():
@@ -43,8 +53,9 @@ def _control():
 
 
 @refuses_text()
-def linearize(plant: ParametricPlant, t: float, z: np.ndarray, u: np.ndarray,
-              parameters: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+def linearize(
+    plant: ParametricPlant, t: float, z: np.ndarray, u: np.ndarray, parameters: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """A = ∂N/∂z, shape (2n, 2n), and B = ∂N/∂u, shape (2n, n_u), of z' = N(z, u) at (t, z, u).
 
     Parameters
@@ -126,15 +137,15 @@ def _check_square_sym(name: str, W: np.ndarray, size: int, *, definite: bool) ->
     return 0.5 * (W + W.T)
 
 
-def _check_lq(an: str, bn: str, A: np.ndarray, B: np.ndarray, Q: np.ndarray,
-              R: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def _check_lq(
+    an: str, bn: str, A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Shapes of A (N, N), B (N, n_u); Q symmetric PSD, R symmetric PD."""
     A = np.asarray(A, float)
     B = np.asarray(B, float)
     if A.ndim != 2 or A.shape[0] != A.shape[1] or B.ndim != 2 or B.shape[0] != A.shape[0]:
         raise GainDesignError(f"{an} must be (N, N) and {bn} (N, n_u), got {A.shape} and {B.shape}")
-    return (A, B, _check_square_sym("Q", Q, A.shape[0], definite=False),
-            _check_square_sym("R", R, B.shape[1], definite=True))
+    return (A, B, _check_square_sym("Q", Q, A.shape[0], definite=False), _check_square_sym("R", R, B.shape[1], definite=True))
 
 
 @refuses_text()
@@ -163,8 +174,10 @@ def lqr_gain(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray) -> np.n
     try:
         K, _, E = ct.lqr(A, B, Q, R)
     except Exception as exc:  # python-control raises ControlArgument / LinAlgError / ValueError
-        raise GainDesignError(f"LQR design failed: {exc}; check that (A, B) is stabilizable and "
-                              "(Q, A) has no unobservable mode on the imaginary axis") from exc
+        raise GainDesignError(
+            f"LQR design failed: {exc}; check that (A, B) is stabilizable and "
+            "(Q, A) has no unobservable mode on the imaginary axis"
+        ) from exc
     if np.any(np.real(E) >= 0):
         raise GainDesignError(f"LQR closed loop is not stable, eigenvalues {np.asarray(E).tolist()}")
     return np.asarray(K, float)
@@ -259,22 +272,21 @@ def place_gain(A: np.ndarray, B: np.ndarray, poles: Sequence[complex]) -> np.nda
         raise GainDesignError(f"need {A.shape[0]} poles, got {p.size}")
     rhp = p[np.real(p) >= 0]
     if rhp.size:
-        raise GainDesignError(f"poles {rhp.tolist()} are not in the open left half-plane; the closed loop "
-                              "would be unstable")
+        raise GainDesignError(f"poles {rhp.tolist()} are not in the open left half-plane; the closed loop would be unstable")
     if not np.allclose(np.sort_complex(p), np.sort_complex(np.conj(p))):
         raise GainDesignError(f"poles {p.tolist()} are not closed under complex conjugation")
     ct = _control()
     try:
         K = ct.place(A, B, p)
     except Exception as exc:
-        raise GainDesignError(f"pole placement failed: {exc}; (A, B) may be uncontrollable or a pole "
-                              "multiplicity exceeds the number of inputs") from exc
+        raise GainDesignError(
+            f"pole placement failed: {exc}; (A, B) may be uncontrollable or a pole multiplicity exceeds the number of inputs"
+        ) from exc
     return np.asarray(K, float)
 
 
 @refuses_text()
-def manifold_lqr(lin: Linearization, Q: np.ndarray, R: np.ndarray, *,
-                 minimal: bool = False) -> tuple[np.ndarray, Controller]:
+def manifold_lqr(lin: Linearization, Q: np.ndarray, R: np.ndarray, *, minimal: bool = False) -> tuple[np.ndarray, Controller]:
     """LQR on a constrained linearization from :func:`ukdyn.linearize`.
 
     Parameters
@@ -304,8 +316,9 @@ def manifold_lqr(lin: Linearization, Q: np.ndarray, R: np.ndarray, *,
 
 
 @refuses_text(text=("method",))
-def uk_ekf_step(system: MechanicalSystem | NumericSystem, dt: float, *,
-                method: str = "auto") -> Callable[[float, np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]:
+def uk_ekf_step(
+    system: MechanicalSystem | NumericSystem, dt: float, *, method: str = "auto"
+) -> Callable[[float, np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]:
     """EKF model step ``(t, z, u) -> (z_next, Φ)`` of a constrained system, for
     :class:`~ukdyn.control.ExtendedKalmanFilter`, with no constraint elimination.
 
@@ -337,16 +350,23 @@ def uk_ekf_step(system: MechanicalSystem | NumericSystem, dt: float, *,
         z = np.asarray(z, dtype=float)
         u = np.asarray(u, dtype=float).reshape(-1)
         N = state_function(system, controller=(lambda tt, q, qd: u) if u.size else None)
-        lin = uk_linearize(system, z[:n], z[n:], t=t, u=u if u.size else None, method=method,  # type: ignore[arg-type]
-                           manifold_atol=np.inf, on_inconsistent="ignore")
+        lin = uk_linearize(
+            system,
+            z[:n],
+            z[n:],
+            t=t,
+            u=u if u.size else None,
+            method=method,  # type: ignore[arg-type]
+            manifold_atol=np.inf,
+            on_inconsistent="ignore",
+        )
         return rk_step(N, t, z, float(dt)), sla.expm(lin.A * float(dt))
 
     return step
 
 
 @refuses_text(text=("name",))
-def constraint_sensor(system: MechanicalSystem | NumericSystem, *, sigma: float = 1e-6,
-                      name: str = "constraints") -> Sensor:
+def constraint_sensor(system: MechanicalSystem | NumericSystem, *, sigma: float = 1e-6, name: str = "constraints") -> Sensor:
     """A pseudo-measurement of the constraints, y = (f, ḟ, g)(z) = 0 with noise σ, that keeps an
     EKF estimate on the constraint manifold; feed it ``y = 0`` (size m) in every update.
     H = ∂(f, ḟ, g)/∂z from :func:`ukdyn.linearization.constraint_jacobian`.

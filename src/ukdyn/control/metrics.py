@@ -105,9 +105,14 @@ class TrackingMetrics:
 
 
 @refuses_text()
-def tracking_metrics(plan: Plan, ro: TimeHistory, *, window: tuple[float, float] | None = None,
-                     divergence_error: float | None = None,
-                     settling_error: float = SETTLING_ERROR) -> TrackingMetrics:
+def tracking_metrics(
+    plan: Plan,
+    ro: TimeHistory,
+    *,
+    window: tuple[float, float] | None = None,
+    divergence_error: float | None = None,
+    settling_error: float = SETTLING_ERROR,
+) -> TrackingMetrics:
     """Tracking errors and effort of a rollout (or a :class:`ukdyn.SimulationResult`) against the plan.
 
     Parameters

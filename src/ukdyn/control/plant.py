@@ -71,7 +71,8 @@ class ParametricPlant:
         if s.constraints:
             raise ModelError(
                 f"system {s.name!r} still enforces constraints {[c.name for c in s.constraints]}; "
-                "pass system.eliminate_constraints(on_manifold=True) (the explicit ODE of Sect. 3.3)")
+                "pass system.eliminate_constraints(on_manifold=True) (the explicit ODE of Sect. 3.3)"
+            )
         if s.input_matrix is None:
             raise ModelError(f"system {s.name!r} has no input matrix B_u")
         names = tuple(sorted(p.name for p in s._parameter_symbols))
@@ -87,8 +88,7 @@ class ParametricPlant:
     def n_inputs(self) -> int:
         return self.system.n_inputs
 
-    def parameters(self, overrides: Mapping[str, float] | None = None, *,
-                   scale: Mapping[str, float] | None = None) -> np.ndarray:
+    def parameters(self, overrides: Mapping[str, float] | None = None, *, scale: Mapping[str, float] | None = None) -> np.ndarray:
         """Parameter vector, shape (n_p,): nominal values with some replaced or scaled.
 
         Raises
@@ -100,8 +100,9 @@ class ParametricPlant:
         for what, mapping in (("override", overrides), ("scale", scale)):
             for k, v in (mapping or {}).items():
                 if k not in self.parameter_names:
-                    raise ParameterError(f"{what} of unknown parameter {k!r}; the model's parameters are "
-                                         f"{list(self.parameter_names)}")
+                    raise ParameterError(
+                        f"{what} of unknown parameter {k!r}; the model's parameters are {list(self.parameter_names)}"
+                    )
                 i = self.parameter_names.index(k)
                 p[i] = float(v) if what == "override" else p[i] * float(v)
         return p
@@ -142,8 +143,7 @@ class ParametricPlant:
         }
 
     # ------------------------------------------------------------ numeric
-    def rhs(self, t: float, z: np.ndarray, u: np.ndarray, p: np.ndarray,
-            extra_force: np.ndarray | None = None) -> np.ndarray:
+    def rhs(self, t: float, z: np.ndarray, u: np.ndarray, p: np.ndarray, extra_force: np.ndarray | None = None) -> np.ndarray:
         """z' = N(z, u; p), shape (2n,), Eq. (92); ``extra_force`` (n,) is added to Q."""
         n = self.n
         q = z[:n]
@@ -217,8 +217,9 @@ class ParametricPlant:
         lam = np.linalg.solve(A @ MiAt, A @ np.linalg.solve(M, F))
         return F - A.T @ lam
 
-    def rk4_step(self, t: float, z: np.ndarray, u: np.ndarray, p: np.ndarray, dt: float,
-                 *, jacobian: bool = False) -> tuple[np.ndarray, np.ndarray | None]:
+    def rk4_step(
+        self, t: float, z: np.ndarray, u: np.ndarray, p: np.ndarray, dt: float, *, jacobian: bool = False
+    ) -> tuple[np.ndarray, np.ndarray | None]:
         """One RK4 step of z' = N(z, u) with u held, and optionally its exact Jacobian.
 
         Returns

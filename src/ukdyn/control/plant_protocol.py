@@ -43,19 +43,18 @@ class Plant(Protocol):
     @property
     def n_inputs(self) -> int: ...
 
-    def parameters(self, overrides: Mapping[str, float] | None = None, *,
-                   scale: Mapping[str, float] | None = None) -> np.ndarray:
+    def parameters(self, overrides: Mapping[str, float] | None = None, *, scale: Mapping[str, float] | None = None) -> np.ndarray:
         """Parameter vector p with some values replaced or scaled."""
 
-    def rhs(self, t: float, z: np.ndarray, u: np.ndarray, p: np.ndarray,
-            extra_force: np.ndarray | None = None) -> np.ndarray:
+    def rhs(self, t: float, z: np.ndarray, u: np.ndarray, p: np.ndarray, extra_force: np.ndarray | None = None) -> np.ndarray:
         """z' = N(z, u; p), shape (2n,), Eq. (92)."""
 
     def jacobians(self, t: float, z: np.ndarray, u: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """∂N/∂z, shape (2n, 2n), and ∂N/∂u, shape (2n, n_u)."""
 
-    def rk4_step(self, t: float, z: np.ndarray, u: np.ndarray, p: np.ndarray, dt: float,
-                 *, jacobian: bool = False) -> tuple[np.ndarray, np.ndarray | None]:
+    def rk4_step(
+        self, t: float, z: np.ndarray, u: np.ndarray, p: np.ndarray, dt: float, *, jacobian: bool = False
+    ) -> tuple[np.ndarray, np.ndarray | None]:
         """One RK4 step with u held, and optionally ∂z_next/∂z."""
 
     def input_matrix(self, t: float, q: np.ndarray, p: np.ndarray) -> np.ndarray:

@@ -97,18 +97,29 @@ class SampledFeedback:
     discretization) or lower their bandwidth.
     """
 
-    def __init__(self, law: Controller, reference_state: Callable[[float], tuple[np.ndarray, np.ndarray]], *,
-                 bound=None, delay_steps: int = 0, predictor=None, sample_time: float | None = None) -> None:
+    def __init__(
+        self,
+        law: Controller,
+        reference_state: Callable[[float], tuple[np.ndarray, np.ndarray]],
+        *,
+        bound=None,
+        delay_steps: int = 0,
+        predictor=None,
+        sample_time: float | None = None,
+    ) -> None:
         if not callable(law) or not callable(reference_state):
             hint = uncallable_law_hint(law)
-            raise ArgumentError("SampledFeedback needs a callable law (t, q, qd) -> u and reference_state "
-                            f"t -> (q, qd), got {type(law).__name__} and {type(reference_state).__name__}{hint}")
+            raise ArgumentError(
+                "SampledFeedback needs a callable law (t, q, qd) -> u and reference_state "
+                f"t -> (q, qd), got {type(law).__name__} and {type(reference_state).__name__}{hint}"
+            )
         if isinstance(delay_steps, bool) or not isinstance(delay_steps, int) or delay_steps < 0:
             raise SamplingDesignError(f"delay_steps must be an integer >= 0, got {delay_steps!r}")
-        if delay_steps and (predictor is None or sample_time is None or not (math.isfinite(sample_time)
-                                                                             and sample_time > 0)):
-            raise SamplingDesignError(f"a declared delay of {delay_steps} step(s) needs predictor= (a ParametricPlant) "
-                                      f"and sample_time= (> 0) to predict the state, got {predictor!r}, {sample_time!r}")
+        if delay_steps and (predictor is None or sample_time is None or not (math.isfinite(sample_time) and sample_time > 0)):
+            raise SamplingDesignError(
+                f"a declared delay of {delay_steps} step(s) needs predictor= (a ParametricPlant) "
+                f"and sample_time= (> 0) to predict the state, got {predictor!r}, {sample_time!r}"
+            )
         self.law = law
         self.reference_state = reference_state
         self.bound = bound
@@ -200,4 +211,5 @@ class SampledFeedback:
         raise SamplingError(
             "SampledFeedback is a sampled controller: call sample(t_k, q, qd) once per period and "
             "apply(t, held) in between, or pass it to ukdyn.control.rollout / ukdyn.simulate (RK4), "
-            "which do that with the step as period")
+            "which do that with the step as period"
+        )

@@ -46,8 +46,16 @@ import numpy as np
 from ..validation import refuses_text
 from .errors import GainDesignError
 
-__all__ = ["CorrectionBound", "UNICYCLE_CORRECTION_CAPS", "RELATIVE_CAP", "CAP_SPEED", "unicycle_channels", "authority_scale",
-           "LateralErrorBound", "LQR_HEADING_CORRECTION"]
+__all__ = [
+    "CorrectionBound",
+    "UNICYCLE_CORRECTION_CAPS",
+    "RELATIVE_CAP",
+    "CAP_SPEED",
+    "unicycle_channels",
+    "authority_scale",
+    "LateralErrorBound",
+    "LQR_HEADING_CORRECTION",
+]
 
 CAP_SPEED = 1.0
 """v_0 (m/s) of the speed scaling max(1, (v_r / v_0)²) of the fixed caps."""
@@ -215,8 +223,7 @@ class LateralErrorBound:
         if isinstance(c, bool) or not isinstance(c, (int, float)) or not 0 < c < math.pi / 2:
             raise GainDesignError(f"max_heading_correction must be in (0, π/2) rad, got {c!r}")
         if not (callable(law) and hasattr(law, "gain") and hasattr(law, "reference_state")):
-            raise GainDesignError(f"LateralErrorBound needs a gain-scheduled law such as LQRTracking, "
-                                  f"got {type(law).__name__}")
+            raise GainDesignError(f"LateralErrorBound needs a gain-scheduled law such as LQRTracking, got {type(law).__name__}")
         self.law = law
         self.max_heading_correction = float(c)
 

@@ -32,8 +32,9 @@ __all__ = ["stabilized_constraint", "check_second_order_gains"]
 
 
 @refuses_text(text=("omega", "zeta"))  # refused below with a GainDesignError
-def check_second_order_gains(omega: float | Sequence[float], zeta: float | Sequence[float],
-                             size: int) -> tuple[np.ndarray, np.ndarray]:
+def check_second_order_gains(
+    omega: float | Sequence[float], zeta: float | Sequence[float], size: int
+) -> tuple[np.ndarray, np.ndarray]:
     """Validate natural frequencies ω > 0 and damping ζ > 0, broadcast to ``size``.
 
     Parameters
@@ -74,16 +75,23 @@ def check_second_order_gains(omega: float | Sequence[float], zeta: float | Seque
             problems.append(f"{nm} must be finite, got {arr.tolist()}")
         elif np.any(arr <= 0):
             given = omega if nm == "omega" else zeta
-            problems.append(f"{nm} must be > 0 for stable error dynamics (poles -ζω ± ω√(ζ²-1) in the "
-                            f"open left half-plane), got {given!r}")
+            problems.append(
+                f"{nm} must be > 0 for stable error dynamics (poles -ζω ± ω√(ζ²-1) in the open left half-plane), got {given!r}"
+            )
     if problems:
         raise GainDesignError("invalid stabilization gains: " + "; ".join(problems))
     return w.copy(), z.copy()
 
 
 @refuses_text(text=("name", "omega", "zeta"))
-def stabilized_constraint(constraint: Constraint, coords: Coordinates, *, omega: float | Sequence[float],
-                          zeta: float | Sequence[float] = 1.0, name: str | None = None) -> Constraint:
+def stabilized_constraint(
+    constraint: Constraint,
+    coords: Coordinates,
+    *,
+    omega: float | Sequence[float],
+    zeta: float | Sequence[float] = 1.0,
+    name: str | None = None,
+) -> Constraint:
     """Stabilized version of a virtual constraint as an acceleration constraint (Baumgarte).
 
     Not to be confused with :func:`ukdyn.stabilization.baumgarte_system`, which
@@ -115,8 +123,10 @@ def stabilized_constraint(constraint: Constraint, coords: Coordinates, *, omega:
         For non-positive ω or ζ.
     """
     if constraint.kind == "acceleration":
-        raise GainDesignError(f"constraint {constraint.name!r} is already at the acceleration level; "
-                              "there is no position or velocity error to stabilize")
+        raise GainDesignError(
+            f"constraint {constraint.name!r} is already at the acceleration level; "
+            "there is no position or velocity error to stabilize"
+        )
     w, z = check_second_order_gains(omega, zeta, constraint.size)
     q, qd, qdd, t = coords.q_vec, coords.qd_vec, coords.qdd_vec, coords.t
     e = constraint.exprs
@@ -134,8 +144,14 @@ def stabilized_constraint(constraint: Constraint, coords: Coordinates, *, omega:
 
 
 @refuses_text(text=("name", "omega", "zeta"))
-def baumgarte(constraint: Constraint, coords: Coordinates, *, omega: float | Sequence[float],
-              zeta: float | Sequence[float] = 1.0, name: str | None = None) -> Constraint:
+def baumgarte(
+    constraint: Constraint,
+    coords: Coordinates,
+    *,
+    omega: float | Sequence[float],
+    zeta: float | Sequence[float] = 1.0,
+    name: str | None = None,
+) -> Constraint:
     """Deprecated name of :func:`stabilized_constraint` (the same call).
 
     Parameters
@@ -146,6 +162,9 @@ def baumgarte(constraint: Constraint, coords: Coordinates, *, omega: float | Seq
     zeta : float or sequence of float
     name : str, optional
     """
-    warnings.warn("ukdyn.control.baumgarte is deprecated: use ukdyn.control.stabilized_constraint "
-                  "(the same function)", DeprecationWarning, stacklevel=2)
+    warnings.warn(
+        "ukdyn.control.baumgarte is deprecated: use ukdyn.control.stabilized_constraint (the same function)",
+        DeprecationWarning,
+        stacklevel=2,
+    )
     return stabilized_constraint(constraint, coords, omega=omega, zeta=zeta, name=name)

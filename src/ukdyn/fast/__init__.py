@@ -33,6 +33,16 @@ from .system import (
 )
 
 __all__ = [
-    "BackendNotice", "BatchResult", "CacheWarning", "CompiledSystem", "FastResult", "UKSolution", "available_backends",
-    "cache_dir", "clear_cache", "compile_system", "uk_solve", "uk_solve_sparse",
+    "BackendNotice",
+    "BatchResult",
+    "CacheWarning",
+    "CompiledSystem",
+    "FastResult",
+    "UKSolution",
+    "available_backends",
+    "cache_dir",
+    "clear_cache",
+    "compile_system",
+    "uk_solve",
+    "uk_solve_sparse",
 ]

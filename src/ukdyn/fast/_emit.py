@@ -27,8 +27,33 @@ Val = Optional[str]
 OK = "_ok"  # the lane flag of the vector text: True while the scalar code would take its fast path
 
 _IDENT = re.compile(r"[A-Za-z_][A-Za-z_0-9]*")
-_BUILTIN = {"math", "sqrt", "sin", "cos", "tan", "exp", "log", "atan2", "floor", "abs", "if", "else", "and",
-            "or", "not", "pi", "e", "asin", "acos", "atan", "sinh", "cosh", "tanh", "fabs", "pow"}
+_BUILTIN = {
+    "math",
+    "sqrt",
+    "sin",
+    "cos",
+    "tan",
+    "exp",
+    "log",
+    "atan2",
+    "floor",
+    "abs",
+    "if",
+    "else",
+    "and",
+    "or",
+    "not",
+    "pi",
+    "e",
+    "asin",
+    "acos",
+    "atan",
+    "sinh",
+    "cosh",
+    "tanh",
+    "fabs",
+    "pow",
+}
 
 
 class Emitter:
@@ -171,8 +196,7 @@ def _diag(L: list[list[Val]], i: int) -> str:
     return d
 
 
-def cholesky(em: Emitter, M: list[list[Val]], fail: str | None = None, *,
-             flag: str | None = None) -> list[list[Val]]:
+def cholesky(em: Emitter, M: list[list[Val]], fail: str | None = None, *, flag: str | None = None) -> list[list[Val]]:
     """Lower Cholesky factor L of symmetric M (M = L Lᵀ).
 
     At a pivot that is not positive either ``fail`` is emitted (e.g.
@@ -352,8 +376,7 @@ def selected_trace(em: Emitter, L: list[list[Val]], r: Sequence[str]) -> str | N
     return "2.0 * (" + " + ".join(reversed(diag)) + ")"
 
 
-def psd_solve(em: Emitter, K: list[list[Val]], v: Sequence[Val], rtol: float, *,
-              sqrt_free: bool = True) -> tuple[list[str], str]:
+def psd_solve(em: Emitter, K: list[list[Val]], v: Sequence[Val], rtol: float, *, sqrt_free: bool = True) -> tuple[list[str], str]:
     """w = K⁺ v for symmetric positive semi-definite K.
 
     Fast path: a Cholesky factorization K = R Rᵀ, accepted only when it *proves* that
@@ -387,8 +410,10 @@ def psd_solve(em: Emitter, K: list[list[Val]], v: Sequence[Val], rtol: float, *,
                     for j in range(i):
                         s = total([L[i][j]] + [mul(L[i][k], X[k][j]) for k in range(j + 1, i)])
                         X[i][j] = em.assign(None if s is None else f"-({s})")
-                fro = " + ".join(r[i] if (sq := total([mul(X[i][j], X[i][j]) for j in range(i)])) is None
-                                 else f"{r[i]} * (1.0 + {sq})" for i in range(m))
+                fro = " + ".join(
+                    r[i] if (sq := total([mul(X[i][j], X[i][j]) for j in range(i)])) is None else f"{r[i]} * (1.0 + {sq})"
+                    for i in range(m)
+                )
         else:
             R = cholesky(em, K, flag=ok)
             # X = R⁻¹ (lower triangular)
@@ -431,9 +456,19 @@ def psd_solve(em: Emitter, K: list[list[Val]], v: Sequence[Val], rtol: float, *,
     return w, fb
 
 
-def udwadia_kalaba(em: Emitter, L: list[list[Val]], Q: Sequence[Val], A: list[list[Val]], b: Sequence[Val], *,
-                   rtol: float, equilibrate: bool, consistency_rtol: float, fail_inconsistent: str,
-                   need_qdd: bool) -> tuple[list[Val], list[Val] | None]:
+def udwadia_kalaba(
+    em: Emitter,
+    L: list[list[Val]],
+    Q: Sequence[Val],
+    A: list[list[Val]],
+    b: Sequence[Val],
+    *,
+    rtol: float,
+    equilibrate: bool,
+    consistency_rtol: float,
+    fail_inconsistent: str,
+    need_qdd: bool,
+) -> tuple[list[Val], list[Val] | None]:
     """Unrolled Udwadia–Kalaba solve, Eqs. (22)–(27), mirroring
     :func:`ukdyn.udwadia_kalaba` (Cholesky of M, G = A L⁻ᵀ, optional row
     equilibration, pseudoinverse of K = G Gᵀ with relative tolerance ``rtol``).
@@ -464,8 +499,9 @@ def udwadia_kalaba(em: Emitter, L: list[list[Val]], Q: Sequence[Val], A: list[li
     K = gram(em, Gs)
     w, fb = psd_solve(em, K, es, rtol)
     lam = [em.assign(f"-{w[i]}" if d is None else f"{d[i]} * (-{w[i]})") for i in range(m)]  # Eq. (22)
-    Qc = [em.assign(None if (s := total([mul(A[i][j], lam[i]) for i in range(m)])) is None else f"-({s})")
-          for j in range(n)]  # Eq. (26)
+    Qc = [
+        em.assign(None if (s := total([mul(A[i][j], lam[i]) for i in range(m)])) is None else f"-({s})") for j in range(n)
+    ]  # Eq. (26)
 
     def accelerations() -> list[Val]:
         a_c = cho_solve(em, L, Qc)  # Eq. (27)
@@ -478,8 +514,9 @@ def udwadia_kalaba(em: Emitter, L: list[list[Val]], Q: Sequence[Val], A: list[li
         # certified factorization proves rank(K) = n_c, and then A q'' = b always has a solution.
         r = [em.assign(minus(total([mul(A[i][j], qdd[j]) for j in range(n)]), b[i])) for i in range(m)]
         nA2 = em.assign(sumsq([A[i][j] for i in range(m) for j in range(n)]))
-        fail_if(em, f"{sumsq(r)} > {consistency_rtol ** 2!r} * ({nA2} * ({sumsq(qdd)} + {sumsq(a_b)}) + {sumsq(b)})",
-                fail_inconsistent)
+        fail_if(
+            em, f"{sumsq(r)} > {consistency_rtol**2!r} * ({nA2} * ({sumsq(qdd)} + {sumsq(a_b)}) + {sumsq(b)})", fail_inconsistent
+        )
 
     qdd = accelerations() if need_qdd else None
     # only after the fallback, which the vector text never takes (the lane flag is cleared)
@@ -492,8 +529,7 @@ def udwadia_kalaba(em: Emitter, L: list[list[Val]], Q: Sequence[Val], A: list[li
     return Qc, qdd
 
 
-def recover_inputs(em: Emitter, B: list[list[Val]], Qt: Sequence[Val], *, rtol: float, atol: float,
-                   fail: str) -> list[str]:
+def recover_inputs(em: Emitter, B: list[list[Val]], Qt: Sequence[Val], *, rtol: float, atol: float, fail: str) -> list[str]:
     """u with B u = Q_t in least squares (normal equations, pseudoinverse fallback), Eq. (84);
     ``fail`` runs when ||B u - Q_t|| > atol + rtol ||Q_t||."""
     n = len(B)
@@ -507,5 +543,5 @@ def recover_inputs(em: Emitter, B: list[list[Val]], Qt: Sequence[Val], *, rtol: 
     u, _ = psd_solve(em, BtB, rhs, max(n, nu) * eps, sqrt_free=False)
     r = [em.assign(minus(total([mul(B[i][j], u[j]) for j in range(nu)]), Qt[i])) for i in range(n)]
     # ||r|| > atol + rtol ||Q_t|| in squares: flags every case the unsquared test flags (at most √2 tighter)
-    fail_if(em, f"{sumsq(r)} > {atol ** 2!r} + {rtol ** 2!r} * ({sumsq(Qt)})", fail)
+    fail_if(em, f"{sumsq(r)} > {atol**2!r} + {rtol**2!r} * ({sumsq(Qt)})", fail)
     return u

@@ -75,15 +75,19 @@ class _PrivateFunctionCache(_caching.FunctionCache):
     def load_overload(self, sig: Any, target_context: Any) -> Any:
         why = _private_reason(self._impl.locator._py_file)
         if why is not None:
-            warnings.warn(f"ukdyn.fast cache: not loading numba's cache of {self._name}: {why}; compiling",
-                          CacheWarning, stacklevel=2)
+            warnings.warn(
+                f"ukdyn.fast cache: not loading numba's cache of {self._name}: {why}; compiling", CacheWarning, stacklevel=2
+            )
             self.disable()
             return None
         try:
             return super().load_overload(sig, target_context)
         except Exception as exc:  # a damaged pickle, a truncated file, an unreadable index
-            warnings.warn(f"ukdyn.fast cache: numba's cache of {self._name} is damaged "
-                          f"({type(exc).__name__}: {exc}); it is rebuilt", CacheWarning, stacklevel=2)
+            warnings.warn(
+                f"ukdyn.fast cache: numba's cache of {self._name} is damaged ({type(exc).__name__}: {exc}); it is rebuilt",
+                CacheWarning,
+                stacklevel=2,
+            )
             self._drop_index()
             return None
 
@@ -93,8 +97,7 @@ class _PrivateFunctionCache(_caching.FunctionCache):
         try:
             super().save_overload(sig, data)
         except OSError as exc:
-            warnings.warn(f"ukdyn.fast cache: cannot save numba's cache of {self._name} ({exc})",
-                          CacheWarning, stacklevel=2)
+            warnings.warn(f"ukdyn.fast cache: cannot save numba's cache of {self._name} ({exc})", CacheWarning, stacklevel=2)
 
 
 def njit(**options: Any) -> Callable[[Callable], Any]:

@@ -71,33 +71,55 @@ def _system_fingerprint(s: MechanicalSystem) -> list[str]:
     # MechanicalSystem.__post_init__ replaces ``parameters`` by resolve_parameters' result, keyed by Symbols
     # (``with_`` skips that only when it copies the parameters of an instance already resolved)
     params = cast("Mapping[sp.Symbol, float]", s.parameters)
-    return [s.coords.names.__repr__(), _sr(s.mass_matrix), _sr(s.forces),
-            *(f"{c.kind}:{c.name}:{_sr(c.exprs)}" for c in s.constraints),
-            _sr(s.input_matrix), repr(sorted(k.name for k in params))]
+    return [
+        s.coords.names.__repr__(),
+        _sr(s.mass_matrix),
+        _sr(s.forces),
+        *(f"{c.kind}:{c.name}:{_sr(c.exprs)}" for c in s.constraints),
+        _sr(s.input_matrix),
+        repr(sorted(k.name for k in params)),
+    ]
 
 
 def _reference_fingerprint(reference: object) -> list[str]:
     if reference is None:
         return ["none"]
     if isinstance(reference, Plan):
-        return ["plan", _sr(reference.path.xi), _sr(reference.path.eta), _sr(reference.path.gamma),
-                _sr(reference.law.gamma), _sr(reference.law.t), repr(reference.t0)]
+        return [
+            "plan",
+            _sr(reference.path.xi),
+            _sr(reference.path.eta),
+            _sr(reference.path.gamma),
+            _sr(reference.law.gamma),
+            _sr(reference.law.t),
+            repr(reference.t0),
+        ]
     if not isinstance(reference, Mapping):
         # documented: a Plan or a mapping (the message of reference.signal_expressions, which refuses it too)
-        raise TypeError(f"reference must be a Plan or a mapping of name to SymPy expression of t, "
-                        f"got {type(reference).__name__}")
+        raise TypeError(f"reference must be a Plan or a mapping of name to SymPy expression of t, got {type(reference).__name__}")
     return ["map", *(f"{k}:{_sr(as_expr(v, 'reference'))}" for k, v in sorted(dict(reference).items()))]
 
 
-def cache_key(system: MechanicalSystem, law: TrackingLaw | None, reference: object,
-              outputs: Mapping[str, sp.Basic] | None, tableau: ButcherTableau) -> str:
+def cache_key(
+    system: MechanicalSystem,
+    law: TrackingLaw | None,
+    reference: object,
+    outputs: Mapping[str, sp.Basic] | None,
+    tableau: ButcherTableau,
+) -> str:
     """SHA-256 (first 24 hex digits) of every input of the generated code (see :mod:`ukdyn.fast.cache`)."""
     parts = ["ukdyn.fast", CODEGEN_VERSION, source_fingerprint(), *_system_fingerprint(system)]
     if law is not None:
-        parts += ["law", *_system_fingerprint(law.system),
-                  *(f"{c.kind}:{c.name}:{_sr(c.exprs)}" for c in law.trajectory),
-                  _sr(law.null_space), repr(law.singular_rtol), repr(law.input_rtol), repr(law.on_manifold),
-                  repr(law.formulation)]
+        parts += [
+            "law",
+            *_system_fingerprint(law.system),
+            *(f"{c.kind}:{c.name}:{_sr(c.exprs)}" for c in law.trajectory),
+            _sr(law.null_space),
+            repr(law.singular_rtol),
+            repr(law.input_rtol),
+            repr(law.on_manifold),
+            repr(law.formulation),
+        ]
     parts += _reference_fingerprint(reference)
     parts += [f"{k}:{_sr(as_expr(v, 'output'))}" for k, v in (outputs or {}).items()]
     parts += [repr(tableau.c.tolist()), repr(tableau.a.tolist()), repr(tableau.b.tolist())]
@@ -108,7 +130,7 @@ def parameter_table(system: MechanicalSystem, law: TrackingLaw | None) -> dict[s
     """Parameter values by name from the plant and the law's system (they must agree)."""
     out: dict[str, float] = {}
     problems = []
-    for src in ([system] + ([law.system] if law is not None else [])):
+    for src in [system] + ([law.system] if law is not None else []):
         for k, v in src.parameters.items():
             name = k.name if isinstance(k, sp.Symbol) else str(k)
             if name in out and out[name] != float(v):
@@ -138,10 +160,10 @@ def angle_state(reference: object, t0: float) -> np.ndarray:
 def _fewer_trig(e: sp.Basic) -> sp.Basic:
     """sin(kx), cos(kx) (integer |k| <= 4) and tan x in terms of sin x and cos x, so that the
     CSE shares two transcendental calls per angle (rounding changes at the 1-ulp level only)."""
+
     def small_multiple(x: sp.Basic) -> bool:
         a = x.args[0]
-        return (a.is_Mul and len(a.args) == 2 and a.args[0].is_Integer and 2 <= abs(int(a.args[0])) <= 4
-                and a.args[1].is_Symbol)
+        return a.is_Mul and len(a.args) == 2 and a.args[0].is_Integer and 2 <= abs(int(a.args[0])) <= 4 and a.args[1].is_Symbol
 
     # the matched calls have a bare symbol inside (none contains another), so one xreplace of the
     # found calls gives what two bottom-up ``replace`` passes gave, at a fraction of the time
@@ -155,8 +177,14 @@ def _fewer_trig(e: sp.Basic) -> sp.Basic:
     return e.xreplace(rep) if rep else e
 
 
-def build_spec(system: MechanicalSystem, law: TrackingLaw | None, reference: object,
-               outputs: Mapping[str, sp.Basic] | None, tableau: ButcherTableau = RK4, key: str = "") -> ClosedLoopSpec:
+def build_spec(
+    system: MechanicalSystem,
+    law: TrackingLaw | None,
+    reference: object,
+    outputs: Mapping[str, sp.Basic] | None,
+    tableau: ButcherTableau = RK4,
+    key: str = "",
+) -> ClosedLoopSpec:
     """Derive (through ukdyn's symbolic layer) and rename every expression of the closed loop."""
     c = system.coords
     n = c.n
@@ -218,9 +246,19 @@ def build_spec(system: MechanicalSystem, law: TrackingLaw | None, reference: obj
         law_d["input_rtol"] = law.input_rtol
     angles = [(nm, raw.xreplace(ren)) for nm, raw in angle_raw.items()]
     return ClosedLoopSpec(
-        n=n, param_names=pnames, plant_M=pm(mats["M"]), plant_Q=pm(mats["Q"]), plant_A=pm(mats["A"]),
-        plant_b=pm(mats["b"]), plant_B=pm(mats["B"]) if "B" in mats else None, law=law_d,
-        angles=angles, outputs=[(k, prep(v)) for k, v in outs.items()], tableau=tableau, key=key,
-        position_residuals=[prep(e) for con in (*system.constraints, *system.monitored)
-                            if con.kind == "holonomic" for e in con.exprs],
+        n=n,
+        param_names=pnames,
+        plant_M=pm(mats["M"]),
+        plant_Q=pm(mats["Q"]),
+        plant_A=pm(mats["A"]),
+        plant_b=pm(mats["b"]),
+        plant_B=pm(mats["B"]) if "B" in mats else None,
+        law=law_d,
+        angles=angles,
+        outputs=[(k, prep(v)) for k, v in outs.items()],
+        tableau=tableau,
+        key=key,
+        position_residuals=[
+            prep(e) for con in (*system.constraints, *system.monitored) if con.kind == "holonomic" for e in con.exprs
+        ],
     )

@@ -54,11 +54,28 @@ import warnings
 from pathlib import Path
 from types import ModuleType
 
-__all__ = ["CacheWarning", "cache_dir", "clear_cache", "private_cache_dir", "check_private_dir",
-           "source_fingerprint", "load_module", "write_module"]
+__all__ = [
+    "CacheWarning",
+    "cache_dir",
+    "clear_cache",
+    "private_cache_dir",
+    "check_private_dir",
+    "source_fingerprint",
+    "load_module",
+    "write_module",
+]
 
-_CORE = ("compile.py", "constraints.py", "inverse.py", "model.py", "symbolic.py", "underactuation.py",
-         "planning.py", "integrators.py", "signals.py")
+_CORE = (
+    "compile.py",
+    "constraints.py",
+    "inverse.py",
+    "model.py",
+    "symbolic.py",
+    "underactuation.py",
+    "planning.py",
+    "integrators.py",
+    "signals.py",
+)
 """Core modules whose change changes the derived closed forms; with every module of ``fast/`` (the
 generator, its printers and the backends, ``*.py`` and the C prelude), see :func:`source_fingerprint`."""
 
@@ -134,9 +151,11 @@ def private_cache_dir(*, warn: bool = True) -> Path | None:
         why = _ensure_private(d / "__pycache__")
     if why is not None:
         if warn:
-            _warn(f"refusing the kernel cache: {why}. Another user could plant code there; kernels are "
-                  "compiled without the cache (slower). Use a private directory: "
-                  "chmod 700 it, or set UKDYN_CACHE_DIR to a directory only you can write")
+            _warn(
+                f"refusing the kernel cache: {why}. Another user could plant code there; kernels are "
+                "compiled without the cache (slower). Use a private directory: "
+                "chmod 700 it, or set UKDYN_CACHE_DIR to a directory only you can write"
+            )
         return None
     return d
 
@@ -147,8 +166,7 @@ def clear_cache() -> int:
     if check_private_dir(d) is not None:
         return 0
     count = 0
-    for p in [*d.glob("k_*.py"), *d.glob("k_*.idx"), *d.glob("k_*.so"), *(d / "__pycache__").glob("k_*"),
-              *d.glob(".tmp-*")]:
+    for p in [*d.glob("k_*.py"), *d.glob("k_*.idx"), *d.glob("k_*.so"), *(d / "__pycache__").glob("k_*"), *d.glob(".tmp-*")]:
         try:
             p.unlink()
             count += 1
@@ -293,8 +311,7 @@ def load_module(key: str, backend: str) -> ModuleType | None:
         digest = hashlib.sha256(data).hexdigest()
         if record.get("key") != key or record.get("backend") != backend:
             raise ValueError("the index record names another entry")
-        if not hmac.compare_digest(str(record.get("hmac", "")), _tag(_secret(d), key, backend,
-                                                                     str(record.get("sha256", "")))):
+        if not hmac.compare_digest(str(record.get("hmac", "")), _tag(_secret(d), key, backend, str(record.get("sha256", "")))):
             raise ValueError("the index record fails its HMAC (not written by this user's ukdyn)")
         if not hmac.compare_digest(digest, str(record.get("sha256", ""))):
             raise ValueError("the module's SHA-256 differs from the index (modified or truncated)")

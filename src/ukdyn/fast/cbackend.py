@@ -60,18 +60,55 @@ class CRollout:
         self._lib = lib
         self._f = lib.ukdyn_rollout
         self._f.restype = ctypes.c_int
-        self._f.argtypes = [_DP, _DP, _DP, ctypes.c_double, ctypes.c_double, ctypes.c_long, _DP, _DP, _DP,
-                            ctypes.c_int, _DP, ctypes.POINTER(ctypes.c_long)]
+        self._f.argtypes = [
+            _DP,
+            _DP,
+            _DP,
+            ctypes.c_double,
+            ctypes.c_double,
+            ctypes.c_long,
+            _DP,
+            _DP,
+            _DP,
+            ctypes.c_int,
+            _DP,
+            ctypes.POINTER(ctypes.c_long),
+        ]
         self._nz = 2 * n
         self._fb = lib.ukdyn_rollout_batch
         self._fb.restype = ctypes.c_int
         lp = ctypes.POINTER(ctypes.c_int64)
-        self._fb.argtypes = [_DP, _DP, _DP, ctypes.c_double, ctypes.c_double, ctypes.c_long, _DP, ctypes.c_int, _DP,
-                             lp, lp, ctypes.c_long, ctypes.c_long]
+        self._fb.argtypes = [
+            _DP,
+            _DP,
+            _DP,
+            ctypes.c_double,
+            ctypes.c_double,
+            ctypes.c_long,
+            _DP,
+            ctypes.c_int,
+            _DP,
+            lp,
+            lp,
+            ctypes.c_long,
+            ctypes.c_long,
+        ]
 
-    def batch(self, Z0: np.ndarray, P: np.ndarray, S0: np.ndarray, t0: float, dt: float, nsteps: int,
-              Zout: np.ndarray, store_all: bool, acc: np.ndarray, status: np.ndarray, fail: np.ndarray,
-              threads: int) -> None:
+    def batch(
+        self,
+        Z0: np.ndarray,
+        P: np.ndarray,
+        S0: np.ndarray,
+        t0: float,
+        dt: float,
+        nsteps: int,
+        Zout: np.ndarray,
+        store_all: bool,
+        acc: np.ndarray,
+        status: np.ndarray,
+        fail: np.ndarray,
+        threads: int,
+    ) -> None:
         """Rollouts of the batch on ``threads`` threads (ctypes releases the GIL); ``Zout`` (B, 2n) of
         final states or (B, N+1, 2n) of trajectories, ``acc`` (B, n_y), ``status`` and ``fail`` int64 (B,)."""
         for a in (status, fail):
@@ -82,9 +119,19 @@ class CRollout:
         S0 = np.ascontiguousarray(S0, dtype=float)
         B = Z0.shape[0]
         lp = ctypes.POINTER(ctypes.c_int64)
-        args = (Z0.ctypes.data_as(_DP), P.ctypes.data_as(_DP) if P.size else ctypes.cast(0, _DP),
-                S0.ctypes.data_as(_DP), t0, dt, nsteps, self._ptr(Zout), int(store_all), self._ptr(acc),
-                status.ctypes.data_as(lp), fail.ctypes.data_as(lp))
+        args = (
+            Z0.ctypes.data_as(_DP),
+            P.ctypes.data_as(_DP) if P.size else ctypes.cast(0, _DP),
+            S0.ctypes.data_as(_DP),
+            t0,
+            dt,
+            nsteps,
+            self._ptr(Zout),
+            int(store_all),
+            self._ptr(acc),
+            status.ctypes.data_as(lp),
+            fail.ctypes.data_as(lp),
+        )
         nt = max(1, min(threads, B))
         if nt == 1:
             if self._fb(*args, 0, B) != 0:
@@ -104,14 +151,36 @@ class CRollout:
             raise ValueError("C rollout: arrays must be writable C-contiguous float64")
         return a.ctypes.data_as(_DP)
 
-    def __call__(self, z0: np.ndarray, p: np.ndarray, s: np.ndarray, t0: float, dt: float, nsteps: int,
-                 Z: np.ndarray, U: np.ndarray, acc: np.ndarray) -> tuple[int, int]:
+    def __call__(
+        self,
+        z0: np.ndarray,
+        p: np.ndarray,
+        s: np.ndarray,
+        t0: float,
+        dt: float,
+        nsteps: int,
+        Z: np.ndarray,
+        U: np.ndarray,
+        acc: np.ndarray,
+    ) -> tuple[int, int]:
         z0 = np.ascontiguousarray(z0, dtype=float).copy()
         p = np.ascontiguousarray(p, dtype=float).copy()
         zout = np.empty(self._nz)
         step = ctypes.c_long(0)
-        code = self._f(self._ptr(z0), self._ptr(p), self._ptr(s), t0, dt, nsteps, self._ptr(Z), self._ptr(U),
-                       self._ptr(acc), 1, self._ptr(zout), ctypes.byref(step))
+        code = self._f(
+            self._ptr(z0),
+            self._ptr(p),
+            self._ptr(s),
+            t0,
+            dt,
+            nsteps,
+            self._ptr(Z),
+            self._ptr(U),
+            self._ptr(acc),
+            1,
+            self._ptr(zout),
+            ctypes.byref(step),
+        )
         return int(code), int(step.value)
 
 
@@ -146,9 +215,12 @@ def load_or_build(key: str, spec: ClosedLoopSpec | None, py_source: str | None, 
             data = _cache._read_private(so)
             rec = json.loads(_cache._read_private(idx).decode("utf-8"))
             digest = hashlib.sha256(data).hexdigest()
-            ok = (isinstance(rec, dict) and rec.get("key") == key
-                  and hmac.compare_digest(str(rec.get("hmac", "")), _cache._tag(_cache._secret(d), key, "c", digest))
-                  and hmac.compare_digest(digest, str(rec.get("sha256", ""))))
+            ok = (
+                isinstance(rec, dict)
+                and rec.get("key") == key
+                and hmac.compare_digest(str(rec.get("hmac", "")), _cache._tag(_cache._secret(d), key, "c", digest))
+                and hmac.compare_digest(digest, str(rec.get("sha256", "")))
+            )
             if ok:
                 return CRollout(ctypes.CDLL(str(so)), n), 0.0, True
             _cache._warn(f"discarding the cached C kernel {so.name}: its index record does not match; it is rebuilt")

@@ -67,16 +67,16 @@ def header(backend: str) -> str:
     """The backend's ``_jit`` (numba's ``njit`` in ukdyn's private cache, or the identity),
     ``_ijit`` (inlined) and ``_nthreads`` for ``backend`` in {"numba", "python"}."""
     if backend == "numba":
-        return ("import numba as _nb\n"
-                "from ukdyn.fast._numba_cache import njit as _pnjit\n"
-                "# numba's disk cache only inside ukdyn's verified private cache directory (ukdyn.fast._numba_cache)\n"
-                "_jit = _pnjit(nogil=True, error_model=\"numpy\")\n"
-                "_ijit = _pnjit(nogil=True, error_model=\"numpy\", forceinline=True)\n"
-                "_nthreads = _nb.get_num_threads\n")
+        return (
+            "import numba as _nb\n"
+            "from ukdyn.fast._numba_cache import njit as _pnjit\n"
+            "# numba's disk cache only inside ukdyn's verified private cache directory (ukdyn.fast._numba_cache)\n"
+            "_jit = _pnjit(nogil=True, error_model=\"numpy\")\n"
+            "_ijit = _pnjit(nogil=True, error_model=\"numpy\", forceinline=True)\n"
+            "_nthreads = _nb.get_num_threads\n"
+        )
     if backend == "python":
-        return ("def _jit(f):\n    return f\n\n"
-                "_ijit = _jit\n\n\n"
-                "def _nthreads():\n    return 1\n")
+        return "def _jit(f):\n    return f\n\n_ijit = _jit\n\n\ndef _nthreads():\n    return 1\n"
     raise ValueError(f"backend must be 'numba' or 'python', got {backend!r}")
 
 
@@ -108,6 +108,5 @@ def generate_source(spec: ClosedLoopSpec, backend: str) -> str:
         header(backend),
         *_constants(spec, layout),
     ]
-    rollout = (run_source(layout, spec.tableau) + "\n\n" + vector_source(layout, spec.tableau, vec)
-               + drivers.source(VW))
+    rollout = run_source(layout, spec.tableau) + "\n\n" + vector_source(layout, spec.tableau, vec) + drivers.source(VW)
     return "\n".join(head) + jacobi.source() + "\n\n" + body + "\n\n" + rollout

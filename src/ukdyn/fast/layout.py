@@ -41,9 +41,14 @@ class Layout:
     @classmethod
     def of(cls, spec: ClosedLoopSpec) -> Layout:
         """The layout of the module generated from ``spec``."""
-        return cls(n=spec.n, n_inputs=spec.n_inputs, param_names=tuple(spec.param_names),
-                   angle_names=tuple(a for a, _ in spec.angles), output_names=tuple(o for o, _ in spec.outputs),
-                   n_residuals=len(spec.position_residuals))
+        return cls(
+            n=spec.n,
+            n_inputs=spec.n_inputs,
+            param_names=tuple(spec.param_names),
+            angle_names=tuple(a for a, _ in spec.angles),
+            output_names=tuple(o for o, _ in spec.outputs),
+            n_residuals=len(spec.position_residuals),
+        )
 
     @property
     def nz(self) -> int:
@@ -108,8 +113,16 @@ class _Rows:
         return r
 
 
-def chunk_layout(layout: Layout, *, stages: int, n_hoisted: int, cross: Sequence[str], n_time: int,
-                 shared_time: bool, time_keys: Sequence[int | str]) -> ChunkLayout:
+def chunk_layout(
+    layout: Layout,
+    *,
+    stages: int,
+    n_hoisted: int,
+    cross: Sequence[str],
+    n_time: int,
+    shared_time: bool,
+    time_keys: Sequence[int | str],
+) -> ChunkLayout:
     """Allocate the rows of :class:`ChunkLayout` in their fixed order.
 
     ``cross`` names the values of the lane-by-lane loop used by the vector loop, ``n_time`` the
@@ -128,5 +141,6 @@ def chunk_layout(layout: Layout, *, stages: int, n_hoisted: int, cross: Sequence
     CR = dict(zip(cross, rows.take(len(cross))))
     TR = rows.take(n_time) if not shared_time else ()
     TB = {key: rows.take(n_time) for key in time_keys} if not shared_time else {}
-    return ChunkLayout(X=X, Y=Y, K=K, QD=QD, PR=PR, PPR=PPR, ACC=ACC, BAD=BAD, FL=FL, LIM=LIM, F0=F0, CR=CR,
-                       TR=TR, TB=TB, rows=rows.n)
+    return ChunkLayout(
+        X=X, Y=Y, K=K, QD=QD, PR=PR, PPR=PPR, ACC=ACC, BAD=BAD, FL=FL, LIM=LIM, F0=F0, CR=CR, TR=TR, TB=TB, rows=rows.n
+    )

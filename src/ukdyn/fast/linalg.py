@@ -69,9 +69,10 @@ def uk_solve(M: np.ndarray, Q: np.ndarray, A: np.ndarray, b: np.ndarray, *, rtol
     rtol : float, optional
         Pseudoinverse threshold on the eigenvalues of K (default max(m, n)·eps).
     """
-    M, Q, A, b = (x if isinstance(x, np.ndarray) and x.dtype == np.float64 else as_float_array(x, nm)
-                  for x, nm in ((M, "mass matrix M"), (Q, "force Q"), (A, "constraint matrix A"),
-                                (b, "constraint vector b")))
+    M, Q, A, b = (
+        x if isinstance(x, np.ndarray) and x.dtype == np.float64 else as_float_array(x, nm)
+        for x, nm in ((M, "mass matrix M"), (Q, "force Q"), (A, "constraint matrix A"), (b, "constraint vector b"))
+    )
     A = A.reshape(-1, Q.shape[0])
     b = b.reshape(-1)
     n, m = Q.shape[0], A.shape[0]
@@ -153,8 +154,9 @@ def uk_solve_sparse(M: object, Q: np.ndarray, A: object, b: np.ndarray, *, rtol:
         with np.errstate(all="raise"):
             w = spla.splu(K).solve(e)
         d = np.abs(K.diagonal())
-        if not np.all(np.isfinite(w)) or (np.linalg.norm(K @ w - e)
-                                          > 1e3 * _EPS * (np.linalg.norm(e) + d.max() * np.linalg.norm(w))):
+        if not np.all(np.isfinite(w)) or (
+            np.linalg.norm(K @ w - e) > 1e3 * _EPS * (np.linalg.norm(e) + d.max() * np.linalg.norm(w))
+        ):
             raise RuntimeError("rank in doubt")
     except (RuntimeError, FloatingPointError):
         fallback = True

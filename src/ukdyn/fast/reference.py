@@ -12,8 +12,9 @@ from ..expressions import as_expr
 __all__ = ["signal_expressions", "used_signals"]
 
 
-def signal_expressions(reference: object, signals: Sequence[tuple[str, int]], t: sp.Symbol
-                       ) -> tuple[dict[tuple[str, int], sp.Expr], dict[str, sp.Expr]]:
+def signal_expressions(
+    reference: object, signals: Sequence[tuple[str, int]], t: sp.Symbol
+) -> tuple[dict[tuple[str, int], sp.Expr], dict[str, sp.Expr]]:
     """Expressions in ``t`` of each reference signal ``(name, k)`` = d^k name/dt^k.
 
     ``reference`` is a :class:`ukdyn.Plan` (signals ``xi, eta, phi``; ``phi`` is
@@ -46,8 +47,7 @@ def signal_expressions(reference: object, signals: Sequence[tuple[str, int]], t:
                 raise ValueError(f"reference {name!r} may depend on t only, found {sorted(map(str, bad))}")
             base[str(name)] = e.xreplace({s: t for s in ts})
     elif reference is not None:
-        raise TypeError(f"reference must be a Plan or a mapping of name to SymPy expression of t, "
-                        f"got {type(reference).__name__}")
+        raise TypeError(f"reference must be a Plan or a mapping of name to SymPy expression of t, got {type(reference).__name__}")
     out: dict[tuple[str, int], sp.Expr] = {}
     angles: dict[str, sp.Expr] = {}
     for name, k in signals:

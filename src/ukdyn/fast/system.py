@@ -30,8 +30,7 @@ from ..validation import refuses_text
 if TYPE_CHECKING:
     from .cbackend import CRollout
 
-__all__ = ["CompiledSystem", "FastResult", "BatchResult", "compile_system", "available_backends",
-           "BackendNotice"]
+__all__ = ["CompiledSystem", "FastResult", "BatchResult", "compile_system", "available_backends", "BackendNotice"]
 
 
 class BackendNotice(UserWarning):
@@ -74,15 +73,21 @@ def _resolve_backend(backend: str, cache: bool = True) -> str:
             return "c"
         if backend == "c" and "c" not in _NOTICED:
             _NOTICED.add("c")
-            warnings.warn("ukdyn.fast: no C compiler found ($CC, cc, gcc); the single rollout is compiled by "
-                          "numba instead (same numbers)", BackendNotice, stacklevel=3)
+            warnings.warn(
+                "ukdyn.fast: no C compiler found ($CC, cc, gcc); the single rollout is compiled by numba instead (same numbers)",
+                BackendNotice,
+                stacklevel=3,
+            )
     if "numba" in available_backends():
         return "numba"
     if "numba" not in _NOTICED:
         _NOTICED.add("numba")
-        warnings.warn("ukdyn.fast: numba is not installed, using the pure-Python/NumPy kernels "
-                      "(same numbers, slower); pip install 'ukdyn[fast]' for the compiled path",
-                      BackendNotice, stacklevel=3)
+        warnings.warn(
+            "ukdyn.fast: numba is not installed, using the pure-Python/NumPy kernels "
+            "(same numbers, slower); pip install 'ukdyn[fast]' for the compiled path",
+            BackendNotice,
+            stacklevel=3,
+        )
     return "python"
 
 
@@ -271,15 +276,29 @@ class CompiledSystem:
         numba batch).  A module found in the cache has no ``"spec"``/``"codegen"`` entries.
     """
 
-    def __init__(self, module: object, *, backend: str, key: str, n: int, defaults: Mapping[str, float],
-                 angle0: np.ndarray, from_cache: bool, build_time: float, source_path: str,
-                 tableau: ButcherTableau, timings: Mapping[str, float] | None = None,
-                 c_rollout: CRollout | None = None) -> None:
+    def __init__(
+        self,
+        module: object,
+        *,
+        backend: str,
+        key: str,
+        n: int,
+        defaults: Mapping[str, float],
+        angle0: np.ndarray,
+        from_cache: bool,
+        build_time: float,
+        source_path: str,
+        tableau: ButcherTableau,
+        timings: Mapping[str, float] | None = None,
+        c_rollout: CRollout | None = None,
+    ) -> None:
         import types
 
         if not isinstance(module, types.ModuleType):
-            raise ArgumentError(f"module must be a generated kernel module (CompiledSystem is built by "
-                                f"compile_system), got {type(module).__name__}")
+            raise ArgumentError(
+                f"module must be a generated kernel module (CompiledSystem is built by "
+                f"compile_system), got {type(module).__name__}"
+            )
         if not isinstance(backend, str) or backend not in ("numba", "python", "c"):
             raise ArgumentError(f"backend must be 'numba', 'python' or 'c', got {backend!r:.60}")
         self._m = module
@@ -318,8 +337,10 @@ class CompiledSystem:
         return self._numba_mod
 
     def __repr__(self) -> str:
-        return (f"CompiledSystem(n={self.n}, n_u={self.n_inputs}, backend={self.backend!r}, key={self.key!r}, "
-                f"parameters={self.parameter_names})")
+        return (
+            f"CompiledSystem(n={self.n}, n_u={self.n_inputs}, backend={self.backend!r}, key={self.key!r}, "
+            f"parameters={self.parameter_names})"
+        )
 
     # ------------------------------------------------------------- helpers
     def parameters(self, params: Mapping[str, float] | Sequence[float] | np.ndarray | None = None) -> np.ndarray:
@@ -344,8 +365,9 @@ class CompiledSystem:
         # a writable C copy: the compiled rollout is then typed once (as for the batch's reruns)
         p = np.array(as_float_array(params, "params", finite=False), dtype=float).reshape(-1)
         if p.shape != self.default_parameters.shape:
-            raise _errors.ShapeError(f"params must have shape {self.default_parameters.shape} "
-                                     f"(order {self.parameter_names}), got {p.shape}")
+            raise _errors.ShapeError(
+                f"params must have shape {self.default_parameters.shape} (order {self.parameter_names}), got {p.shape}"
+            )
         return p
 
     def _check_initial(self, t0: float, z0: np.ndarray, p: np.ndarray, atol: float) -> None:
@@ -360,7 +382,8 @@ class CompiledSystem:
                 f"the initial state violates the plant's position constraints: f(q0) = {f.tolist()} "
                 f"(tolerance {tol:.1e}), q0 = {z0[: self.n].tolist()}. The index-one form (Eqs. 13-17) keeps "
                 "a violation constant, it never removes it: start on the constraint manifold, or pass "
-                "check_initial=False to integrate the violated case on purpose")
+                "check_initial=False to integrate the violated case on purpose"
+            )
 
     def _z0(self, q0: object, qd0: object) -> np.ndarray:
         q0 = as_float_array(q0, "q0").reshape(-1)
@@ -370,9 +393,9 @@ class CompiledSystem:
         return np.concatenate([q0, qd0])
 
     # ------------------------------------------------------------- evaluation
-    def rhs(self, t: float, z: np.ndarray,
-            params: Mapping[str, float] | Sequence[float] | np.ndarray | None = None
-            ) -> tuple[np.ndarray, np.ndarray]:
+    def rhs(
+        self, t: float, z: np.ndarray, params: Mapping[str, float] | Sequence[float] | np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
         """z' = N(z, t) of the closed loop (Eq. (92)) and the inputs u at one state.
 
         Note: angle reference signals are unwrapped from the plan's initial
@@ -391,9 +414,18 @@ class CompiledSystem:
             _raise(int(code), float(t), z)
         return out, u[: self.n_inputs]
 
-    def rollout(self, q0: object, qd0: object, *, t_final: float, dt: float, t0: float = 0.0,
-                params: Mapping[str, float] | Sequence[float] | np.ndarray | None = None,
-                check_initial: bool = True, initial_atol: float = 1e-8) -> FastResult:
+    def rollout(
+        self,
+        q0: object,
+        qd0: object,
+        *,
+        t_final: float,
+        dt: float,
+        t0: float = 0.0,
+        params: Mapping[str, float] | Sequence[float] | np.ndarray | None = None,
+        check_initial: bool = True,
+        initial_atol: float = 1e-8,
+    ) -> FastResult:
         """One fixed-step rollout, entirely inside the generated (compiled) loop.
 
         Parameters
@@ -442,16 +474,31 @@ class CompiledSystem:
             k = int(step)
             Z[0] = z0
             U[k:] = np.nan  # the inputs at the failing grid point were not (all) evaluated
-            return FastResult(t=t[: k + 1], q=Z[: k + 1, : self.n], qd=Z[: k + 1, self.n:],
-                              u=U[: k + 1] if self.n_inputs else None,
-                              rms={nm: float("nan") for nm in self.output_names}, status=Status(int(code)),
-                              message=_failure_text(int(code), float(t[k]), Z[k]), backend=self.backend)
+            return FastResult(
+                t=t[: k + 1],
+                q=Z[: k + 1, : self.n],
+                qd=Z[: k + 1, self.n :],
+                u=U[: k + 1] if self.n_inputs else None,
+                rms={nm: float("nan") for nm in self.output_names},
+                status=Status(int(code)),
+                message=_failure_text(int(code), float(t[k]), Z[k]),
+                backend=self.backend,
+            )
         rms = {nm: float(np.sqrt(acc[i] / nsteps)) for i, nm in enumerate(self.output_names)}
-        return FastResult(t=t, q=Z[:, : self.n], qd=Z[:, self.n:], u=U if self.n_inputs else None, rms=rms,
-                          status=Status.SUCCESS, message=_message(0), backend=self.backend)
+        return FastResult(
+            t=t,
+            q=Z[:, : self.n],
+            qd=Z[:, self.n :],
+            u=U if self.n_inputs else None,
+            rms=rms,
+            status=Status.SUCCESS,
+            message=_message(0),
+            backend=self.backend,
+        )
 
-    def rollout_batch(self, q0: object, qd0: object, *, t_final: float, dt: float, t0: float = 0.0,
-                      params: object = None, store: str = "final") -> BatchResult:
+    def rollout_batch(
+        self, q0: object, qd0: object, *, t_final: float, dt: float, t0: float = 0.0, params: object = None, store: str = "final"
+    ) -> BatchResult:
         """Many rollouts at once, in parallel over the batch (numba's threads, all cores).
 
         With ``backend="c"`` every rollout runs the C kernel of :meth:`rollout` (threads, no
@@ -483,8 +530,10 @@ class CompiledSystem:
             unknown = sorted(set(params) - set(self.parameter_names))
             if unknown:
                 raise _errors.ParameterError(f"unknown parameters {unknown}; the model has {self.parameter_names}")
-            cols = [as_float_array(params.get(nm, d), f"parameter {nm!r}", finite=False).reshape(-1)
-                    for nm, d in zip(self.parameter_names, self.default_parameters)]
+            cols = [
+                as_float_array(params.get(nm, d), f"parameter {nm!r}", finite=False).reshape(-1)
+                for nm, d in zip(self.parameter_names, self.default_parameters)
+            ]
             B = max([Q0.shape[0], QD0.shape[0], *(c.shape[0] for c in cols)])
             P = np.column_stack([np.broadcast_to(c, (B,)) for c in cols]) if cols else np.zeros((B, 0))
         elif params is None:
@@ -493,8 +542,9 @@ class CompiledSystem:
         else:
             P = np.atleast_2d(as_float_array(params, "params", finite=False))
             if P.shape[1] != self.default_parameters.size:
-                raise _errors.ShapeError(f"params must have {self.default_parameters.size} columns "
-                                         f"{self.parameter_names}, got {P.shape}")
+                raise _errors.ShapeError(
+                    f"params must have {self.default_parameters.size} columns {self.parameter_names}, got {P.shape}"
+                )
             B = max(Q0.shape[0], QD0.shape[0], P.shape[0])
         try:
             Z0 = np.hstack([np.broadcast_to(Q0, (B, n)), np.broadcast_to(QD0, (B, n))])
@@ -502,8 +552,9 @@ class CompiledSystem:
             # compile the whole rollout kernel a second time for read-only parameters
             P = np.array(np.broadcast_to(P, (B, P.shape[1])), dtype=float, order="C")
         except ValueError as exc:
-            raise _errors.ShapeError(f"cannot broadcast q0 {Q0.shape}, qd0 {QD0.shape}, params {P.shape} "
-                                     f"to one batch: {exc}") from exc
+            raise _errors.ShapeError(
+                f"cannot broadcast q0 {Q0.shape}, qd0 {QD0.shape}, params {P.shape} to one batch: {exc}"
+            ) from exc
         Z0 = np.ascontiguousarray(Z0)
         ny = max(len(self.output_names), 1)
         acc = np.zeros((B, ny))
@@ -516,15 +567,26 @@ class CompiledSystem:
         nbm = self._numba_module() if (self._c is None or (self._batch_numba and big)) else None
         if nbm is not None:
             fn = nbm.rollout_batch_all if store == "all" else nbm.rollout_batch  # type: ignore[attr-defined]
-            fn(Z0, P, self._angle0.copy(), float(t0), float(dt), int(nsteps), Zall if store == "all" else Zf,
-               acc, status, fail)
+            fn(Z0, P, self._angle0.copy(), float(t0), float(dt), int(nsteps), Zall if store == "all" else Zf, acc, status, fail)
             zf = Zf
         elif self._c is not None:
             # the C library: each rollout by the scalar kernel of the single rollout, on threads
             nb = sys.modules.get("numba")
             nt = int(nb.get_num_threads()) if nb is not None else (os.cpu_count() or 1)
-            self._c.batch(Z0, P, self._angle0.copy(), float(t0), float(dt), int(nsteps),
-                          Zall if store == "all" else Zf, store == "all", acc, status, fail, nt)
+            self._c.batch(
+                Z0,
+                P,
+                self._angle0.copy(),
+                float(t0),
+                float(dt),
+                int(nsteps),
+                Zall if store == "all" else Zf,
+                store == "all",
+                acc,
+                status,
+                fail,
+                nt,
+            )
             zf = Zf
         else:
             zf = np.empty((B, 2 * n))
@@ -532,8 +594,17 @@ class CompiledSystem:
                 Zb = np.empty((nsteps + 1, 2 * n))
                 Ub = np.empty((nsteps + 1, max(self.n_inputs, 1)))
                 a = np.zeros(ny)
-                code, step = self._m.rollout(Z0[b], P[b], self._angle0.copy(), float(t0), float(dt), int(nsteps),  # type: ignore[attr-defined]
-                                             Zb, Ub, a)
+                code, step = self._m.rollout(
+                    Z0[b],
+                    P[b],
+                    self._angle0.copy(),
+                    float(t0),
+                    float(dt),
+                    int(nsteps),  # type: ignore[attr-defined]
+                    Zb,
+                    Ub,
+                    a,
+                )
                 status[b], fail[b], acc[b] = code, step, a
                 zf[b] = Zb[-1]
                 if store == "all":
@@ -550,9 +621,18 @@ class CompiledSystem:
         rms = {nm: np.where(ok, np.sqrt(acc[:, i] / nsteps), np.nan) for i, nm in enumerate(self.output_names)}
         fail_time = np.where(ok, np.nan, t0 + dt * fail)
         msgs = {int(c): _message(int(c)) for c in np.unique(status)}
-        return BatchResult(t=t, z_final=z_final, z=Zall if store == "all" else None, rms=rms, status=status,
-                           fail_time=fail_time, params=P, parameter_names=self.parameter_names, wall_time=wall,
-                           messages=msgs)
+        return BatchResult(
+            t=t,
+            z_final=z_final,
+            z=Zall if store == "all" else None,
+            rms=rms,
+            status=status,
+            fail_time=fail_time,
+            params=P,
+            parameter_names=self.parameter_names,
+            wall_time=wall,
+            messages=msgs,
+        )
 
 
 @refuses_text(text=("backend",), keyed=("outputs", "reference"))
@@ -655,10 +735,14 @@ def compile_system(
         if crun is None:
             be = _fallback_backend()
             if backend == "c":
-                why = ("cache=False (the C library lives in the private cache directory)" if not cache else
-                       "the C kernel could not be built or the cache directory was refused")
-                warnings.warn(f"ukdyn.fast: backend='c' not used: {why}; the single rollout runs on {be}",
-                              BackendNotice, stacklevel=2)
+                why = (
+                    "cache=False (the C library lives in the private cache directory)"
+                    if not cache
+                    else "the C kernel could not be built or the cache directory was refused"
+                )
+                warnings.warn(
+                    f"ukdyn.fast: backend='c' not used: {why}; the single rollout runs on {be}", BackendNotice, stacklevel=2
+                )
             if be != mod_be:
                 w1 = time.perf_counter()
                 mod = _flavour(mod, mod_be, key, be, cache)
@@ -667,10 +751,20 @@ def compile_system(
             be = "python"
     defaults = parameter_table(system, law)
     t0 = reference.t0 if hasattr(reference, "t0") else 0.0
-    cs = CompiledSystem(mod, backend=be, key=key, n=system.n, defaults=defaults, angle0=angle_state(reference, t0),
-                        from_cache=from_cache, build_time=time.perf_counter() - w0,
-                        source_path=str(getattr(mod, "__file__", "<memory>")), tableau=method, timings=timings,
-                        c_rollout=crun)
+    cs = CompiledSystem(
+        mod,
+        backend=be,
+        key=key,
+        n=system.n,
+        defaults=defaults,
+        angle0=angle_state(reference, t0),
+        from_cache=from_cache,
+        build_time=time.perf_counter() - w0,
+        source_path=str(getattr(mod, "__file__", "<memory>")),
+        tableau=method,
+        timings=timings,
+        c_rollout=crun,
+    )
     if crun is not None:
         cs.backend = "c"
         cs._batch_numba = backend == "auto"

@@ -34,8 +34,16 @@ from ._pin import pinocchio
 from .errors import ConstraintError, ShapeError
 from .model import Kinematics, RobotModel
 
-__all__ = ["FrameConstraint", "PointContact", "FrameWeld", "LoopConstraint", "RollingWheel",
-           "JointConstraint", "ConstraintSet", "ConstraintTerms"]
+__all__ = [
+    "FrameConstraint",
+    "PointContact",
+    "FrameWeld",
+    "LoopConstraint",
+    "RollingWheel",
+    "JointConstraint",
+    "ConstraintSet",
+    "ConstraintTerms",
+]
 
 Signal = Callable[[float], tuple[float, float, float]]
 
@@ -109,7 +117,8 @@ class FrameConstraint(ABC):
             raise ConstraintError(
                 f"{self.name}: the constraint Jacobian is identically zero (max |A| = {worst:.1e} at generic "
                 "configurations): the frames are rigidly connected to each other (or to the world), so no "
-                "joint moves them relative to each other. Constrain frames on different moving bodies")
+                "joint moves them relative to each other. Constrain frames on different moving bodies"
+            )
 
 
 def _frame_and_joint(robot: RobotModel, frame: str) -> tuple[int, int]:
@@ -119,8 +128,9 @@ def _frame_and_joint(robot: RobotModel, frame: str) -> tuple[int, int]:
 
 def _target_point(robot: RobotModel, fid: int, target: object, q: object, who: str) -> np.ndarray:
     if (target is None) == (q is None):
-        raise ConstraintError(f"{who}: give exactly one of target= (a world point) or q= (take the frame's "
-                              "position at that configuration)")
+        raise ConstraintError(
+            f"{who}: give exactly one of target= (a world point) or q= (take the frame's position at that configuration)"
+        )
     if q is not None:
         kin = robot.kinematics(robot.check_configuration(q))
         return kin.placement(fid)[1]
@@ -263,7 +273,8 @@ class LoopConstraint(FrameConstraint):
             raise ConstraintError(
                 f"{self.name}: frames {self.frame_a!r} and {self.frame_b!r} are on the same rigid body (both move "
                 f"with joint {jn!r}): the loop constraint has an empty Jacobian. Close the loop between frames "
-                "on different bodies")
+                "on different bodies"
+            )
         full = {"point": 3, "hinge": 5, "weld": 6}[self.kind]
         rows = tuple(range(full)) if self.rows is None else tuple(int(r) for r in self.rows)
         if not rows or len(set(rows)) != len(rows) or not all(0 <= r < full for r in rows):
@@ -369,8 +380,9 @@ class RollingWheel(FrameConstraint):
         w = self._n - (self._n @ a) * a
         nw = float(np.linalg.norm(w))
         if nw < 1e-9:
-            raise ConstraintError(f"{self.name}: the wheel lies flat (axle parallel to the ground normal); "
-                                  "its contact point is undefined")
+            raise ConstraintError(
+                f"{self.name}: the wheel lies flat (axle parallel to the ground normal); its contact point is undefined"
+            )
         return R, p, a, w, nw
 
     def terms(self, kin, v, t):

@@ -27,8 +27,7 @@ from scipy.linalg.lapack import dsyev as _dsyev
 from scipy.linalg.lapack import dtrtri as _dtrtri
 
 from ..errors import InconsistentConstraintsError
-from ..udwadia_kalaba import (InconsistencyPolicy, UKResult, _check_finite, _groups_to_slices, consistency_scale,
-                              udwadia_kalaba)
+from ..udwadia_kalaba import InconsistencyPolicy, UKResult, _check_finite, _groups_to_slices, consistency_scale, udwadia_kalaba
 from .constraints import ConstraintSet, FrameConstraint
 from .model import RobotModel
 
@@ -38,8 +37,7 @@ Method = Literal["dense", "aba"]
 _EPS = np.finfo(float).eps
 
 
-def as_constraint_set(robot: RobotModel, constraints: ConstraintSet | Sequence[FrameConstraint] | None
-                      ) -> ConstraintSet:
+def as_constraint_set(robot: RobotModel, constraints: ConstraintSet | Sequence[FrameConstraint] | None) -> ConstraintSet:
     """A :class:`ConstraintSet` from a set, a sequence of constraints, or None."""
     if isinstance(constraints, ConstraintSet):
         if constraints.robot is not robot:
@@ -48,9 +46,18 @@ def as_constraint_set(robot: RobotModel, constraints: ConstraintSet | Sequence[F
     return ConstraintSet(robot, () if constraints is None else constraints)
 
 
-def uk_from_inverse_products(a_b: np.ndarray, MinvAT: np.ndarray, A: np.ndarray, b: np.ndarray, *,
-                             rtol: float | None = None, groups=None, on_inconsistent: InconsistencyPolicy = "raise",
-                             consistency_rtol: float = 1e-8, equilibrate: bool = False) -> UKResult:
+def uk_from_inverse_products(
+    a_b: np.ndarray,
+    MinvAT: np.ndarray,
+    A: np.ndarray,
+    b: np.ndarray,
+    *,
+    rtol: float | None = None,
+    groups=None,
+    on_inconsistent: InconsistencyPolicy = "raise",
+    consistency_rtol: float = 1e-8,
+    equilibrate: bool = False,
+) -> UKResult:
     """The Udwadia–Kalaba solve from a_b = M⁻¹ Q_b and M⁻¹ Aᵀ (no M needed), Eqs. (22)–(27).
 
     Parameters
@@ -72,15 +79,32 @@ def uk_from_inverse_products(a_b: np.ndarray, MinvAT: np.ndarray, A: np.ndarray,
     """
     n = a_b.shape[0]
     m = A.shape[0]
-    slices = groups if isinstance(groups, dict) and all(isinstance(x, slice) for x in groups.values()) \
+    slices = (
+        groups
+        if isinstance(groups, dict) and all(isinstance(x, slice) for x in groups.values())
         else _groups_to_slices(groups, m)
+    )
     if rtol is None:
         rtol = max(m, n, 1) * _EPS
     e = b - A @ a_b  # Eq. (24)
     if m == 0:
         Z = np.zeros((0, 0))
-        return UKResult(qdd=a_b, lam=np.zeros(0), Qc=np.zeros(n), a_b=a_b, a_c=np.zeros(n), e=e, K=Z, F=Z,
-                        rank=0, sv=np.zeros(0), residual=0.0, rtol=rtol, groups=slices, A=A)
+        return UKResult(
+            qdd=a_b,
+            lam=np.zeros(0),
+            Qc=np.zeros(n),
+            a_b=a_b,
+            a_c=np.zeros(n),
+            e=e,
+            K=Z,
+            F=Z,
+            rank=0,
+            sv=np.zeros(0),
+            residual=0.0,
+            rtol=rtol,
+            groups=slices,
+            A=A,
+        )
     K = A @ MinvAT  # Eq. (25), n_c x n_c
     K = 0.5 * (K + K.T)
     Ks, es = K, e
@@ -120,23 +144,50 @@ def uk_from_inverse_products(a_b: np.ndarray, MinvAT: np.ndarray, A: np.ndarray,
     # rank(K) < n_c, relative to the terms A v̇ - b sums (a_b included: v̇ = b = 0 at a locked state)
     scale = consistency_scale(A, a_b, qdd, b)
     if r < m and residual > consistency_rtol * scale and on_inconsistent != "ignore":
-        msg = (f"constraints A v̇ = b are inconsistent: least-squares residual ||A v̇ - b|| = {residual:.3e} "
-               f"(relative {residual / scale:.3e} > {consistency_rtol:.1e}); rank(K) = {r} of n_c = {m} rows. "
-               "Remove the conflicting constraints or check that the state satisfies them")
+        msg = (
+            f"constraints A v̇ = b are inconsistent: least-squares residual ||A v̇ - b|| = {residual:.3e} "
+            f"(relative {residual / scale:.3e} > {consistency_rtol:.1e}); rank(K) = {r} of n_c = {m} rows. "
+            "Remove the conflicting constraints or check that the state satisfies them"
+        )
         if on_inconsistent == "raise":
             raise InconsistentConstraintsError(msg)
         warnings.warn(msg, RuntimeWarning, stacklevel=3)
     if not np.isfinite(residual):
         _check_finite(qdd, "constrained acceleration v̇")
-    return UKResult(qdd=qdd, lam=lam, Qc=Qc, a_b=a_b, a_c=a_c, e=e, K=K, F=F, rank=r,
-                    sv=None if w is None else np.clip(w[::-1], 0.0, None), residual=residual, rtol=rtol, groups=slices, A=A,
-                    K_solved=Ks if equilibrate else None)
+    return UKResult(
+        qdd=qdd,
+        lam=lam,
+        Qc=Qc,
+        a_b=a_b,
+        a_c=a_c,
+        e=e,
+        K=K,
+        F=F,
+        rank=r,
+        sv=None if w is None else np.clip(w[::-1], 0.0, None),
+        residual=residual,
+        rtol=rtol,
+        groups=slices,
+        A=A,
+        K_solved=Ks if equilibrate else None,
+    )
 
 
-def forward_dynamics(robot: RobotModel, q: np.ndarray, v: np.ndarray, tau: np.ndarray | None = None,
-                     constraints: ConstraintSet | Sequence[FrameConstraint] | None = None, *, t: float = 0.0,
-                     method: Method = "dense", rtol: float | None = None, on_inconsistent: InconsistencyPolicy = "raise",
-                     consistency_rtol: float = 1e-8, equilibrate: bool = False, check: bool = True) -> UKResult:
+def forward_dynamics(
+    robot: RobotModel,
+    q: np.ndarray,
+    v: np.ndarray,
+    tau: np.ndarray | None = None,
+    constraints: ConstraintSet | Sequence[FrameConstraint] | None = None,
+    *,
+    t: float = 0.0,
+    method: Method = "dense",
+    rtol: float | None = None,
+    on_inconsistent: InconsistencyPolicy = "raise",
+    consistency_rtol: float = 1e-8,
+    equilibrate: bool = False,
+    check: bool = True,
+) -> UKResult:
     """Constrained acceleration v̇ and constraint force of a robot, Eqs. (19)–(27).
 
     Parameters
@@ -184,9 +235,19 @@ def forward_dynamics(robot: RobotModel, q: np.ndarray, v: np.ndarray, tau: np.nd
     if method == "dense":
         M = robot.mass_matrix(q)
         Qb = tau - robot.bias_force(q, v)
-        return udwadia_kalaba(M, Qb, A, b, rtol=rtol, groups=cs.groups or None, on_inconsistent=on_inconsistent,
-                              consistency_rtol=consistency_rtol, equilibrate=equilibrate)
+        return udwadia_kalaba(
+            M,
+            Qb,
+            A,
+            b,
+            rtol=rtol,
+            groups=cs.groups or None,
+            on_inconsistent=on_inconsistent,
+            consistency_rtol=consistency_rtol,
+            equilibrate=equilibrate,
+        )
     a_b = robot.aba(q, v, tau)
     MinvAT = robot.minv_times(q, A.T) if A.shape[0] else np.zeros((robot.nv, 0))
-    return uk_from_inverse_products(a_b, MinvAT, A, b, rtol=rtol, groups=cs.slices, on_inconsistent=on_inconsistent,
-                                    consistency_rtol=consistency_rtol)
+    return uk_from_inverse_products(
+        a_b, MinvAT, A, b, rtol=rtol, groups=cs.slices, on_inconsistent=on_inconsistent, consistency_rtol=consistency_rtol
+    )

@@ -7,8 +7,7 @@ from typing import Iterable
 
 from ..errors import ConstraintError, ModelError, ShapeError
 
-__all__ = ["RobotDescriptionError", "UnknownNameError", "ConfigurationError", "ConstraintError",
-           "ShapeError", "unknown_name"]
+__all__ = ["RobotDescriptionError", "UnknownNameError", "ConfigurationError", "ConstraintError", "ShapeError", "unknown_name"]
 
 
 class RobotDescriptionError(ModelError):
@@ -33,5 +32,4 @@ def unknown_name(kind: str, name: str, known: Iterable[str], model_name: str) ->
     close = difflib.get_close_matches(str(name), known, n=5, cutoff=0.5)
     hint = f"; did you mean {', '.join(repr(c) for c in close)}?" if close else ""
     some = ", ".join(repr(k) for k in known[:12]) + (", ..." if len(known) > 12 else "")
-    return UnknownNameError(f"model {model_name!r} has no {kind} named {name!r}{hint} "
-                            f"({len(known)} {kind}s: {some})")
+    return UnknownNameError(f"model {model_name!r} has no {kind} named {name!r}{hint} ({len(known)} {kind}s: {some})")

@@ -35,8 +35,9 @@ __all__ = ["lie_rk_step", "project_state", "simulate"]
 Accel = Callable[[float, np.ndarray, np.ndarray], np.ndarray]
 
 
-def lie_rk_step(robot: RobotModel, accel: Accel, t: float, q: np.ndarray, v: np.ndarray, dt: float,
-                tableau: ButcherTableau = RK4) -> tuple[np.ndarray, np.ndarray]:
+def lie_rk_step(
+    robot: RobotModel, accel: Accel, t: float, q: np.ndarray, v: np.ndarray, dt: float, tableau: ButcherTableau = RK4
+) -> tuple[np.ndarray, np.ndarray]:
     """One explicit Runge–Kutta–Munthe-Kaas step (qⁱ, vⁱ) → (qⁱ⁺¹, vⁱ⁺¹), Eq. (94) on the manifold.
 
     Parameters
@@ -72,8 +73,16 @@ def lie_rk_step(robot: RobotModel, accel: Accel, t: float, q: np.ndarray, v: np.
     return robot.integrate(q, th), vn
 
 
-def project_state(robot: RobotModel, cs: ConstraintSet | Sequence[FrameConstraint], t: float, q: np.ndarray,
-                  v: np.ndarray, *, tol: float = 1e-12, max_iter: int = 5) -> tuple[np.ndarray, np.ndarray]:
+def project_state(
+    robot: RobotModel,
+    cs: ConstraintSet | Sequence[FrameConstraint],
+    t: float,
+    q: np.ndarray,
+    v: np.ndarray,
+    *,
+    tol: float = 1e-12,
+    max_iter: int = 5,
+) -> tuple[np.ndarray, np.ndarray]:
     """Project (q, v) onto the position and velocity constraints (kinetic-energy metric).
 
     Parameters
@@ -119,11 +128,23 @@ def project_state(robot: RobotModel, cs: ConstraintSet | Sequence[FrameConstrain
     return q, v
 
 
-def simulate(robot: RobotModel, q0: np.ndarray, v0: np.ndarray, *,
-             constraints: ConstraintSet | Sequence[FrameConstraint] | None = None, t_final: float, dt: float,
-             t0: float = 0.0, controller: Controller | None = None, tableau: ButcherTableau = RK4,
-             stabilization: Literal["none", "projection"] = "none", method: Method = "dense",
-             rtol: float | None = None, check_initial: bool = True, initial_atol: float = 1e-8) -> SimulationResult:
+def simulate(
+    robot: RobotModel,
+    q0: np.ndarray,
+    v0: np.ndarray,
+    *,
+    constraints: ConstraintSet | Sequence[FrameConstraint] | None = None,
+    t_final: float,
+    dt: float,
+    t0: float = 0.0,
+    controller: Controller | None = None,
+    tableau: ButcherTableau = RK4,
+    stabilization: Literal["none", "projection"] = "none",
+    method: Method = "dense",
+    rtol: float | None = None,
+    check_initial: bool = True,
+    initial_atol: float = 1e-8,
+) -> SimulationResult:
     """Simulate a constrained robot with Lie-group RK4 and the Udwadia–Kalaba dynamics.
 
     Parameters
@@ -180,18 +201,22 @@ def simulate(robot: RobotModel, q0: np.ndarray, v0: np.ndarray, *,
         if g0.size and np.max(np.abs(g0)) > initial_atol:
             bad.append(f"velocity residual max {np.max(np.abs(g0)):.3e}")
         if bad:
-            raise ConstraintError(f"{robot.name}: the initial state violates the constraints ({'; '.join(bad)}, "
-                                  f"tolerance {initial_atol:.0e}); start on the constraint manifold (e.g. with "
-                                  "ukdyn.multibody.project_state) or pass check_initial=False")
+            raise ConstraintError(
+                f"{robot.name}: the initial state violates the constraints ({'; '.join(bad)}, "
+                f"tolerance {initial_atol:.0e}); start on the constraint manifold (e.g. with "
+                "ukdyn.multibody.project_state) or pass check_initial=False"
+            )
 
     def tau_of(t, q, v):
         if controller is None:
             return None
         tau = np.asarray(controller(t, q, v), dtype=float)
         if tau.shape != (robot.nv,):
-            raise ShapeError(f"{robot.name}: the controller returned a generalized force of shape {tau.shape}; "
-                             f"it must return shape ({robot.nv},) (nv, one entry per velocity "
-                             f"{robot.velocity_names[:4]}...; for a floating base the first 6 are the base wrench)")
+            raise ShapeError(
+                f"{robot.name}: the controller returned a generalized force of shape {tau.shape}; "
+                f"it must return shape ({robot.nv},) (nv, one entry per velocity "
+                f"{robot.velocity_names[:4]}...; for a floating base the first 6 are the base wrench)"
+            )
         return tau
 
     def accel(t, q, v):
@@ -230,8 +255,9 @@ def _record(robot, cs, T, Q, V, tau_of, method, rtol, name, seconds, stabilizati
     U = []
     for i in range(N):
         tau = tau_of(T[i], Q[i], V[i])
-        res = forward_dynamics(robot, Q[i], V[i], tau, cs, t=T[i], method=method, rtol=rtol, check=False,
-                               on_inconsistent="ignore")
+        res = forward_dynamics(
+            robot, Q[i], V[i], tau, cs, t=T[i], method=method, rtol=rtol, check=False, on_inconsistent="ignore"
+        )
         qdd[i], Qc[i], lam[i], racc[i] = res.qdd, res.Qc, res.lam, res.residual
         if len(cs):
             rf[i] = cs.position_residual(Q[i], T[i])
@@ -239,10 +265,27 @@ def _record(robot, cs, T, Q, V, tau_of, method, rtol, name, seconds, stabilizati
         if tau is not None:
             U.append(tau)
     return SimulationResult(
-        t=T, q=Q, qd=V, qdd=qdd, lam=lam, Qc=Qc, u=np.array(U) if U else None,
-        residual_f=rf if len(cs) else None, residual_g=rg if len(cs) else None, residual_acc=racc,
-        status=Status.SUCCESS, message="integration finished", method=f"Lie-group {name}",
-        coordinate_names=robot.velocity_names, input_names=robot.velocity_names if U else (),
-        info={"nq": robot.nq, "nv": robot.nv, "configuration_names": robot.configuration_names,
-              "seconds": seconds, "stabilization": stabilization,
-              "constraint_groups": dict(cs.groups)})
+        t=T,
+        q=Q,
+        qd=V,
+        qdd=qdd,
+        lam=lam,
+        Qc=Qc,
+        u=np.array(U) if U else None,
+        residual_f=rf if len(cs) else None,
+        residual_g=rg if len(cs) else None,
+        residual_acc=racc,
+        status=Status.SUCCESS,
+        message="integration finished",
+        method=f"Lie-group {name}",
+        coordinate_names=robot.velocity_names,
+        input_names=robot.velocity_names if U else (),
+        info={
+            "nq": robot.nq,
+            "nv": robot.nv,
+            "configuration_names": robot.configuration_names,
+            "seconds": seconds,
+            "stabilization": stabilization,
+            "constraint_groups": dict(cs.groups),
+        },
+    )

@@ -9,8 +9,16 @@ from pathlib import Path
 from .errors import RobotDescriptionError
 from .model import RobotModel, data_path, load_urdf, load_urdf_string
 
-__all__ = ["chain_urdf", "nlink_chain", "four_bar", "box_quadruped", "disk", "example_robot_dir",
-           "example_robot", "EXAMPLE_ROBOTS"]
+__all__ = [
+    "chain_urdf",
+    "nlink_chain",
+    "four_bar",
+    "box_quadruped",
+    "disk",
+    "example_robot_dir",
+    "example_robot",
+    "EXAMPLE_ROBOTS",
+]
 
 EXAMPLE_ROBOTS: dict[str, tuple[str, bool]] = {
     "solo12": ("solo_description/robots/solo12.urdf", True),
@@ -23,8 +31,7 @@ EXAMPLE_ROBOTS: dict[str, tuple[str, bool]] = {
 """example-robot-data models by name: (URDF path under its robots/ folder, floating base)."""
 
 
-def chain_urdf(n: int, *, length: float = 1.0, mass: float = 1.0, name: str = "chain",
-               axes: str = "y") -> str:
+def chain_urdf(n: int, *, length: float = 1.0, mass: float = 1.0, name: str = "chain", axes: str = "y") -> str:
     """URDF text of an N-link pendulum chain (uniform rods hanging along -z), with a frame
     ``tip`` at the end of the last link.
 
@@ -62,10 +69,13 @@ def chain_urdf(n: int, *, length: float = 1.0, mass: float = 1.0, name: str = "c
             f'iyz="0"/>\n    </inertial>\n  </link>\n'
             f'  <joint name="joint_{i}" type="revolute">\n    <parent link="{parent}"/>\n    <child link="link_{i}"/>\n'
             f'    <origin xyz="0 0 {0.0 if i == 1 else -L}" rpy="0 0 0"/>\n    <axis xyz="{unit[axes[(i - 1) % len(axes)]]}"/>\n'
-            f'    <limit lower="-100" upper="100" effort="100" velocity="100"/>\n  </joint>\n')
+            f'    <limit lower="-100" upper="100" effort="100" velocity="100"/>\n  </joint>\n'
+        )
         parent = f"link_{i}"
-    parts.append(f'  <link name="tip"/>\n  <joint name="tip_joint" type="fixed">\n    <parent link="{parent}"/>\n'
-                 f'    <child link="tip"/>\n    <origin xyz="0 0 {-L}" rpy="0 0 0"/>\n  </joint>\n</robot>\n')
+    parts.append(
+        f'  <link name="tip"/>\n  <joint name="tip_joint" type="fixed">\n    <parent link="{parent}"/>\n'
+        f'    <child link="tip"/>\n    <origin xyz="0 0 {-L}" rpy="0 0 0"/>\n  </joint>\n</robot>\n'
+    )
     return "".join(parts)
 
 
@@ -113,8 +123,7 @@ def example_robot_dir() -> Path:
     try:
         dist = importlib.metadata.distribution("example-robot-data")
     except importlib.metadata.PackageNotFoundError:
-        raise ImportError("the real-robot models need the package example-robot-data: "
-                          "pip install example-robot-data") from None
+        raise ImportError("the real-robot models need the package example-robot-data: pip install example-robot-data") from None
     p = Path(str(dist.locate_file("cmeel.prefix/share/example-robot-data/robots")))
     if not p.is_dir():
         raise ImportError(f"example-robot-data is installed but its robots folder {p} is missing")

@@ -73,8 +73,10 @@ def _parse_urdf(text: str, where: str) -> ET.Element:
     try:
         p.Parse(text, True)
     except expat.ExpatError as exc:
-        raise RobotDescriptionError(f"{where}, line {exc.lineno}, column {exc.offset + 1}: malformed XML in the "
-                                    f"robot description: {expat.ErrorString(exc.code)}") from None
+        raise RobotDescriptionError(
+            f"{where}, line {exc.lineno}, column {exc.offset + 1}: malformed XML in the "
+            f"robot description: {expat.ErrorString(exc.code)}"
+        ) from None
     _check_urdf_tree(roots[0], where)
     return roots[0]
 
@@ -114,27 +116,28 @@ def _check_urdf_tree(root: ET.Element, where: str) -> None:
                 problems.append(f"{at(sub)}: joint {nm!r} names {tag} link {link!r}, which is not defined")
             elif tag == "child":
                 if link in children:
-                    problems.append(f"{at(sub)}: link {link!r} is the child of two joints "
-                                    f"({children[link]!r} and {nm!r}); close loops with ukdyn loop constraints")
+                    problems.append(
+                        f"{at(sub)}: link {link!r} is the child of two joints "
+                        f"({children[link]!r} and {nm!r}); close loops with ukdyn loop constraints"
+                    )
                 children[link] = nm
         if jt in ("revolute", "prismatic"):
             lim = el.find("limit")
             if lim is None:
-                problems.append(f"{at(el)}: {jt} joint {nm!r} needs a <limit> element (use 'continuous' for "
-                                "an unlimited revolute joint)")
+                problems.append(
+                    f"{at(el)}: {jt} joint {nm!r} needs a <limit> element (use 'continuous' for an unlimited revolute joint)"
+                )
         for tag in ("origin", "axis"):
             sub = el.find(tag)
             if sub is not None:
-                for attr in (("xyz", "rpy") if tag == "origin" else ("xyz",)):
+                for attr in ("xyz", "rpy") if tag == "origin" else ("xyz",):
                     if sub.get(attr) is not None and _numbers(sub.get(attr), 3) is None:
-                        problems.append(f"{at(sub)}: joint {nm!r}: <{tag} {attr}={sub.get(attr)!r}> must be three "
-                                        "finite numbers")
+                        problems.append(f"{at(sub)}: joint {nm!r}: <{tag} {attr}={sub.get(attr)!r}> must be three finite numbers")
         axis = el.find("axis")
         if jt in ("revolute", "continuous", "prismatic") and axis is not None:
             xyz = _numbers(axis.get("xyz", "1 0 0"), 3)
             if xyz is not None and not np.linalg.norm(xyz) > 0.0:
-                problems.append(f"{at(axis)}: {jt} joint {nm!r} has the zero axis {axis.get('xyz')!r}; give a "
-                                "nonzero direction")
+                problems.append(f"{at(axis)}: {jt} joint {nm!r} has the zero axis {axis.get('xyz')!r}; give a nonzero direction")
     for nm, el in links.items():
         problems.extend(f"{at(el)}: link {nm!r}: {p}" for p in _inertial_problems(el))
     roots = [n for n in links if n not in children]
@@ -156,8 +159,9 @@ def _check_urdf_tree(root: ET.Element, where: str) -> None:
                 todo.extend(kids.get(n, ()))
         cut = [n for n in links if n not in seen]
         if cut:
-            problems.append(f"the links must form one tree from root link {roots[0]!r}; not reachable from it "
-                            f"(a cycle of joints): {cut}")
+            problems.append(
+                f"the links must form one tree from root link {roots[0]!r}; not reachable from it (a cycle of joints): {cut}"
+            )
     if problems:
         raise RobotDescriptionError(f"{where}: invalid robot description:\n  " + "\n  ".join(problems))
 
@@ -198,9 +202,13 @@ def _inertial_problems(link: ET.Element) -> list[str]:
     if eig[0] < -1e-12 * max(1.0, abs(eig[-1])):
         # real descriptions ship such links (example-robot-data's tiago, romeo); the robot's M may still be
         # positive definite, and ukdyn's solve refuses it where it is not: warn, do not refuse
-        warnings.warn(f"link {link.get('name')!r} (line {link.get('__line__', '?')}): inertia matrix is not "
-                      f"positive semidefinite (eigenvalues {np.round(eig, 12).tolist()}); the description is not "
-                      "physical", UserWarning, stacklevel=5)
+        warnings.warn(
+            f"link {link.get('name')!r} (line {link.get('__line__', '?')}): inertia matrix is not "
+            f"positive semidefinite (eigenvalues {np.round(eig, 12).tolist()}); the description is not "
+            "physical",
+            UserWarning,
+            stacklevel=5,
+        )
     return out
 
 
@@ -225,13 +233,14 @@ def load_urdf(path: str | os.PathLike, *, floating_base: bool = False, name: str
     """
     p = Path(path)
     if not p.is_file():
-        raise RobotDescriptionError(f"robot description {str(p)!r} not found (no such file); "
-                                    "check the path, or use ukdyn.multibody.data_path(...) for a shipped model")
+        raise RobotDescriptionError(
+            f"robot description {str(p)!r} not found (no such file); "
+            "check the path, or use ukdyn.multibody.data_path(...) for a shipped model"
+        )
     return load_urdf_string(p.read_text(encoding="utf-8"), floating_base=floating_base, name=name, source=str(p))
 
 
-def load_urdf_string(text: str, *, floating_base: bool = False, name: str | None = None,
-                     source: str | None = None) -> RobotModel:
+def load_urdf_string(text: str, *, floating_base: bool = False, name: str | None = None, source: str | None = None) -> RobotModel:
     """Load a URDF given as text (see :func:`load_urdf`).
 
     Parameters
@@ -257,12 +266,10 @@ def load_urdf_string(text: str, *, floating_base: bool = False, name: str | None
             model = pin.buildModelFromXML(text)
     except (RuntimeError, ValueError) as exc:
         raise RobotDescriptionError(f"{where}: Pinocchio could not build the model: {exc}") from None
-    return from_pinocchio(model, name=name or root.get("name") or model.name, floating_base=floating_base,
-                          source=source)
+    return from_pinocchio(model, name=name or root.get("name") or model.name, floating_base=floating_base, source=source)
 
 
-def from_pinocchio(model, *, name: str | None = None, floating_base: bool | None = None,
-                   source: str | None = None) -> RobotModel:
+def from_pinocchio(model, *, name: str | None = None, floating_base: bool | None = None, source: str | None = None) -> RobotModel:
     """Wrap an existing ``pinocchio.Model`` (it is copied, so later edits do not leak in).
 
     Parameters
@@ -280,8 +287,7 @@ def from_pinocchio(model, *, name: str | None = None, floating_base: bool | None
     if not isinstance(model, pin.Model):
         raise TypeError(f"expected a pinocchio.Model, got {type(model).__name__}")
     m = pin.Model(model)
-    fb = (m.njoints > 1 and m.joints[1].shortname() == "JointModelFreeFlyer") if floating_base is None \
-        else bool(floating_base)
+    fb = (m.njoints > 1 and m.joints[1].shortname() == "JointModelFreeFlyer") if floating_base is None else bool(floating_base)
     if fb and not (m.njoints > 1 and m.joints[1].shortname() == "JointModelFreeFlyer"):
         raise RobotDescriptionError(f"model {name or m.name!r}: floating_base=True but joint 1 is not a free flyer")
     return RobotModel(model=m, name=name or m.name or "robot", floating_base=fb, source=source)
@@ -368,9 +374,11 @@ class RobotModel:
     @cached_property
     def is_euclidean(self) -> bool:
         """True when q ⊕ v is plain addition (every joint 1-D revolute or prismatic)."""
-        return all(self.model.joints[j].nq == self.model.joints[j].nv == 1
-                   and not self.model.joints[j].shortname().startswith("JointModelRUB")
-                   for j in range(1, self.model.njoints))
+        return all(
+            self.model.joints[j].nq == self.model.joints[j].nv == 1
+            and not self.model.joints[j].shortname().startswith("JointModelRUB")
+            for j in range(1, self.model.njoints)
+        )
 
     def frame_id(self, name: str) -> int:
         """Index of frame ``name``.
@@ -394,8 +402,10 @@ class RobotModel:
         """Index into v of a one-degree-of-freedom joint."""
         j = self.joint_id(name)
         if self.model.joints[j].nv != 1:
-            raise ShapeError(f"joint {name!r} has {self.model.joints[j].nv} degrees of freedom; "
-                             "a joint-coordinate constraint needs a 1-DOF (revolute or prismatic) joint")
+            raise ShapeError(
+                f"joint {name!r} has {self.model.joints[j].nv} degrees of freedom; "
+                "a joint-coordinate constraint needs a 1-DOF (revolute or prismatic) joint"
+            )
         return int(self.model.joints[j].idx_v)
 
     @cached_property
@@ -448,8 +458,7 @@ class RobotModel:
         """
         qa = np.asarray(q, dtype=float)
         if qa.shape != (self.nq,):
-            raise ShapeError(f"{self.name}: configuration q must have shape ({self.nq},) (nq; nv = {self.nv}), "
-                             f"got {qa.shape}")
+            raise ShapeError(f"{self.name}: configuration q must have shape ({self.nq},) (nq; nv = {self.nv}), got {qa.shape}")
         if not np.all(np.isfinite(qa)):
             raise ConfigurationError(f"{self.name}: configuration q has NaN/inf at {np.flatnonzero(~np.isfinite(qa)).tolist()}")
         for nm, sl in self._unit_blocks:
@@ -458,7 +467,8 @@ class RobotModel:
                 raise ConfigurationError(
                     f"{self.name}: the {'quaternion' if sl.stop - sl.start == 4 else '(cos, sin) pair'} of joint "
                     f"{nm!r} (q[{sl.start}:{sl.stop}] = {qa[sl].tolist()}) has norm {nrm:.12g}, not 1 "
-                    f"(tolerance {atol:.0e}); normalize it, or build q with RobotModel.integrate / neutral")
+                    f"(tolerance {atol:.0e}); normalize it, or build q with RobotModel.integrate / neutral"
+                )
         return qa
 
     def check_velocity(self, v: object, what: str = "velocity v") -> np.ndarray:
@@ -517,14 +527,14 @@ class RobotModel:
     def bias_force(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         """h(q, v) = C(q, v) v + g(q) by RNEA, shape (nv,); Q_b = B τ - h (Eq. (1))."""
         self._bump()
-        return np.array(pinocchio().nonLinearEffects(self.model, self._data, np.asarray(q, float),
-                                                     np.asarray(v, float)))
+        return np.array(pinocchio().nonLinearEffects(self.model, self._data, np.asarray(q, float), np.asarray(v, float)))
 
     def inverse_dynamics(self, q: np.ndarray, v: np.ndarray, vdot: np.ndarray) -> np.ndarray:
         """τ = M(q) v̇ + h(q, v) by RNEA (no constraint forces), shape (nv,)."""
         self._bump()
-        return np.array(pinocchio().rnea(self.model, self._data, np.asarray(q, float), np.asarray(v, float),
-                                         np.asarray(vdot, float)))
+        return np.array(
+            pinocchio().rnea(self.model, self._data, np.asarray(q, float), np.asarray(v, float), np.asarray(vdot, float))
+        )
 
     @cached_property
     def _free_model(self):
@@ -537,8 +547,9 @@ class RobotModel:
     def aba(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
         """Unconstrained acceleration M⁻¹ (τ - h) by the articulated-body algorithm, O(N)."""
         self._bump()
-        return np.array(pinocchio().aba(self.model, self._data, np.asarray(q, float), np.asarray(v, float),
-                                        np.asarray(tau, float)))
+        return np.array(
+            pinocchio().aba(self.model, self._data, np.asarray(q, float), np.asarray(v, float), np.asarray(tau, float))
+        )
 
     def minv_times(self, q: np.ndarray, X: np.ndarray) -> np.ndarray:
         """M(q)⁻¹ X for X of shape (nv,) or (nv, k), by k articulated-body passes (O(N) each)."""
@@ -604,8 +615,9 @@ class Kinematics:
 
     def _check(self) -> None:
         if self.robot._ws.stamp != self.stamp:
-            raise RuntimeError("this Kinematics snapshot is stale: the model was evaluated again since; "
-                               "call robot.kinematics(q, v) again")
+            raise RuntimeError(
+                "this Kinematics snapshot is stale: the model was evaluated again since; call robot.kinematics(q, v) again"
+            )
 
     def placement(self, frame: int) -> tuple[np.ndarray, np.ndarray]:
         """(R, p): rotation (3, 3) and position (3,) of the frame in the world."""
@@ -618,15 +630,15 @@ class Kinematics:
         self._check()
         pin = pinocchio()
         # (eigenpy returns a 6 x 1 Jacobian as a vector: keep the matrix shape)
-        return np.array(pin.getFrameJacobian(self.robot.model, self.robot._data, frame,
-                                             pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)).reshape(6, self.robot.nv)
+        return np.array(
+            pin.getFrameJacobian(self.robot.model, self.robot._data, frame, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+        ).reshape(6, self.robot.nv)
 
     def drift(self, frame: int) -> np.ndarray:
         """Classical acceleration [p̈; ω̇] at v̇ = 0, shape (6,), world axes (J̇ v)."""
         self._check()
         pin = pinocchio()
-        a = pin.getFrameClassicalAcceleration(self.robot.model, self.robot._data, frame,
-                                              pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+        a = pin.getFrameClassicalAcceleration(self.robot.model, self.robot._data, frame, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
         return np.concatenate([a.linear, a.angular])
 
     def velocity(self, frame: int) -> np.ndarray:

@@ -83,9 +83,11 @@ class FloatingBaseInverseDynamics:
 
     def __repr__(self) -> str:  # the dataclass repr printed the whole UK solve (K, F, A: hundreds of numbers)
         rel = float(np.max(self.report.relative_residual)) if self.report.relative_residual.size else 0.0
-        return (f"FloatingBaseInverseDynamics(feasible={self.feasible}, relative residual {rel:.1e}, "
-                f"|u|_max={float(np.max(np.abs(self.u), initial=0.0)):.4g}, contacts={list(self.contact_forces)}, "
-                f"rank {self.uk.rank} of {self.uk.lam.size} rows, n_uep={self.n_uep})")
+        return (
+            f"FloatingBaseInverseDynamics(feasible={self.feasible}, relative residual {rel:.1e}, "
+            f"|u|_max={float(np.max(np.abs(self.u), initial=0.0)):.4g}, contacts={list(self.contact_forces)}, "
+            f"rank {self.uk.rank} of {self.uk.lam.size} rows, n_uep={self.n_uep})"
+        )
 
 
 def _selection_columns(B: np.ndarray) -> np.ndarray | None:
@@ -96,8 +98,9 @@ def _selection_columns(B: np.ndarray) -> np.ndarray | None:
     return rows if np.unique(rows).size == rows.size else None
 
 
-def _null_spaces(B: np.ndarray, Ac: np.ndarray, rows: np.ndarray | None = None,
-                 un: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+def _null_spaces(
+    B: np.ndarray, Ac: np.ndarray, rows: np.ndarray | None = None, un: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """N = ker([B, A_cᵀ]ᵀ) (Eq. (30) with the contacts as inputs) and N_b = ker(Bᵀ).
 
     For a selection B (e.g. [0; I]) both are found on the unactuated coordinates only:
@@ -138,10 +141,18 @@ def _psd_pinv_solve(S: np.ndarray, y: np.ndarray) -> np.ndarray:
     return Uk @ ((Uk.T @ y) / w[keep])
 
 
-def inverse_dynamics(robot: RobotModel, q: np.ndarray, v: np.ndarray, *,
-                     contacts: ConstraintSet | Sequence[FrameConstraint] = (),
-                     tasks: Sequence[FrameConstraint] = (), B_u: np.ndarray | None = None, t: float = 0.0,
-                     rtol: float = 1e-8, check: bool = True) -> FloatingBaseInverseDynamics:
+def inverse_dynamics(
+    robot: RobotModel,
+    q: np.ndarray,
+    v: np.ndarray,
+    *,
+    contacts: ConstraintSet | Sequence[FrameConstraint] = (),
+    tasks: Sequence[FrameConstraint] = (),
+    B_u: np.ndarray | None = None,
+    t: float = 0.0,
+    rtol: float = 1e-8,
+    check: bool = True,
+) -> FloatingBaseInverseDynamics:
     """UEP inverse dynamics: torques and contact forces for a prescribed motion, Eqs. (29)–(39), (76)–(84).
 
     Parameters
@@ -179,10 +190,8 @@ def inverse_dynamics(robot: RobotModel, q: np.ndarray, v: np.ndarray, *,
     nv = robot.nv
     B = robot.input_matrix() if B_u is None else np.asarray(B_u, dtype=float)
     if B.ndim != 2 or B.shape[0] != nv:
-        base = " (6 base + joint velocities; default [0; I] of shape " \
-            f"({nv}, {nv - 6}))" if robot.floating_base else ""
-        raise ShapeError(f"{robot.name}: B_u must have shape (nv, n_u) with nv = {nv} rows{base}, "
-                         f"got {B.shape}")
+        base = f" (6 base + joint velocities; default [0; I] of shape ({nv}, {nv - 6}))" if robot.floating_base else ""
+        raise ShapeError(f"{robot.name}: B_u must have shape (nv, n_u) with nv = {nv} rows{base}, got {B.shape}")
     if not np.all(np.isfinite(B)):
         raise ShapeError(f"{robot.name}: B_u has NaN/inf entries")
     cc = contacts if isinstance(contacts, ConstraintSet) else ConstraintSet(robot, contacts)
@@ -200,11 +209,12 @@ def inverse_dynamics(robot: RobotModel, q: np.ndarray, v: np.ndarray, *,
     # Udwadia–Kalaba on the stacked rows (Eq. (78)); M⁻¹ products by one Cholesky factor of M
     L, info = _dpotrf(M, lower=1)
     if info != 0:
-        raise MassMatrixError(f"{robot.name}: M(q) is not positive definite at this configuration (LAPACK "
-                              f"dpotrf info {info}); check the inertias of the robot description")
+        raise MassMatrixError(
+            f"{robot.name}: M(q) is not positive definite at this configuration (LAPACK "
+            f"dpotrf info {info}); check the inertias of the robot description"
+        )
     MiQ, _ = _dpotrs(L, np.column_stack([Qb, A.T]), lower=1)
-    uk = uk_from_inverse_products(MiQ[:, 0], MiQ[:, 1:], A, b, groups=groups, on_inconsistent="ignore",
-                                  equilibrate=True)
+    uk = uk_from_inverse_products(MiQ[:, 0], MiQ[:, 1:], A, b, groups=groups, on_inconsistent="ignore", equilibrate=True)
     Qt = uk.Qc  # = M v̇ - Q_b
     # split Q_t: the base rows fix the contact forces (minimum norm), then the motors
     nc = Tc.A.shape[0]
@@ -224,12 +234,19 @@ def inverse_dynamics(robot: RobotModel, q: np.ndarray, v: np.ndarray, *,
     in_res = float(np.sqrt(rv @ rv))
     scale = consistency_scale(A, uk.a_b, uk.qdd, b)
     rel = max(uk.residual / scale, in_res / (float(np.linalg.norm(Qt)) + np.finfo(float).tiny))
-    report = FeasibilityReport(t=np.array([t]), residual=np.array([uk.residual]), relative_residual=np.array([rel]),
-                               input_residual=np.array([in_res]), rank=np.array([uk.rank]),
-                               n_constraints=int(A.shape[0]), rtol=rtol)
+    report = FeasibilityReport(
+        t=np.array([t]),
+        residual=np.array([uk.residual]),
+        relative_residual=np.array([rel]),
+        input_residual=np.array([in_res]),
+        rank=np.array([uk.rank]),
+        n_constraints=int(A.shape[0]),
+        rtol=rtol,
+    )
     forces, start = {}, 0
     for c in cc.constraints:
-        forces[c.name] = f[start:start + c.n_rows]
+        forces[c.name] = f[start : start + c.n_rows]
         start += c.n_rows
-    return FloatingBaseInverseDynamics(vdot=uk.qdd, u=u, contact_forces=forces, f=f, Q_t=Qt, uk=uk,
-                                       report=report, n_uep=int(N.shape[1]))
+    return FloatingBaseInverseDynamics(
+        vdot=uk.qdd, u=u, contact_forces=forces, f=f, Q_t=Qt, uk=uk, report=report, n_uep=int(N.shape[1])
+    )

@@ -66,8 +66,7 @@ def paper_plans() -> dict[str, Plan]:
 def rounded_initial_state(name: str) -> tuple[np.ndarray, np.ndarray]:
     """q0, q'0 as printed in Table 2 (``ellipse``) or Table 3 (``eight``)."""
     tab = {"ellipse": TABLE2, "eight": TABLE3}[name]
-    return (np.array([tab["x0"], tab["y0"], tab["theta0"]]),
-            np.array([tab["xdot0"], tab["ydot0"], tab["thetadot0"]]))
+    return (np.array([tab["x0"], tab["y0"], tab["theta0"]]), np.array([tab["xdot0"], tab["ydot0"], tab["thetadot0"]]))
 
 
 def run_tracking(
@@ -114,14 +113,25 @@ def run_tracking(
     TrackingRun
     """
     tr = tracking if tracking is not None else unicycle_tracking(parameters)
-    res = _simulate_tracking(plan, tr, dt=dt, t_final=t_final, q0=q0, qd0=qd0, method=method,
-                             progress=progress, check_initial=check_initial)
+    res = _simulate_tracking(
+        plan, tr, dt=dt, t_final=t_final, q0=q0, qd0=qd0, method=method, progress=progress, check_initial=check_initial
+    )
     return _tracking_run(plan, res, name)
 
 
-def _simulate_tracking(plan: Plan, tr: UnicycleTracking, *, dt: float, t_final: float, q0: np.ndarray | None,
-                       qd0: np.ndarray | None, method: str, progress: Callable[[int, int], None] | None,
-                       check_initial: bool, warn: bool = True) -> SimulationResult:
+def _simulate_tracking(
+    plan: Plan,
+    tr: UnicycleTracking,
+    *,
+    dt: float,
+    t_final: float,
+    q0: np.ndarray | None,
+    qd0: np.ndarray | None,
+    method: str,
+    progress: Callable[[int, int], None] | None,
+    check_initial: bool,
+    warn: bool = True,
+) -> SimulationResult:
     plant = tr.plant
     p0, v0 = plan.initial_state()
     q0 = p0 if q0 is None else np.asarray(q0, dtype=float)
@@ -132,9 +142,20 @@ def _simulate_tracking(plan: Plan, tr: UnicycleTracking, *, dt: float, t_final: 
             f"the initial state differs from the plan's by up to {off:.3g} (q0 = {q0.tolist()}, plan "
             f"{p0.tolist()}; qd0 = {qd0.tolist()}, plan {v0.tolist()}): the paper's law (Eq. 88) has no "
             "feedback and never corrects it; near cos θ = 0 it may need an unbounded force",
-            RuntimeWarning, stacklevel=3)
-    return simulate(plant, q0, qd0, t_final=t_final, dt=dt, method=method,
-                    controller=tr.controller(plan), progress=progress, check_initial=check_initial)
+            RuntimeWarning,
+            stacklevel=3,
+        )
+    return simulate(
+        plant,
+        q0,
+        qd0,
+        t_final=t_final,
+        dt=dt,
+        method=method,
+        controller=tr.controller(plan),
+        progress=progress,
+        check_initial=check_initial,
+    )
 
 
 def _tracking_run(plan: Plan, res: SimulationResult, name: str | None) -> TrackingRun:
@@ -142,9 +163,15 @@ def _tracking_run(plan: Plan, res: SimulationResult, name: str | None) -> Tracki
     u = res.u if res.u is not None else np.zeros((res.t.size, 2))
     v = np.column_stack([u[:, 0] + u[:, 1], u[:, 0] - u[:, 1]])  # Eq. (61)
     measured = res.t.size >= 2  # a run that failed at its first step has no deviation (NaN)
-    return TrackingRun(name=name or plan.name, plan=plan, result=res, reference=ref, v=v,
-                       x_rms=rms_deviation(res.q[:, 0], ref["xi"]) if measured else float("nan"),
-                       y_rms=rms_deviation(res.q[:, 1], ref["eta"]) if measured else float("nan"))
+    return TrackingRun(
+        name=name or plan.name,
+        plan=plan,
+        result=res,
+        reference=ref,
+        v=v,
+        x_rms=rms_deviation(res.q[:, 0], ref["xi"]) if measured else float("nan"),
+        y_rms=rms_deviation(res.q[:, 1], ref["eta"]) if measured else float("nan"),
+    )
 
 
 @dataclass(frozen=True)
@@ -180,12 +207,29 @@ def _batch_job(i: int) -> SimulationResult:
         raise RuntimeError("_batch_job called outside run_trackings")
     jobs, tr, dt, t_final, method = _BATCH
     j = jobs[i]
-    return _simulate_tracking(j.plan, tr, dt=dt, t_final=t_final, q0=j.q0, qd0=j.qd0, method=method,
-                              progress=j.progress, check_initial=j.check_initial, warn=j.warn_off_plan)
+    return _simulate_tracking(
+        j.plan,
+        tr,
+        dt=dt,
+        t_final=t_final,
+        q0=j.q0,
+        qd0=j.qd0,
+        method=method,
+        progress=j.progress,
+        check_initial=j.check_initial,
+        warn=j.warn_off_plan,
+    )
 
 
-def run_trackings(jobs: Sequence[TrackingJob], *, tracking: UnicycleTracking | None = None, dt: float = 5e-3,
-                  t_final: float = 5.0, method: str = "rk4", workers: int | None = None) -> dict[str, TrackingRun]:
+def run_trackings(
+    jobs: Sequence[TrackingJob],
+    *,
+    tracking: UnicycleTracking | None = None,
+    dt: float = 5e-3,
+    t_final: float = 5.0,
+    method: str = "rk4",
+    workers: int | None = None,
+) -> dict[str, TrackingRun]:
     """Several :func:`run_tracking` runs, in forked worker processes where available.
 
     The tracking law is derived once (here) and inherited by the workers, so
@@ -230,6 +274,7 @@ def run_trackings(jobs: Sequence[TrackingJob], *, tracking: UnicycleTracking | N
 
 
 # --------------------------------------------------------------------------- the whole study
+
 
 @dataclass(frozen=True, eq=False)
 class RmsComparison:
@@ -291,18 +336,29 @@ class PaperStudy:
         for name, run in self.runs.items():
             for key, i, ref in (("x_rms", 0, "xi"), ("y_rms", 1, "eta")):
                 rr = self.rounded.get(name)
-                out.append(RmsComparison(
-                    trajectory=name, quantity=key, ukdyn=getattr(run, key),
-                    all_samples=rms_all_samples(run.result.q[:, i], run.reference[ref]),
-                    paper=PAPER_RMS[name][key], rounded=None if rr is None else getattr(rr, key)))
+                out.append(
+                    RmsComparison(
+                        trajectory=name,
+                        quantity=key,
+                        ukdyn=getattr(run, key),
+                        all_samples=rms_all_samples(run.result.q[:, i], run.reference[ref]),
+                        paper=PAPER_RMS[name][key],
+                        rounded=None if rr is None else getattr(rr, key),
+                    )
+                )
         return out
 
 
 @refuses_text()
-def run_paper_study(*, dt: float = PAPER_DT, t_final: float = PAPER_T_FINAL, rounded: bool = True,
-                    tracking: UnicycleTracking | None = None,
-                    progress: Callable[[str, bool], Callable[[int, int], None] | None] | None = None,
-                    workers: int | None = None) -> PaperStudy:
+def run_paper_study(
+    *,
+    dt: float = PAPER_DT,
+    t_final: float = PAPER_T_FINAL,
+    rounded: bool = True,
+    tracking: UnicycleTracking | None = None,
+    progress: Callable[[str, bool], Callable[[int, int], None] | None] | None = None,
+    workers: int | None = None,
+) -> PaperStudy:
     """The numerical study of Section 3.6: the ellipse and the eight under the law of Eq. (88).
 
     Each plan (Eqs. (96)–(99)) is run from its exact initial state and, with
@@ -348,12 +404,24 @@ def run_paper_study(*, dt: float = PAPER_DT, t_final: float = PAPER_T_FINAL, rou
         jobs.append(TrackingJob(name=name, plan=plan, progress=report(name)))
         if rounded:
             q0, qd0 = rounded_initial_state(name)  # off the plan on purpose (Tables 2-3 are rounded)
-            jobs.append(TrackingJob(name=f"{name}{_ROUNDED}", plan=plan, q0=q0, qd0=qd0, check_initial=False,
-                                    warn_off_plan=False, progress=report(f"{name} (rounded)")))
+            jobs.append(
+                TrackingJob(
+                    name=f"{name}{_ROUNDED}",
+                    plan=plan,
+                    q0=q0,
+                    qd0=qd0,
+                    check_initial=False,
+                    warn_off_plan=False,
+                    progress=report(f"{name} (rounded)"),
+                )
+            )
     done = run_trackings(jobs, tracking=tracking, dt=dt, t_final=t_final, workers=workers)
-    return PaperStudy(runs={n: r for n, r in done.items() if not n.endswith(_ROUNDED)},
-                      rounded={n.removesuffix(_ROUNDED): r for n, r in done.items() if n.endswith(_ROUNDED)},
-                      dt=dt, t_final=t_final)
+    return PaperStudy(
+        runs={n: r for n, r in done.items() if not n.endswith(_ROUNDED)},
+        rounded={n.removesuffix(_ROUNDED): r for n, r in done.items() if n.endswith(_ROUNDED)},
+        dt=dt,
+        t_final=t_final,
+    )
 
 
 _ROUNDED = "-rounded-ics"

@@ -52,19 +52,28 @@ def unicycle(parameters: Mapping[str, float] | None = None) -> MechanicalSystem:
     M = sp.diag(m, m, Izz)  # Eq. (43)
     Q_sigma = sp.Matrix([-sigma * xd, -sigma * yd, 0])  # Eq. (43)
     g_r = VelocityConstraint(-sp.sin(th) * xd + sp.cos(th) * yd, name="rolling")  # Eq. (47)
-    B_u = sp.Matrix([[sp.cos(th) / R, sp.cos(th) / R],
-                     [sp.sin(th) / R, sp.sin(th) / R],
-                     [L / R, -L / R]])  # Eq. (60)
+    B_u = sp.Matrix([[sp.cos(th) / R, sp.cos(th) / R], [sp.sin(th) / R, sp.sin(th) / R], [L / R, -L / R]])  # Eq. (60)
     p = dict(TABLE1 if parameters is None else parameters)
     p.pop("H", None)  # geometric only: not in the dynamics
-    bad = [f"{k} = {v!r} (must be > 0)" for k, v in p.items()
-           if k in ("L", "R", "m", "I_zz") and not (isinstance(v, (int, float)) and v > 0)]
+    bad = [
+        f"{k} = {v!r} (must be > 0)"
+        for k, v in p.items()
+        if k in ("L", "R", "m", "I_zz") and not (isinstance(v, (int, float)) and v > 0)
+    ]
     if "sigma" in p and not (isinstance(p["sigma"], (int, float)) and p["sigma"] >= 0):
         bad.append(f"sigma = {p['sigma']!r} (must be >= 0: a negative damping feeds energy in)")
     if bad:
         raise ParameterError("invalid unicycle parameters: " + "; ".join(bad))
-    return MechanicalSystem(coords=c, mass_matrix=M, forces=Q_sigma, parameters=p, constraints=(g_r,),
-                            input_matrix=B_u, input_names=("u1", "u2"), name="unicycle")
+    return MechanicalSystem(
+        coords=c,
+        mass_matrix=M,
+        forces=Q_sigma,
+        parameters=p,
+        constraints=(g_r,),
+        input_matrix=B_u,
+        input_names=("u1", "u2"),
+        name="unicycle",
+    )
 
 
 @refuses_text()
@@ -129,8 +138,7 @@ class UnicycleTracking:
 
 
 @refuses_text(keyed=("parameters",))
-def unicycle_tracking(parameters: Mapping[str, float] | None = None, *,
-                      null_space: sp.Matrix | None = None) -> UnicycleTracking:
+def unicycle_tracking(parameters: Mapping[str, float] | None = None, *, null_space: sp.Matrix | None = None) -> UnicycleTracking:
     """Build the paper's tracking law for the unicycle (Section 3.5).
 
     The prescribed functions are ``xi(t)`` and ``phi(t)``: f_t = [x - ξ, θ - φ]

@@ -61,8 +61,12 @@ def travel_direction(plan: Plan) -> int:
 
 
 @refuses_text(text=("omega", "zeta"), keyed=("parameters",))
-def paper_law(parameters: Mapping[str, float] | None = None, *, omega: float | Sequence[float] | None = None,
-              zeta: float | Sequence[float] = 1.0) -> TrackingLaw:
+def paper_law(
+    parameters: Mapping[str, float] | None = None,
+    *,
+    omega: float | Sequence[float] | None = None,
+    zeta: float | Sequence[float] = 1.0,
+) -> TrackingLaw:
     """The paper's law, f_t = [x − ξ, θ − φ] (Eq. (77)), optionally Baumgarte-stabilized.
 
     Parameters
@@ -89,9 +93,15 @@ def paper_law(parameters: Mapping[str, float] | None = None, *, omega: float | S
 
 
 @refuses_text(text=("omega", "zeta"), keyed=("parameters",))
-def regular_law(parameters: Mapping[str, float] | None = None, *, direction: int = 1,
-                omega: float | Sequence[float] = 40.0, zeta: float | Sequence[float] = 1.0, kappa: float = 8.0,
-                max_heading_correction: float | None = None) -> TrackingLaw:
+def regular_law(
+    parameters: Mapping[str, float] | None = None,
+    *,
+    direction: int = 1,
+    omega: float | Sequence[float] = 40.0,
+    zeta: float | Sequence[float] = 1.0,
+    kappa: float = 8.0,
+    max_heading_correction: float | None = None,
+) -> TrackingLaw:
     """The regular tangential/heading formulation (module docstring), stabilized; see :func:`_regular_law`.
 
     The derivation depends only on the arguments, so it is done once per distinct set (the law is frozen).
@@ -111,18 +121,25 @@ def regular_law(parameters: Mapping[str, float] | None = None, *, direction: int
     max_heading_correction : float, optional
         Bound c (rad, 0 < c < π/2) of the heading correction (default π/2).
     """
-    key = (None if parameters is None else tuple(sorted(dict(parameters).items())), direction,
-           tuple(omega) if isinstance(omega, (list, tuple)) else omega,
-           tuple(zeta) if isinstance(zeta, (list, tuple)) else zeta, kappa, max_heading_correction)
+    key = (
+        None if parameters is None else tuple(sorted(dict(parameters).items())),
+        direction,
+        tuple(omega) if isinstance(omega, (list, tuple)) else omega,
+        tuple(zeta) if isinstance(zeta, (list, tuple)) else zeta,
+        kappa,
+        max_heading_correction,
+    )
     try:
         hash(key)
     except TypeError:
-        return _regular_law(parameters, direction=direction, omega=omega, zeta=zeta, kappa=kappa,
-                            max_heading_correction=max_heading_correction)
+        return _regular_law(
+            parameters, direction=direction, omega=omega, zeta=zeta, kappa=kappa, max_heading_correction=max_heading_correction
+        )
     law = _LAWS.get(key)
     if law is None:
-        law = _regular_law(parameters, direction=direction, omega=omega, zeta=zeta, kappa=kappa,
-                           max_heading_correction=max_heading_correction)
+        law = _regular_law(
+            parameters, direction=direction, omega=omega, zeta=zeta, kappa=kappa, max_heading_correction=max_heading_correction
+        )
         _LAWS[key] = law
     return law
 
@@ -130,9 +147,15 @@ def regular_law(parameters: Mapping[str, float] | None = None, *, direction: int
 _LAWS: dict = {}
 
 
-def _regular_law(parameters: Mapping[str, float] | None = None, *, direction: int = 1,
-                 omega: float | Sequence[float] = 40.0, zeta: float | Sequence[float] = 1.0, kappa: float = 8.0,
-                 max_heading_correction: float | None = None) -> TrackingLaw:
+def _regular_law(
+    parameters: Mapping[str, float] | None = None,
+    *,
+    direction: int = 1,
+    omega: float | Sequence[float] = 40.0,
+    zeta: float | Sequence[float] = 1.0,
+    kappa: float = 8.0,
+    max_heading_correction: float | None = None,
+) -> TrackingLaw:
     """The regular tangential/heading formulation (module docstring), stabilized.
 
     Parameters
@@ -167,8 +190,9 @@ def _regular_law(parameters: Mapping[str, float] | None = None, *, direction: in
     if direction not in (1, -1):
         raise GainDesignError(f"direction must be +1 or -1, got {direction!r}")
     if isinstance(kappa, bool) or not isinstance(kappa, (int, float)) or not (math.isfinite(kappa) and kappa > 0):
-        raise GainDesignError(f"kappa must be finite and > 0 (a negative lateral gain makes ė_n = +|v|κ e_n "
-                              f"unstable), got {kappa}")
+        raise GainDesignError(
+            f"kappa must be finite and > 0 (a negative lateral gain makes ė_n = +|v|κ e_n unstable), got {kappa}"
+        )
     c = max_heading_correction
     if c is not None and not (isinstance(c, (int, float)) and 0 < c < math.pi / 2):
         raise GainDesignError(f"max_heading_correction must be in (0, π/2) rad, got {c!r}")

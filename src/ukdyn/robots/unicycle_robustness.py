@@ -36,18 +36,48 @@ from ..validation import refuses_text
 from .unicycle import unicycle
 from .unicycle_laws import paper_law, regular_law, travel_direction
 
-__all__ = ["StudyResult", "StudySetup", "StudyContext", "CaseRun", "build_study_context", "run_case", "study_settings",
-           "study_references", "robustness_study", "write_study", "make_controller", "default_plant", "TRAJECTORIES",
-           "CONTROLLERS", "BASELINES", "ALL_CONTROLLERS", "COMBINED", "LQR_Q", "LQR_R", "REGULAR_GAINS", "METRICS",
-           "BOUNDED_LATERAL_RATE", "NOISY_REGULAR_GAINS"]
+__all__ = [
+    "StudyResult",
+    "StudySetup",
+    "StudyContext",
+    "CaseRun",
+    "build_study_context",
+    "run_case",
+    "study_settings",
+    "study_references",
+    "robustness_study",
+    "write_study",
+    "make_controller",
+    "default_plant",
+    "TRAJECTORIES",
+    "CONTROLLERS",
+    "BASELINES",
+    "ALL_CONTROLLERS",
+    "COMBINED",
+    "LQR_Q",
+    "LQR_R",
+    "REGULAR_GAINS",
+    "METRICS",
+    "BOUNDED_LATERAL_RATE",
+    "NOISY_REGULAR_GAINS",
+]
 
 TRAJECTORIES: dict[str, Callable[[], Plan]] = {"ellipse": paper_ellipse, "eight": paper_eight}
 CONTROLLERS = ("paper", "regular", "lqr")
 BASELINES = ("kanayama", "dfl")
 """Classic laws of :mod:`ukdyn.control.baselines`: Kanayama et al. (1990) and De Luca–Oriolo–Vendittelli
 (2000) dynamic feedback linearization, both with a computed-torque inner loop."""
-ALL_CONTROLLERS = ("paper", "paper-stabilized", "regular", "regular-continuous", "lqr", "regular-bounded",
-                   "lqr-bounded", "kanayama", "dfl")
+ALL_CONTROLLERS = (
+    "paper",
+    "paper-stabilized",
+    "regular",
+    "regular-continuous",
+    "lqr",
+    "regular-bounded",
+    "lqr-bounded",
+    "kanayama",
+    "dfl",
+)
 """``regular``: feedforward along the plan plus the regular law's correction sampled
 once per step (:class:`~ukdyn.control.SampledFeedback`); ``regular-continuous``:
 the same law evaluated at every RK stage; ``lqr``: the same feedforward plus a
@@ -62,8 +92,9 @@ lateral error clipped so that the heading correction it implies stays within
 :data:`~ukdyn.control.saturation.LQR_HEADING_CORRECTION`
 (:class:`~ukdyn.control.saturation.LateralErrorBound`, no wind-up of the heading loop).  ``kanayama``, ``dfl``:
 :data:`BASELINES`."""
-COMBINED = Disturbances(parameter_scale={"m": 1.1, "I_zz": 1.1}, lateral=0.05, heading=0.05,
-                        position_noise=1e-3, heading_noise=1e-3)
+COMBINED = Disturbances(
+    parameter_scale={"m": 1.1, "I_zz": 1.1}, lateral=0.05, heading=0.05, position_noise=1e-3, heading_noise=1e-3
+)
 """The combined perturbation of the robustness study: m and I_zz +10 %, 5 cm lateral and 0.05 rad
 heading offset, pose noise 1 mm / 1 mrad every step through the EKF."""
 
@@ -71,12 +102,38 @@ MAX_RUNS = 10_000
 """Upper bound of ``runs`` of :func:`robustness_study`: every run's error history is kept in
 memory (~50 kB per run); :mod:`ukdyn.sweep` streams larger studies to disk."""
 
-METRICS = ("x_rms", "y_rms", "pos_rms", "final_error", "max_heading_error", "peak_torque",
-           "saturated_fraction", "failed", "max_error", "diverged", "effort", "peak_applied_torque",
-           "saturation_time", "settling_time")
-METRIC_UNITS = {"x_rms": "m", "y_rms": "m", "pos_rms": "m", "final_error": "m", "max_heading_error": "rad",
-                "peak_torque": "N m", "saturated_fraction": "-", "failed": "-", "max_error": "m", "diverged": "-",
-                "effort": "N² m² s", "peak_applied_torque": "N m", "saturation_time": "s", "settling_time": "s"}
+METRICS = (
+    "x_rms",
+    "y_rms",
+    "pos_rms",
+    "final_error",
+    "max_heading_error",
+    "peak_torque",
+    "saturated_fraction",
+    "failed",
+    "max_error",
+    "diverged",
+    "effort",
+    "peak_applied_torque",
+    "saturation_time",
+    "settling_time",
+)
+METRIC_UNITS = {
+    "x_rms": "m",
+    "y_rms": "m",
+    "pos_rms": "m",
+    "final_error": "m",
+    "max_heading_error": "rad",
+    "peak_torque": "N m",
+    "saturated_fraction": "-",
+    "failed": "-",
+    "max_error": "m",
+    "diverged": "-",
+    "effort": "N² m² s",
+    "peak_applied_torque": "N m",
+    "saturation_time": "s",
+    "settling_time": "s",
+}
 """Units of the metrics (the ``results.csv`` header reads ``name [unit]``)."""
 REGULAR_GAINS: dict[str, float] = {"omega": 40.0, "zeta": 1.0, "kappa": 8.0}
 """Defaults of the regular law in the study: ω (rad/s), ζ, κ (1/m)."""
@@ -165,13 +222,25 @@ def default_plant() -> ParametricPlant:
 
 
 @refuses_text(text=("name",))
-def make_controller(name: str, plan: Plan, *, plant: ParametricPlant | None = None, dt: float = 5e-3,
-                    t_final: float | None = None, omega: float | tuple[float, float] = REGULAR_GAINS["omega"],
-                    zeta: float | tuple[float, float] = REGULAR_GAINS["zeta"], kappa: float = REGULAR_GAINS["kappa"],
-                    max_heading_correction: float | None = None, torque_limit: float | None = None,
-                    delay_steps: int = 0, correction_caps: tuple[float, float] | None = None,
-                    Q: np.ndarray | None = None, R: np.ndarray | None = None,
-                    kappa_rate: float | None = BOUNDED_LATERAL_RATE, position_noise: float = 0.0):
+def make_controller(
+    name: str,
+    plan: Plan,
+    *,
+    plant: ParametricPlant | None = None,
+    dt: float = 5e-3,
+    t_final: float | None = None,
+    omega: float | tuple[float, float] = REGULAR_GAINS["omega"],
+    zeta: float | tuple[float, float] = REGULAR_GAINS["zeta"],
+    kappa: float = REGULAR_GAINS["kappa"],
+    max_heading_correction: float | None = None,
+    torque_limit: float | None = None,
+    delay_steps: int = 0,
+    correction_caps: tuple[float, float] | None = None,
+    Q: np.ndarray | None = None,
+    R: np.ndarray | None = None,
+    kappa_rate: float | None = BOUNDED_LATERAL_RATE,
+    position_noise: float = 0.0,
+):
     """A controller of the study for any plan of the unicycle (names: :data:`ALL_CONTROLLERS`).
 
     Parameters
@@ -215,8 +284,14 @@ def make_controller(name: str, plan: Plan, *, plant: ParametricPlant | None = No
         A plain ``u(t, q, qd)`` or a :class:`SampledFeedback`.
     """
     from ..control.baselines import DFLTracking, KanayamaTracking
-    from ..control.saturation import (CAP_SPEED, RELATIVE_CAP, UNICYCLE_CORRECTION_CAPS, CorrectionBound,
-                                      LateralErrorBound, unicycle_channels)
+    from ..control.saturation import (
+        CAP_SPEED,
+        RELATIVE_CAP,
+        UNICYCLE_CORRECTION_CAPS,
+        CorrectionBound,
+        LateralErrorBound,
+        unicycle_channels,
+    )
 
     if name not in ALL_CONTROLLERS:
         raise ValueError(f"unknown controller {name!r}; choose from {ALL_CONTROLLERS}")
@@ -235,42 +310,82 @@ def make_controller(name: str, plan: Plan, *, plant: ParametricPlant | None = No
     bounded = name.endswith("-bounded")
     if not (isinstance(position_noise, (int, float)) and math.isfinite(position_noise) and position_noise >= 0):
         raise ArgumentError(f"position_noise must be a standard deviation >= 0 (m), got {position_noise!r}")
-    if (name == "regular-bounded" and position_noise > 0
-            and _typical_speed(plan, t_final) <= NOISY_REGULAR_GAINS["max_speed"]):
+    if name == "regular-bounded" and position_noise > 0 and _typical_speed(plan, t_final) <= NOISY_REGULAR_GAINS["max_speed"]:
         g = NOISY_REGULAR_GAINS
-        omega = ((min(omega[0], g["omega"]), min(omega[1], g["omega"])) if isinstance(omega, (tuple, list))
-                 else min(omega, g["omega"]))
+        omega = (
+            (min(omega[0], g["omega"]), min(omega[1], g["omega"])) if isinstance(omega, (tuple, list)) else min(omega, g["omega"])
+        )
         kappa = min(kappa, g["kappa"])
         kappa_rate = None if kappa_rate is None else min(kappa_rate, g["kappa_rate"])
     bound = None
     if bounded:
         p = dict(zip(plant.parameter_names, plant.nominal))
-        bound = CorrectionBound(channels=unicycle_channels(p["R"], p["L"]),
-                                caps=UNICYCLE_CORRECTION_CAPS if correction_caps is None else correction_caps,
-                                torque_limit=torque_limit, relative=RELATIVE_CAP, speed_scale=CAP_SPEED)
+        bound = CorrectionBound(
+            channels=unicycle_channels(p["R"], p["L"]),
+            caps=UNICYCLE_CORRECTION_CAPS if correction_caps is None else correction_caps,
+            torque_limit=torque_limit,
+            relative=RELATIVE_CAP,
+            speed_scale=CAP_SPEED,
+        )
         if kappa_rate is not None:
             kappa = max(kappa, kappa_rate / _typical_speed(plan, t_final))
     elif torque_limit is not None:
         bound = CorrectionBound(torque_limit=torque_limit)
-    opts: dict[str, Any] = dict(bound=bound, delay_steps=delay_steps, predictor=plant if delay_steps else None,
-                sample_time=dt if delay_steps else None)
+    opts: dict[str, Any] = dict(
+        bound=bound, delay_steps=delay_steps, predictor=plant if delay_steps else None, sample_time=dt if delay_steps else None
+    )
     if name in ("regular", "regular-continuous", "regular-bounded"):
-        law = FastLaw(regular_law(direction=travel_direction(plan), omega=omega, zeta=zeta, kappa=kappa,
-                                  max_heading_correction=max_heading_correction), plan.reference)
+        law = FastLaw(
+            regular_law(
+                direction=travel_direction(plan),
+                omega=omega,
+                zeta=zeta,
+                kappa=kappa,
+                max_heading_correction=max_heading_correction,
+            ),
+            plan.reference,
+        )
         return law if name == "regular-continuous" else SampledFeedback(law, plan.state, **opts)
     ff = FastLaw(regular_law(direction=travel_direction(plan)), plan.reference)
-    lqr = LQRTracking(plant=plant, feedforward=ff, plan=plan, Q=LQR_Q if Q is None else Q,
-                      R=LQR_R if R is None else R, t_final=t_final, sample_time=dt)
+    lqr = LQRTracking(
+        plant=plant,
+        feedforward=ff,
+        plan=plan,
+        Q=LQR_Q if Q is None else Q,
+        R=LQR_R if R is None else R,
+        t_final=t_final,
+        sample_time=dt,
+    )
     lqr.gains  # noqa: B018 -- designed here, before any worker is forked
     return SampledFeedback(LateralErrorBound(lqr) if bounded else lqr, plan.state, **opts)
 
 
-def _controller(name: str, plan: Plan, *, omega: float, zeta: float, kappa: float,
-                max_heading_correction: float | None = None, plant: ParametricPlant | None = None,
-                dt: float = 5e-3, t_final: float = 5.0, **options):
+def _controller(
+    name: str,
+    plan: Plan,
+    *,
+    omega: float,
+    zeta: float,
+    kappa: float,
+    max_heading_correction: float | None = None,
+    plant: ParametricPlant | None = None,
+    dt: float = 5e-3,
+    t_final: float = 5.0,
+    **options,
+):
     """Kept for callers of the earlier private API: :func:`make_controller`."""
-    return make_controller(name, plan, plant=plant, dt=dt, t_final=t_final, omega=omega, zeta=zeta, kappa=kappa,
-                           max_heading_correction=max_heading_correction, **options)
+    return make_controller(
+        name,
+        plan,
+        plant=plant,
+        dt=dt,
+        t_final=t_final,
+        omega=omega,
+        zeta=zeta,
+        kappa=kappa,
+        max_heading_correction=max_heading_correction,
+        **options,
+    )
 
 
 class _PlainProgress:
@@ -433,10 +548,16 @@ def run_case(context: StudyContext, case: tuple[int, int]) -> list[CaseRun]:
         q_ref0, qd_ref0 = plan.initial_state()
         ideal = {k: v for k, v in opts.items() if k in ("reference_path", "divergence_error")}
         for c, law in su.ctrls.items():
-            ro = ctx.rollout_fn(plant, law, q_ref0, qd_ref0, t_final=T, dt=ctx.dt,
-                                **({"t0": t0} if t0 else {}), **ideal)
-            out.append(CaseRun(c, tracking_metrics(plan, ro, window=window, divergence_error=dist.divergence_error).as_dict(),
-                               None, None, None))
+            ro = ctx.rollout_fn(plant, law, q_ref0, qd_ref0, t_final=T, dt=ctx.dt, **({"t0": t0} if t0 else {}), **ideal)
+            out.append(
+                CaseRun(
+                    c,
+                    tracking_metrics(plan, ro, window=window, divergence_error=dist.divergence_error).as_dict(),
+                    None,
+                    None,
+                    None,
+                )
+            )
         return out
     n, ekf, N = plant.n, su.ekf, su.N
     q_ref0, qd_ref0 = plan.initial_state()
@@ -449,14 +570,33 @@ def run_case(context: StudyContext, case: tuple[int, int]) -> list[CaseRun]:
     if ekf is not None and (any(dist.position_bias) or dist.heading_bias):
         opts["measurement_bias"] = dist.measurement_bias
     for c, law in su.ctrls.items():
-        ro = ctx.rollout_fn(plant, law, su.q0, su.qd0, t_final=T, dt=ctx.dt, true_parameters=ctx.p_true,
-                            estimator=ekf, zhat0=np.concatenate([q_ref0, qd_ref0]),
-                            P0=P0 if ekf is not None else None, sensor_noise=sensor_noise,
-                            process_force=force, torque_limit=dist.torque_limit,
-                            **({"t0": t0} if t0 else {}), **opts)
+        ro = ctx.rollout_fn(
+            plant,
+            law,
+            su.q0,
+            su.qd0,
+            t_final=T,
+            dt=ctx.dt,
+            true_parameters=ctx.p_true,
+            estimator=ekf,
+            zhat0=np.concatenate([q_ref0, qd_ref0]),
+            P0=P0 if ekf is not None else None,
+            sensor_noise=sensor_noise,
+            process_force=force,
+            torque_limit=dist.torque_limit,
+            **({"t0": t0} if t0 else {}),
+            **opts,
+        )
         e = np.hypot(ro.z[:, 0] - su.ev["xi"], ro.z[:, 1] - su.ev["eta"])
-        out.append(CaseRun(c, tracking_metrics(plan, ro, window=window, divergence_error=dist.divergence_error).as_dict(), e,
-                           ro.z[:, :2].copy() if i == 0 else None, ro.t))
+        out.append(
+            CaseRun(
+                c,
+                tracking_metrics(plan, ro, window=window, divergence_error=dist.divergence_error).as_dict(),
+                e,
+                ro.z[:, :2].copy() if i == 0 else None,
+                ro.t,
+            )
+        )
     return out
 
 
@@ -509,8 +649,9 @@ def _resolve_trajectories(trajectories, t_final: float) -> list[tuple[str, Plan,
                 raise ArgumentError(f"unknown trajectory {tr!r}; choose from {sorted(TRAJECTORIES)} or pass a ukdyn.Plan")
             plan = TRAJECTORIES[tr]()
         else:
-            raise ArgumentError(f"a trajectory is a name {sorted(TRAJECTORIES)}, a ukdyn.Plan or (either, T), "
-                            f"got {type(tr).__name__}")
+            raise ArgumentError(
+                f"a trajectory is a name {sorted(TRAJECTORIES)}, a ukdyn.Plan or (either, T), got {type(tr).__name__}"
+            )
         out.append((plan.name, plan, float(T)))
     names = [nm for nm, _, _ in out]
     dup = sorted({nm for nm in names if names.count(nm) > 1})
@@ -520,15 +661,30 @@ def _resolve_trajectories(trajectories, t_final: float) -> list[tuple[str, Plan,
 
 
 @refuses_text(text=("trajectories", "controllers"))
-def robustness_study(*, trajectories: Sequence = ("ellipse", "eight"), runs: int = 10, seed: int = 0,
-                     disturbances: Disturbances = COMBINED, controllers: Sequence[str] = CONTROLLERS,
-                     t_final: float = 5.0, dt: float = 5e-3, window: tuple[float, float] | None = None,
-                     omega: float = 40.0, zeta: float = 1.0, kappa: float = 8.0, accel_std: float = 20.0,
-                     include_ideal: bool = True, progress: bool = False,
-                     rollout_fn: Callable = rollout, workers: int | None = None,
-                     max_heading_correction: float | None = None, declare_torque_limit: bool = True,
-                     declare_delay: bool = True, correction_caps: tuple[float, float] | None = None,
-                     declare_noise: bool = True) -> StudyResult:
+def robustness_study(
+    *,
+    trajectories: Sequence = ("ellipse", "eight"),
+    runs: int = 10,
+    seed: int = 0,
+    disturbances: Disturbances = COMBINED,
+    controllers: Sequence[str] = CONTROLLERS,
+    t_final: float = 5.0,
+    dt: float = 5e-3,
+    window: tuple[float, float] | None = None,
+    omega: float = 40.0,
+    zeta: float = 1.0,
+    kappa: float = 8.0,
+    accel_std: float = 20.0,
+    include_ideal: bool = True,
+    progress: bool = False,
+    rollout_fn: Callable = rollout,
+    workers: int | None = None,
+    max_heading_correction: float | None = None,
+    declare_torque_limit: bool = True,
+    declare_delay: bool = True,
+    correction_caps: tuple[float, float] | None = None,
+    declare_noise: bool = True,
+) -> StudyResult:
     """Run every controller on the ideal case and on ``runs`` perturbed cases per trajectory.
 
     Parameters
@@ -583,16 +739,32 @@ def robustness_study(*, trajectories: Sequence = ("ellipse", "eight"), runs: int
         diverged.
     """
     if isinstance(runs, bool) or not isinstance(runs, (int, np.integer)) or not 1 <= runs <= MAX_RUNS:
-        raise ArgumentError(f"runs must be an integer from 1 to {MAX_RUNS} (every run's error history is kept in "
-                            f"memory, ~50 kB each), got {runs!r:.40}; for larger studies use ukdyn sweep, which "
-                            "streams its results to disk")
+        raise ArgumentError(
+            f"runs must be an integer from 1 to {MAX_RUNS} (every run's error history is kept in "
+            f"memory, ~50 kB each), got {runs!r:.40}; for larger studies use ukdyn sweep, which "
+            "streams its results to disk"
+        )
     resolve_workers(workers, 1)  # refuse a bad value before any work
-    ctx = build_study_context(trajectories=trajectories, seed=seed, disturbances=disturbances, controllers=controllers,
-                              t_final=t_final, dt=dt, window=window, omega=omega, zeta=zeta, kappa=kappa,
-                              accel_std=accel_std, rollout_fn=rollout_fn, max_heading_correction=max_heading_correction,
-                              declare_torque_limit=declare_torque_limit, declare_delay=declare_delay,
-                              correction_caps=correction_caps, declare_noise=declare_noise,
-                              progress=progress)
+    ctx = build_study_context(
+        trajectories=trajectories,
+        seed=seed,
+        disturbances=disturbances,
+        controllers=controllers,
+        t_final=t_final,
+        dt=dt,
+        window=window,
+        omega=omega,
+        zeta=zeta,
+        kappa=kappa,
+        accel_std=accel_std,
+        rollout_fn=rollout_fn,
+        max_heading_correction=max_heading_correction,
+        declare_torque_limit=declare_torque_limit,
+        declare_delay=declare_delay,
+        correction_caps=correction_caps,
+        declare_noise=declare_noise,
+        progress=progress,
+    )
     setups = ctx.setups
     global _CASE_CONTEXT
     _CASE_CONTEXT = ctx
@@ -616,7 +788,7 @@ def robustness_study(*, trajectories: Sequence = ("ellipse", "eight"), runs: int
             if bar is not None:
                 bar.update(len(here[c0]))
         rest = fork_map(_run_case, [c for c in cases if c not in here], workers)
-        for (j, i) in cases:
+        for j, i in cases:
             out = here[(j, i)] if (j, i) in here else next(rest)
             tr = setups[j].name
             for c, met, e, path, tt in out:
@@ -634,20 +806,39 @@ def robustness_study(*, trajectories: Sequence = ("ellipse", "eight"), runs: int
         if bar is not None:
             bar.close()
     # t_grid: the time grid of the first run
-    return StudyResult(rows=rows, t=cast(np.ndarray, t_grid), errors={k: np.array(v) for k, v in errors.items()},
-                       paths=paths, references=study_references(ctx), settings=study_settings(ctx, runs),
-                       times=times)
+    return StudyResult(
+        rows=rows,
+        t=cast(np.ndarray, t_grid),
+        errors={k: np.array(v) for k, v in errors.items()},
+        paths=paths,
+        references=study_references(ctx),
+        settings=study_settings(ctx, runs),
+        times=times,
+    )
 
 
 @refuses_text(text=("trajectories", "controllers"))
-def build_study_context(*, trajectories: Sequence = ("ellipse", "eight"), seed: int = 0,
-                        disturbances: Disturbances = COMBINED, controllers: Sequence[str] = CONTROLLERS,
-                        t_final: float = 5.0, dt: float = 5e-3, window: tuple[float, float] | None = None,
-                        omega: float | tuple[float, float] = 40.0, zeta: float | tuple[float, float] = 1.0,
-                        kappa: float = 8.0, accel_std: float = 20.0, rollout_fn: Callable = rollout,
-                        max_heading_correction: float | None = None, declare_torque_limit: bool = True,
-                        declare_delay: bool = True, correction_caps: tuple[float, float] | None = None,
-                        declare_noise: bool = True, progress: bool = False) -> StudyContext:
+def build_study_context(
+    *,
+    trajectories: Sequence = ("ellipse", "eight"),
+    seed: int = 0,
+    disturbances: Disturbances = COMBINED,
+    controllers: Sequence[str] = CONTROLLERS,
+    t_final: float = 5.0,
+    dt: float = 5e-3,
+    window: tuple[float, float] | None = None,
+    omega: float | tuple[float, float] = 40.0,
+    zeta: float | tuple[float, float] = 1.0,
+    kappa: float = 8.0,
+    accel_std: float = 20.0,
+    rollout_fn: Callable = rollout,
+    max_heading_correction: float | None = None,
+    declare_torque_limit: bool = True,
+    declare_delay: bool = True,
+    correction_caps: tuple[float, float] | None = None,
+    declare_noise: bool = True,
+    progress: bool = False,
+) -> StudyContext:
     """Validate the options of a robustness study and build its plant, estimators and controllers.
 
     The arguments are those of :func:`robustness_study` (without the number
@@ -696,8 +887,7 @@ def build_study_context(*, trajectories: Sequence = ("ellipse", "eight"), seed: 
         window outside the run.
     """
     if isinstance(trajectories, str) or isinstance(controllers, str):
-        raise ArgumentError("trajectories and controllers must be sequences of names, e.g. ('ellipse',), "
-                            "not a single string")
+        raise ArgumentError("trajectories and controllers must be sequences of names, e.g. ('ellipse',), not a single string")
     trajs = _resolve_trajectories(trajectories, t_final)
     for c in controllers:
         if not isinstance(c, str) or c not in ALL_CONTROLLERS:
@@ -706,31 +896,74 @@ def build_study_context(*, trajectories: Sequence = ("ellipse", "eight"), seed: 
     for nm, plan, T in trajs:
         w = (plan.t0 + 0.4 * T, plan.t0 + T) if window is None else (float(window[0]), float(window[1]))
         if not (w[0] <= w[1] and w[0] <= plan.t0 + T and w[1] > plan.t0):
-            raise ArgumentError(f"window {w} must satisfy start <= end and overlap the run ({plan.t0}, {plan.t0 + T}] s "
-                                f"of {nm!r}; pass window=(start, end) or leave the default (the last 60 % of the run)")
+            raise ArgumentError(
+                f"window {w} must satisfy start <= end and overlap the run ({plan.t0}, {plan.t0 + T}] s "
+                f"of {nm!r}; pass window=(start, end) or leave the default (the last 60 % of the run)"
+            )
         windows[nm] = w
     plant = default_plant()
     p_true = plant.parameters(scale=disturbances.parameter_scale)
-    declared: dict[str, Any] = {"torque_limit": disturbances.torque_limit if declare_torque_limit else None,
-                "delay_steps": disturbances.delay_steps if declare_delay else 0,
-                "position_noise": disturbances.position_noise if declare_noise else 0.0}
+    declared: dict[str, Any] = {
+        "torque_limit": disturbances.torque_limit if declare_torque_limit else None,
+        "delay_steps": disturbances.delay_steps if declare_delay else 0,
+        "position_noise": disturbances.position_noise if declare_noise else 0.0,
+    }
     setups = []
     for nm, plan, T in trajs:
         _say(progress, f"{nm}: deriving and building the controllers {', '.join(controllers)} ...")
         q0, qd0 = perturbed_initial_state(plan, disturbances)
         ekf = make_ekf(plant, dt, disturbances, accel_std=accel_std) if disturbances.estimated else None
         N = round(T / dt)
-        setups.append(StudySetup(name=nm, plan=plan, q0=q0, qd0=qd0, ekf=ekf, N=N,
-                                 ctrls={c: make_controller(c, plan, omega=omega, zeta=zeta, kappa=kappa,
-                                                           max_heading_correction=max_heading_correction,
-                                                           plant=plant, dt=dt, t_final=plan.t0 + T,
-                                                           correction_caps=correction_caps, **declared)
-                                        for c in controllers},
-                                 ev=plan.evaluate(plan.t0 + dt * np.arange(N + 1)), t_final=T, window=windows[nm]))
-    options = {"controllers": list(controllers), "omega": omega, "zeta": zeta, "kappa": kappa,
-               "max_heading_correction": max_heading_correction, "accel_std": accel_std, "declared": declared}
-    return StudyContext(plant=plant, p_true=p_true, setups=setups, seed=seed, disturbances=disturbances,
-                        t_final=t_final, dt=dt, window=windows[trajs[0][0]], rollout_fn=rollout_fn, options=options)
+        setups.append(
+            StudySetup(
+                name=nm,
+                plan=plan,
+                q0=q0,
+                qd0=qd0,
+                ekf=ekf,
+                N=N,
+                ctrls={
+                    c: make_controller(
+                        c,
+                        plan,
+                        omega=omega,
+                        zeta=zeta,
+                        kappa=kappa,
+                        max_heading_correction=max_heading_correction,
+                        plant=plant,
+                        dt=dt,
+                        t_final=plan.t0 + T,
+                        correction_caps=correction_caps,
+                        **declared,
+                    )
+                    for c in controllers
+                },
+                ev=plan.evaluate(plan.t0 + dt * np.arange(N + 1)),
+                t_final=T,
+                window=windows[nm],
+            )
+        )
+    options = {
+        "controllers": list(controllers),
+        "omega": omega,
+        "zeta": zeta,
+        "kappa": kappa,
+        "max_heading_correction": max_heading_correction,
+        "accel_std": accel_std,
+        "declared": declared,
+    }
+    return StudyContext(
+        plant=plant,
+        p_true=p_true,
+        setups=setups,
+        seed=seed,
+        disturbances=disturbances,
+        t_final=t_final,
+        dt=dt,
+        window=windows[trajs[0][0]],
+        rollout_fn=rollout_fn,
+        options=options,
+    )
 
 
 @refuses_text()
@@ -746,19 +979,36 @@ def study_settings(context: StudyContext, runs: int) -> dict:
     """
     ctx, o = context, context.options
     omega, zeta = o["omega"], o["zeta"]
-    settings = {"trajectories": [su.name for su in ctx.setups], "runs": runs, "seed": ctx.seed,
-                "controllers": list(o["controllers"]), "t_final": ctx.t_final, "dt": ctx.dt, "window": list(ctx.window),
-                "omega": list(omega) if isinstance(omega, (tuple, list)) else omega,
-                "zeta": list(zeta) if isinstance(zeta, (tuple, list)) else zeta,
-                "kappa": o["kappa"], "max_heading_correction": o["max_heading_correction"], "accel_std": o["accel_std"],
-                "disturbances": {k: (dict(v) if isinstance(v, Mapping) else (list(v) if isinstance(v, tuple) else v))
-                                 for k, v in asdict(ctx.disturbances).items()},
-                "declared": o["declared"]}
+    settings = {
+        "trajectories": [su.name for su in ctx.setups],
+        "runs": runs,
+        "seed": ctx.seed,
+        "controllers": list(o["controllers"]),
+        "t_final": ctx.t_final,
+        "dt": ctx.dt,
+        "window": list(ctx.window),
+        "omega": list(omega) if isinstance(omega, (tuple, list)) else omega,
+        "zeta": list(zeta) if isinstance(zeta, (tuple, list)) else zeta,
+        "kappa": o["kappa"],
+        "max_heading_correction": o["max_heading_correction"],
+        "accel_std": o["accel_std"],
+        "disturbances": {
+            k: (dict(v) if isinstance(v, Mapping) else (list(v) if isinstance(v, tuple) else v))
+            for k, v in asdict(ctx.disturbances).items()
+        },
+        "declared": o["declared"],
+    }
     same_window = len({su.window for su in ctx.setups}) == 1
     if not same_window or any(su.t_final != ctx.t_final for su in ctx.setups):
-        settings["per_trajectory"] = {su.name: {"t_final": su.t_final, "window": list(su.window),
-                                                "path": [str(su.plan.path.xi), str(su.plan.path.eta)],
-                                                "gamma(t)": str(su.plan.law.gamma)} for su in ctx.setups}
+        settings["per_trajectory"] = {
+            su.name: {
+                "t_final": su.t_final,
+                "window": list(su.window),
+                "path": [str(su.plan.path.xi), str(su.plan.path.eta)],
+                "gamma(t)": str(su.plan.law.gamma),
+            }
+            for su in ctx.setups
+        }
     return settings
 
 
@@ -797,30 +1047,58 @@ def _report(res: StudyResult, out: Path, figures: list[str]) -> str:
     rows = []
     for key, d in res.summary().items():
         md, wr, ideal = d["median"], d["worst"], d["ideal"]
-        bounded = sum(1 for r in res.rows if f"{r['trajectory']}/{r['controller']}" == key and r["case"] != "ideal"
-                      and math.isfinite(r["pos_rms"]) and not r["failed"])
-        rows.append([key, ideal.get("x_rms", float("nan")), ideal.get("y_rms", float("nan")), f"{bounded}/{d['runs']}",
-                     md.get("pos_rms", float("nan")), wr.get("pos_rms", float("nan")),
-                     md.get("final_error", float("nan")), wr.get("final_error", float("nan")),
-                     wr.get("peak_torque", float("nan"))])
+        bounded = sum(
+            1
+            for r in res.rows
+            if f"{r['trajectory']}/{r['controller']}" == key
+            and r["case"] != "ideal"
+            and math.isfinite(r["pos_rms"])
+            and not r["failed"]
+        )
+        rows.append(
+            [
+                key,
+                ideal.get("x_rms", float("nan")),
+                ideal.get("y_rms", float("nan")),
+                f"{bounded}/{d['runs']}",
+                md.get("pos_rms", float("nan")),
+                wr.get("pos_rms", float("nan")),
+                md.get("final_error", float("nan")),
+                wr.get("final_error", float("nan")),
+                wr.get("peak_torque", float("nan")),
+            ]
+        )
     w = res.settings["window"]
     table = ReportTable(
         "Summary over the Monte-Carlo runs",
-        ["trajectory/controller", "ideal x_RMS [m]", "ideal y_RMS [m]", "finite runs", "median position RMS [m]",
-         "worst position RMS [m]", "median final error [m]", "worst final error [m]", "worst peak torque [N m]"],
-        rows, note=f"Position RMS over t ∈ [{w[0]:g}, {w[1]:g}] s; 'inf' marks a run that diverged or failed.",
-        float_format="{:.3e}")
-    caps = {"error_vs_time.png": "position error ‖p − r‖ over time: median and min–max of the bounded runs",
-            "paths.png": "paths of Monte-Carlo run 0 against the reference",
-            "error_distribution.png": "distribution of the windowed position RMS"}
-    write_html_report(out, "ukdyn robustness study", [ReportFigure(out / f, caps.get(f, f)) for f in figures],
-                      [table], res.settings)
+        [
+            "trajectory/controller",
+            "ideal x_RMS [m]",
+            "ideal y_RMS [m]",
+            "finite runs",
+            "median position RMS [m]",
+            "worst position RMS [m]",
+            "median final error [m]",
+            "worst final error [m]",
+            "worst peak torque [N m]",
+        ],
+        rows,
+        note=f"Position RMS over t ∈ [{w[0]:g}, {w[1]:g}] s; 'inf' marks a run that diverged or failed.",
+        float_format="{:.3e}",
+    )
+    caps = {
+        "error_vs_time.png": "position error ‖p − r‖ over time: median and min–max of the bounded runs",
+        "paths.png": "paths of Monte-Carlo run 0 against the reference",
+        "error_distribution.png": "distribution of the windowed position RMS",
+    }
+    write_html_report(
+        out, "ukdyn robustness study", [ReportFigure(out / f, caps.get(f, f)) for f in figures], [table], res.settings
+    )
     return "report.html"
 
 
 @refuses_text(text=("out_dir",))
-def write_study(res: StudyResult, out_dir: str | os.PathLike, *, figures: bool = True,
-                overwrite: bool = False) -> Path:
+def write_study(res: StudyResult, out_dir: str | os.PathLike, *, figures: bool = True, overwrite: bool = False) -> Path:
     """Write ``results.csv``, ``summary.json`` and the figures atomically.
 
     Everything is written to a temporary directory next to ``out_dir`` and
@@ -859,6 +1137,7 @@ def write_study(res: StudyResult, out_dir: str | os.PathLike, *, figures: bool =
             except Exception as exc:  # noqa: BLE001 - keep the tables, report the figure problem
                 extra["figures_error"] = f"{type(exc).__name__}: {exc}"
                 warnings.warn(f"robustness figures not written: {extra['figures_error']}", RuntimeWarning, stacklevel=2)
-        write_json(tmp / "summary.json",
-                   _json_safe({"settings": res.settings, "summary": res.summary(), "files": files, **extra}))
+        write_json(
+            tmp / "summary.json", _json_safe({"settings": res.settings, "summary": res.summary(), "files": files, **extra})
+        )
     return out

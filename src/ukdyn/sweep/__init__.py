@@ -14,14 +14,26 @@ Install the optional pieces with ``pip install 'ukdyn[sweep]'`` (dask.distribute
 from .report import write_report
 from .runner import SweepError, SweepOutcome, run_sweep, validate
 from .schema import (
-           Scenario,
-           ScenarioError,
-           builtin_scenario_path,
-           builtin_scenarios,
-           load_scenario,
-           parse_scenario,
+    Scenario,
+    ScenarioError,
+    builtin_scenario_path,
+    builtin_scenarios,
+    load_scenario,
+    parse_scenario,
 )
 from .storage import read_results
 
-__all__ = ["Scenario", "ScenarioError", "SweepError", "SweepOutcome", "builtin_scenario_path", "builtin_scenarios",
-           "load_scenario", "parse_scenario", "read_results", "run_sweep", "validate", "write_report"]
+__all__ = [
+    "Scenario",
+    "ScenarioError",
+    "SweepError",
+    "SweepOutcome",
+    "builtin_scenario_path",
+    "builtin_scenarios",
+    "load_scenario",
+    "parse_scenario",
+    "read_results",
+    "run_sweep",
+    "validate",
+    "write_report",
+]

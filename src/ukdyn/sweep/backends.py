@@ -66,8 +66,9 @@ class LocalBackend:
             return f"in-process (local backend, {self.workers} forked workers)"
         return "in-process (local backend)"
 
-    def run(self, data: dict, fingerprint: str, chunk_size: int, chunks: Sequence[int],
-            partial: Partial = None) -> Iterator[tuple[int, dict]]:
+    def run(
+        self, data: dict, fingerprint: str, chunk_size: int, chunks: Sequence[int], partial: Partial = None
+    ) -> Iterator[tuple[int, dict]]:
         def here(c: int) -> dict:
             rep = (lambda n, c=c: partial(c, n)) if partial is not None else None
             return run_chunk(data, fingerprint, c, chunk_size, kernel_threads=self.kernel_threads, report=rep)
@@ -110,8 +111,9 @@ def _forked_chunk(c: int) -> dict:
     return run_chunk(data, fingerprint, c, chunk_size, kernel_threads=kernel_threads)
 
 
-def _dask_chunk(data: dict, fingerprint: str, chunk: int, chunk_size: int, kernel_threads: int | None,
-                topic: str, model: bytes | None = None) -> dict:
+def _dask_chunk(
+    data: dict, fingerprint: str, chunk: int, chunk_size: int, kernel_threads: int | None, topic: str, model: bytes | None = None
+) -> dict:
     """The Dask task of one chunk: :func:`run_chunk` with progress events (at most ~2 per second)."""
     from distributed import get_worker
 
@@ -127,8 +129,7 @@ def _dask_chunk(data: dict, fingerprint: str, chunk: int, chunk_size: int, kerne
             last[0] = now
             worker.log_event(topic, (chunk, n))
 
-    return run_chunk(data, fingerprint, chunk, chunk_size, kernel_threads=kernel_threads, report=report,
-                     model=model)
+    return run_chunk(data, fingerprint, chunk, chunk_size, kernel_threads=kernel_threads, report=report, model=model)
 
 
 class DaskBackend:
@@ -152,15 +153,23 @@ class DaskBackend:
 
     name = "dask"
 
-    def __init__(self, *, scheduler: str | None = None, workers: int | None = None, client=None,
-                 retries: int = 2, kernel_threads: int | None = 1) -> None:
+    def __init__(
+        self,
+        *,
+        scheduler: str | None = None,
+        workers: int | None = None,
+        client=None,
+        retries: int = 2,
+        kernel_threads: int | None = 1,
+    ) -> None:
         try:
             from distributed import Client, LocalCluster
         except ImportError as exc:
             from .storage import MissingDependencyError
 
-            raise MissingDependencyError("the Dask backend needs dask.distributed: pip install 'ukdyn[sweep]' "
-                                         "(or run with --backend local)") from exc
+            raise MissingDependencyError(
+                "the Dask backend needs dask.distributed: pip install 'ukdyn[sweep]' (or run with --backend local)"
+            ) from exc
         self._own = client is None
         self.cluster = None
         self._client = client
@@ -174,8 +183,9 @@ class DaskBackend:
                         self._client = Client(scheduler)
                     else:
                         n = workers or machine_workers()
-                        self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                                                    dashboard_address=None, silence_logs=40)
+                        self.cluster = LocalCluster(
+                            n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None, silence_logs=40
+                        )
                         self._client = Client(self.cluster)
                 except BaseException as exc:  # noqa: BLE001 - re-raised by the first use
                     self._error = exc
@@ -209,8 +219,9 @@ class DaskBackend:
         except Exception:  # noqa: BLE001 - a scheduler that does not answer: assume one
             return 1
 
-    def run(self, data: dict, fingerprint: str, chunk_size: int, chunks: Sequence[int],
-            partial: Partial = None) -> Iterator[tuple[int, dict]]:
+    def run(
+        self, data: dict, fingerprint: str, chunk_size: int, chunks: Sequence[int], partial: Partial = None
+    ) -> Iterator[tuple[int, dict]]:
         from distributed import as_completed
 
         # the model derived here (while the cluster started), a few kB: workers compile from it (kernels
@@ -218,6 +229,7 @@ class DaskBackend:
         blob = model_blob(data, fingerprint)
         topic = f"ukdyn-sweep-{fingerprint}-{os.getpid()}"
         if partial is not None:
+
             def handler(event) -> None:
                 _, (c, n) = event
                 partial(int(c), int(n))
@@ -229,9 +241,19 @@ class DaskBackend:
         keyof: dict = {}
 
         def submit(c: int):
-            f = self.client.submit(_dask_chunk, payload, fingerprint, c, chunk_size, self.kernel_threads, topic, blob,
-                                   key=f"ukdyn-sweep-{fingerprint}-{chunk_size}-{c}", retries=self.retries,
-                                   pure=False)
+            f = self.client.submit(
+                _dask_chunk,
+                payload,
+                fingerprint,
+                c,
+                chunk_size,
+                self.kernel_threads,
+                topic,
+                blob,
+                key=f"ukdyn-sweep-{fingerprint}-{chunk_size}-{c}",
+                retries=self.retries,
+                pure=False,
+            )
             keyof[f.key] = c
             return f
 

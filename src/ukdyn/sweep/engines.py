@@ -76,11 +76,11 @@ class TrackingJob:
         self.metrics = list(st["metrics"])
         self.model: ResolvedModel = resolve_model(data["model"]) if model is None else model
         self.plans = build_plans(data["trajectory"])
-        self.names = trajectory_names(data["trajectory"]) or [data["model"].get("gallery")
-                                                             or data["model"].get("entry_point", "model")]
+        self.names = trajectory_names(data["trajectory"]) or [
+            data["model"].get("gallery") or data["model"].get("entry_point", "model")
+        ]
         self.controllers = tuple(data["controller"]["names"])
-        self.perts = [(g, n, s) for g in ("parameters", "q0", "qd0")
-                      for n, s in data.get("perturbations", {}).get(g, {}).items()]
+        self.perts = [(g, n, s) for g in ("parameters", "q0", "qd0") for n, s in data.get("perturbations", {}).get(g, {}).items()]
         self.grids = grid_points(data)
         self.grid_shape = tuple(len(v) for _, _, v in self.grids) or (1,)
         self._compiled: dict[int, object] = {}
@@ -105,8 +105,7 @@ class TrackingJob:
             if plan is not None:
                 c = plant.coords
                 outputs = {"x": c.q[0] - sp.Function("xi")(c.t), "y": c.q[1] - sp.Function("eta")(c.t)}
-            cs = compile_system(plant, law=m.law if self.controllers != ("none",) else None,
-                                reference=plan, outputs=outputs)
+            cs = compile_system(plant, law=m.law if self.controllers != ("none",) else None, reference=plan, outputs=outputs)
             self._compiled[j] = cs
         return cs
 
@@ -142,8 +141,7 @@ class TrackingJob:
                 continue
             u = U[:, ri]
             ri += 1
-            V[:, col] = (s["mean"] + s["std"] * ndtri(u) if s["dist"] == "normal"
-                         else s["low"] + (s["high"] - s["low"]) * u)
+            V[:, col] = s["mean"] + s["std"] * ndtri(u) if s["dist"] == "normal" else s["low"] + (s["high"] - s["low"]) * u
         return {"j": J, "g": G, "i": R, "values": V}
 
     def state_and_params(self, j: int, values: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -223,10 +221,12 @@ class TrackingJob:
                 cols[f"zf.{nm}"] = zf[:, i]
             for i, nm in enumerate(self.coords):
                 cols[f"zf.{nm}_d"] = zf[:, n + i]
-        metric_cols = [k for k in cols if k in ("x_rms", "y_rms", "final_error", "final_heading_error")
-                       or k.startswith("zf.")]
-        bad = (status == 0) & ~np.all(np.isfinite(np.column_stack([cols[k] for k in metric_cols])), axis=1) \
-            if metric_cols else np.zeros(B, bool)
+        metric_cols = [k for k in cols if k in ("x_rms", "y_rms", "final_error", "final_heading_error") or k.startswith("zf.")]
+        bad = (
+            (status == 0) & ~np.all(np.isfinite(np.column_stack([cols[k] for k in metric_cols])), axis=1)
+            if metric_cols
+            else np.zeros(B, bool)
+        )
         status = np.where(bad, -2, status)
         cols["status"] = status
         cols["status_name"] = _status_names(status)
@@ -243,8 +243,9 @@ class TrackingJob:
         n = self.n
         for b, r in enumerate(rows):
             try:
-                res = simulate(self.model.plant, Q0[b], QD0[b], t_final=self.t_final, dt=self.dt, t0=t0,
-                               controller=self.model.controller)
+                res = simulate(
+                    self.model.plant, Q0[b], QD0[b], t_final=self.t_final, dt=self.dt, t0=t0, controller=self.model.controller
+                )
             except (ValueError, ArithmeticError) as exc:  # a ukdyn error at the start (e.g. an
                 # inconsistent perturbed initial state): a failed row with the reason
                 status[r], fail_time[r], messages[r] = -1, t0, f"{type(exc).__name__}: {exc}"[:500]
@@ -259,10 +260,14 @@ class TrackingJob:
 
     def notes(self) -> list[str]:
         if self.model.compiled:
-            return [f"{self.model.description}: compiled ukdyn.fast batch kernels "
-                    f"(RK4, dt = {self.dt}, {round(self.t_final / self.dt)} steps)"]
-        return [f"{self.model.description}: Python rollouts (ukdyn.simulate) inside the worker; this system's "
-                "controller is a Python callable, not a compiled UK/UEP law"]
+            return [
+                f"{self.model.description}: compiled ukdyn.fast batch kernels "
+                f"(RK4, dt = {self.dt}, {round(self.t_final / self.dt)} steps)"
+            ]
+        return [
+            f"{self.model.description}: Python rollouts (ukdyn.simulate) inside the worker; this system's "
+            "controller is a Python callable, not a compiled UK/UEP law"
+        ]
 
 
 def _reorder(P: np.ndarray, names: tuple[str, ...], target: tuple[str, ...]) -> np.ndarray:
@@ -305,12 +310,20 @@ class RobustnessJob:
         def g(v):
             return tuple(v) if isinstance(v, list) else v
 
-        self.ctx = build_study_context(trajectories=tuple(build_plans(data["trajectory"])), seed=int(st["seed"]),
-                                       disturbances=self.disturbances, controllers=self.controllers,
-                                       t_final=float(st["t_final"]), dt=float(st["dt"]),
-                                       window=tuple(st["window"]), omega=g(ct["omega"]), zeta=g(ct["zeta"]),
-                                       kappa=ct["kappa"], accel_std=ct["accel_std"],
-                                       max_heading_correction=ct.get("max_heading_correction"))
+        self.ctx = build_study_context(
+            trajectories=tuple(build_plans(data["trajectory"])),
+            seed=int(st["seed"]),
+            disturbances=self.disturbances,
+            controllers=self.controllers,
+            t_final=float(st["t_final"]),
+            dt=float(st["dt"]),
+            window=tuple(st["window"]),
+            omega=g(ct["omega"]),
+            zeta=g(ct["zeta"]),
+            kappa=ct["kappa"],
+            accel_std=ct["accel_std"],
+            max_heading_correction=ct.get("max_heading_correction"),
+        )
         self.metrics = list(st["metrics"])
 
     def run(self, layout: Layout, cases: range, report: Report) -> dict:
@@ -336,8 +349,9 @@ class RobustnessJob:
             done += len(self.controllers)
             if report is not None:
                 report(done)
-        cols: dict[str, Any] = {k: np.array(v, dtype=object if k in ("trajectory", "controller") else None)
-                                for k, v in rows.items()}
+        cols: dict[str, Any] = {
+            k: np.array(v, dtype=object if k in ("trajectory", "controller") else None) for k, v in rows.items()
+        }
         failed = cols.pop("_failed", cols.get("failed"))
         status = np.where(np.asarray(failed, float) > 0, -1, 0).astype(np.int64)
         cols["status"] = status
@@ -357,10 +371,13 @@ class RobustnessJob:
             what.append(f"plant-model mismatch {dict(d.parameter_scale)}")
         if d.torque_limit:
             what.append("torque saturation")
-        return [f"controller {c!r}: Python closed-loop rollout (ukdyn.control.rollout) inside the worker — "
-                f"{_WHY.get(c, 'a Python closed loop')}; not expressible in the ukdyn.fast batch kernels "
-                f"({', '.join(what) or 'closed loop'}); "
-                "issue 14 moves these to kernels" for c in self.controllers]
+        return [
+            f"controller {c!r}: Python closed-loop rollout (ukdyn.control.rollout) inside the worker — "
+            f"{_WHY.get(c, 'a Python closed loop')}; not expressible in the ukdyn.fast batch kernels "
+            f"({', '.join(what) or 'closed loop'}); "
+            "issue 14 moves these to kernels"
+            for c in self.controllers
+        ]
 
 
 # ----------------------------------------------------------------------------- entry points
@@ -403,8 +420,16 @@ def engine_notes(data: dict, fingerprint: str) -> list[str]:
     return get_job(data, fingerprint).notes()
 
 
-def run_chunk(data: dict, fingerprint: str, chunk: int, chunk_size: int, *, kernel_threads: int | None = None,
-              report: Report = None, model: bytes | None = None) -> dict:
+def run_chunk(
+    data: dict,
+    fingerprint: str,
+    chunk: int,
+    chunk_size: int,
+    *,
+    kernel_threads: int | None = None,
+    report: Report = None,
+    model: bytes | None = None,
+) -> dict:
     """Compute chunk ``chunk`` of the study: its result columns (one row per case and controller).
 
     Parameters
@@ -463,17 +488,30 @@ def semantic_problems(data: dict) -> list[tuple[str, str]]:
     for k in pert.get("parameters", {}):
         if k not in m.parameters:
             close = difflib.get_close_matches(k, params, n=1, cutoff=0.5)
-            out.append((f"perturbations.parameters.{k}", f"unknown parameter {k!r}; "
-                        + (f"did you mean {close[0]!r}?" if close else f"the model has {params}")))
+            out.append(
+                (
+                    f"perturbations.parameters.{k}",
+                    f"unknown parameter {k!r}; " + (f"did you mean {close[0]!r}?" if close else f"the model has {params}"),
+                )
+            )
         elif not m.compiled:
-            out.append((f"perturbations.parameters.{k}", "this system runs its own Python controller; "
-                        "only initial-state perturbations apply"))
+            out.append(
+                (
+                    f"perturbations.parameters.{k}",
+                    "this system runs its own Python controller; only initial-state perturbations apply",
+                )
+            )
     for g in ("q0", "qd0"):
         for k in pert.get(g, {}):
             if k not in m.coordinates:
                 close = difflib.get_close_matches(k, m.coordinates, n=1, cutoff=0.4)
-                out.append((f"perturbations.{g}.{k}", f"unknown coordinate {k!r}; "
-                            + (f"did you mean {close[0]!r}?" if close else f"coordinates are {list(m.coordinates)}")))
+                out.append(
+                    (
+                        f"perturbations.{g}.{k}",
+                        f"unknown coordinate {k!r}; "
+                        + (f"did you mean {close[0]!r}?" if close else f"coordinates are {list(m.coordinates)}"),
+                    )
+                )
     ini = data.get("initial", {})
     for g in ("q0", "qd0"):
         if g in ini and len(ini[g]) != len(m.coordinates):

@@ -78,22 +78,45 @@ def _from_object(obj: object, what: str) -> ResolvedModel:
 
     if isinstance(obj, DemoSpec):
         s = obj.system
-        return ResolvedModel(plant=s, law=None, controller=obj.controller, q0=np.asarray(obj.q0, float),
-                             qd0=np.asarray(obj.qd0, float), parameters=_params(s),
-                             coordinates=tuple(getattr(s, "coordinate_names", None)
-                                               or cast(MechanicalSystem, s).coords.names),
-                             description=f"{what}: {obj.description}")
+        return ResolvedModel(
+            plant=s,
+            law=None,
+            controller=obj.controller,
+            q0=np.asarray(obj.q0, float),
+            qd0=np.asarray(obj.qd0, float),
+            parameters=_params(s),
+            coordinates=tuple(getattr(s, "coordinate_names", None) or cast(MechanicalSystem, s).coords.names),
+            description=f"{what}: {obj.description}",
+        )
     law = getattr(obj, "law", None) if not isinstance(obj, TrackingLaw) else obj
     if isinstance(law, TrackingLaw):
         s = law.system
         plant = s.eliminate_constraints(on_manifold=True) if s.constraints else s
-        return ResolvedModel(plant=plant, law=law, controller=None, q0=None, qd0=None, parameters=_params(s),
-                             coordinates=tuple(s.coords.names), description=f"{what}: {s.name} + UK/UEP tracking law")
+        return ResolvedModel(
+            plant=plant,
+            law=law,
+            controller=None,
+            q0=None,
+            qd0=None,
+            parameters=_params(s),
+            coordinates=tuple(s.coords.names),
+            description=f"{what}: {s.name} + UK/UEP tracking law",
+        )
     if isinstance(obj, MechanicalSystem):
-        return ResolvedModel(plant=obj, law=None, controller=None, q0=None, qd0=None, parameters=_params(obj),
-                             coordinates=tuple(obj.coords.names), description=f"{what}: {obj.name}")
-    raise TypeError(f"{what} returned {type(obj).__name__}; it must return a MechanicalSystem, a TrackingLaw "
-                    "(or an object with .law) or a gallery DemoSpec")
+        return ResolvedModel(
+            plant=obj,
+            law=None,
+            controller=None,
+            q0=None,
+            qd0=None,
+            parameters=_params(obj),
+            coordinates=tuple(obj.coords.names),
+            description=f"{what}: {obj.name}",
+        )
+    raise TypeError(
+        f"{what} returned {type(obj).__name__}; it must return a MechanicalSystem, a TrackingLaw "
+        "(or an object with .law) or a gallery DemoSpec"
+    )
 
 
 def resolve_model(model: dict) -> ResolvedModel:
@@ -113,9 +136,16 @@ def resolve_model(model: dict) -> ResolvedModel:
             raise KeyError(f"unknown unicycle parameters {unknown}; Table 1 has {sorted(TABLE1)}")
         pars = {**TABLE1, **model.get("parameters", {})} if model.get("parameters") else None
         tr = unicycle_tracking(pars)
-        return ResolvedModel(plant=tr.plant, law=tr.law, controller=None, q0=None, qd0=None,
-                             parameters=_params(tr.system), coordinates=tuple(tr.system.coords.names),
-                             description="the paper's unicycle (Table 1) + UK/UEP tracking law (Eq. (88))")
+        return ResolvedModel(
+            plant=tr.plant,
+            law=tr.law,
+            controller=None,
+            q0=None,
+            qd0=None,
+            parameters=_params(tr.system),
+            coordinates=tuple(tr.system.coords.names),
+            description="the paper's unicycle (Table 1) + UK/UEP tracking law (Eq. (88))",
+        )
     if "gallery" in model:
         from ..systems.gallery import DEMOS
 
@@ -132,8 +162,12 @@ def _plan(tr: dict) -> Plan:
     if "builtin" in tr:
         return {"ellipse": paper_ellipse, "eight": paper_eight}[tr["builtin"]]()
     g = GAMMA
-    path = Path(xi=parse_expression(tr["xi"], {"gamma": g}), eta=parse_expression(tr["eta"], {"gamma": g}),
-                gamma=g, name=tr.get("name", "path"))
+    path = Path(
+        xi=parse_expression(tr["xi"], {"gamma": g}),
+        eta=parse_expression(tr["eta"], {"gamma": g}),
+        gamma=g,
+        name=tr.get("name", "path"),
+    )
     law = TimeLaw(gamma=parse_expression(tr["time_law"], {"t": T}), name="time law")
     heading = tr.get("heading", "forward")
     heading = float(heading) if isinstance(heading, (int, float)) else heading
@@ -164,11 +198,18 @@ def disturbances_of(data: dict):
             extra[k] = float(ds[k])
     if "delay_steps" in ds:
         extra["delay_steps"] = int(ds["delay_steps"])
-    return Disturbances(parameter_scale=dict(ds.get("parameter_scale", {})), lateral=ds.get("lateral", 0.0),
-                        longitudinal=ds.get("longitudinal", 0.0), heading=ds.get("heading", 0.0),
-                        position_noise=ds.get("position_noise", 0.0), heading_noise=ds.get("heading_noise", 0.0),
-                        measure_every=ds.get("measure_every", 1), process_noise=pn,
-                        torque_limit=ds.get("torque_limit"), **extra)
+    return Disturbances(
+        parameter_scale=dict(ds.get("parameter_scale", {})),
+        lateral=ds.get("lateral", 0.0),
+        longitudinal=ds.get("longitudinal", 0.0),
+        heading=ds.get("heading", 0.0),
+        position_noise=ds.get("position_noise", 0.0),
+        heading_noise=ds.get("heading_noise", 0.0),
+        measure_every=ds.get("measure_every", 1),
+        process_noise=pn,
+        torque_limit=ds.get("torque_limit"),
+        **extra,
+    )
 
 
 def trajectory_names(trajectories: list[dict]) -> list[str]:

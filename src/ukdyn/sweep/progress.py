@@ -41,8 +41,9 @@ class Progress:
         Default ``sys.stderr``.
     """
 
-    def __init__(self, total: int, *, done: int = 0, enabled: bool = True, stream: TextIO | None = None,
-                 label: str = "sweep") -> None:
+    def __init__(
+        self, total: int, *, done: int = 0, enabled: bool = True, stream: TextIO | None = None, label: str = "sweep"
+    ) -> None:
         self.total, self.base, self.label = max(int(total), 1), int(done), label
         self.enabled = enabled
         self.stream = stream or sys.stderr
@@ -61,8 +62,9 @@ class Progress:
             try:
                 from tqdm import tqdm
 
-                self._bar = tqdm(total=self.total, initial=self.base, desc=label, unit="rollout",
-                                 file=self.stream, dynamic_ncols=True)
+                self._bar = tqdm(
+                    total=self.total, initial=self.base, desc=label, unit="rollout", file=self.stream, dynamic_ncols=True
+                )
             except ImportError:
                 self._bar = None
         else:
@@ -105,8 +107,10 @@ class Progress:
         r = self.rate()
         eta = (self.total - d) / r if r > 0 else float("inf")
         el = time.perf_counter() - self._t0
-        return (f"{self.label}: {d}/{self.total} rollouts ({100 * d / self.total:.1f} %), {r:,.0f}/s, "
-                f"elapsed {_fmt_time(el)}, ETA {_fmt_time(eta)}")
+        return (
+            f"{self.label}: {d}/{self.total} rollouts ({100 * d / self.total:.1f} %), {r:,.0f}/s, "
+            f"elapsed {_fmt_time(el)}, ETA {_fmt_time(eta)}"
+        )
 
     # ----------------------------------------------------------------- display
     def _line(self, *, force: bool = False) -> None:
@@ -125,8 +129,9 @@ class Progress:
     def _draw(self) -> None:
         if self._bar is not None:
             self._bar.n = self.done
-            self._bar.set_postfix_str(f"ETA {_fmt_time((self.total - self.done) / self.rate()) if self.rate() else '?'}",
-                                      refresh=False)
+            self._bar.set_postfix_str(
+                f"ETA {_fmt_time((self.total - self.done) / self.rate()) if self.rate() else '?'}", refresh=False
+            )
             self._bar.refresh()
         else:
             self.stream.write("\r  " + self.text() + " ")

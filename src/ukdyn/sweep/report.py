@@ -27,12 +27,20 @@ from .storage import _atomic_bytes, read_results
 
 __all__ = ["summarize", "write_report"]
 
-_ID_COLUMNS = ("rollout", "trajectory", "grid", "run", "case", "controller", "status", "status_name", "fail_time",
-               "message")
+_ID_COLUMNS = ("rollout", "trajectory", "grid", "run", "case", "controller", "status", "status_name", "fail_time", "message")
 _WORST = 10
 _SCATTER = 20000
-_UNITS = {"x_rms": "m", "y_rms": "m", "pos_rms": "m", "final_error": "m", "final_heading_error": "rad",
-          "max_heading_error": "rad", "peak_torque": "N m", "saturated_fraction": "", "failed": ""}
+_UNITS = {
+    "x_rms": "m",
+    "y_rms": "m",
+    "pos_rms": "m",
+    "final_error": "m",
+    "final_heading_error": "rad",
+    "max_heading_error": "rad",
+    "peak_torque": "N m",
+    "saturated_fraction": "",
+    "failed": "",
+}
 
 
 def _label(k: str) -> str:
@@ -70,8 +78,7 @@ class _Text:
         """Rows per label (where ``mask``), sorted by label."""
         c = self.codes if mask is None else self.codes[mask]
         n = np.bincount(c, minlength=len(self.labels))
-        return {self.labels[i]: int(n[i]) for i in sorted(range(len(self.labels)), key=lambda i: self.labels[i])
-                if n[i]}
+        return {self.labels[i]: int(n[i]) for i in sorted(range(len(self.labels)), key=lambda i: self.labels[i]) if n[i]}
 
 
 def _columns(table) -> dict:
@@ -90,8 +97,14 @@ def _columns(table) -> dict:
 
 
 def _metric_names(cols: dict) -> list[str]:
-    return [k for k in cols if k not in _ID_COLUMNS and not k.startswith(("parameters.", "q0.", "qd0."))
-            and not isinstance(cols[k], _Text) and np.issubdtype(cols[k].dtype, np.number)]
+    return [
+        k
+        for k in cols
+        if k not in _ID_COLUMNS
+        and not k.startswith(("parameters.", "q0.", "qd0."))
+        and not isinstance(cols[k], _Text)
+        and np.issubdtype(cols[k].dtype, np.number)
+    ]
 
 
 def _perturbation_names(cols: dict) -> list[str]:
@@ -128,8 +141,13 @@ def _worst(cols: dict, prim: str, perts: list[str], monte: np.ndarray, mask: np.
     for i in np.argsort(-bad, kind="stable")[:k]:
         if not (monte[i] and mask[i]):
             continue
-        row = {"rollout": int(cols["rollout"][i]), "trajectory": cols["trajectory"][i],
-               "controller": cols["controller"][i], "status": st[i], prim: float(v[i])}
+        row = {
+            "rollout": int(cols["rollout"][i]),
+            "trajectory": cols["trajectory"][i],
+            "controller": cols["controller"][i],
+            "status": st[i],
+            prim: float(v[i]),
+        }
         for p in perts:
             row[p] = float(cols[p][i])
         if "case" in cols:
@@ -156,22 +174,42 @@ def summarize(cols: dict, manifest: dict) -> dict:
         for k in metrics:
             v = np.asarray(cols[k][mm], float)
             fin = v[np.isfinite(v)]
-            g[k] = ({"finite": int(fin.size), "median": float(np.median(fin)), "mean": float(np.mean(fin)),
-                     "p95": float(np.percentile(fin, 95)), "worst": float(np.max(fin)), "best": float(np.min(fin))}
-                    if fin.size else {"finite": 0})
+            g[k] = (
+                {
+                    "finite": int(fin.size),
+                    "median": float(np.median(fin)),
+                    "mean": float(np.mean(fin)),
+                    "p95": float(np.percentile(fin, 95)),
+                    "worst": float(np.max(fin)),
+                    "best": float(np.min(fin)),
+                }
+                if fin.size
+                else {"finite": 0}
+            )
         groups[key] = g
     worst = _worst(cols, prim, perts, monte, np.ones(n, bool), _WORST) if prim is not None else []
     if prim is not None:
         for key, m in _groups(cols):
             groups[key]["worst_cases"] = _worst(cols, prim, perts, monte, m, 3)
-    return _json_safe({
-        "study": manifest.get("study"), "kind": manifest.get("kind"), "fingerprint": manifest.get("fingerprint"),
-        "rollouts": n, "expected_rollouts": manifest.get("n_rows"), "complete": bool(manifest.get("complete")),
-        "status": st.counts(),
-        "primary_metric": prim, "metrics": metrics, "perturbations": perts, "groups": groups,
-        "worst_cases": worst, "engine": manifest.get("engine", []), "run": manifest.get("run", {}),
-        "perturbation_specs": manifest.get("perturbations", {}),
-    })
+    return _json_safe(
+        {
+            "study": manifest.get("study"),
+            "kind": manifest.get("kind"),
+            "fingerprint": manifest.get("fingerprint"),
+            "rollouts": n,
+            "expected_rollouts": manifest.get("n_rows"),
+            "complete": bool(manifest.get("complete")),
+            "status": st.counts(),
+            "primary_metric": prim,
+            "metrics": metrics,
+            "perturbations": perts,
+            "groups": groups,
+            "worst_cases": worst,
+            "engine": manifest.get("engine", []),
+            "run": manifest.get("run", {}),
+            "perturbation_specs": manifest.get("perturbations", {}),
+        }
+    )
 
 
 def _figures(cols: dict, summary: dict, out: Path) -> list[str]:
@@ -202,14 +240,22 @@ def _figures(cols: dict, summary: dict, out: Path) -> list[str]:
             fin_all = vals_all[np.isfinite(vals_all) & monte]
             pos = fin_all[fin_all > 0]
             logx = pos.size > 0 and pos.size == fin_all.size and pos.max() / pos.min() > 50
-            bins = (np.geomspace(pos.min(), pos.max(), 40) if logx and pos.max() > pos.min()
-                    else (np.linspace(fin_all.min(), fin_all.max(), 40) if fin_all.size and np.ptp(fin_all) > 0
-                          else 10))
+            bins = (
+                np.geomspace(pos.min(), pos.max(), 40)
+                if logx and pos.max() > pos.min()
+                else (np.linspace(fin_all.min(), fin_all.max(), 40) if fin_all.size and np.ptp(fin_all) > 0 else 10)
+            )
             xlabel = _label(k)
             shift, scale = 0.0, 1.0
             if fin_all.size and np.ptp(fin_all) == 0:  # a constant metric: say so instead of a histogram
-                ax.text(0.5, 0.5, f"all {fin_all.size} rollouts:\n{k} = {fin_all[0]:.6g}", ha="center", va="center",
-                        transform=ax.transAxes)
+                ax.text(
+                    0.5,
+                    0.5,
+                    f"all {fin_all.size} rollouts:\n{k} = {fin_all[0]:.6g}",
+                    ha="center",
+                    va="center",
+                    transform=ax.transAxes,
+                )
                 ax.set(title=k, xticks=[], yticks=[])
                 continue
             if fin_all.size and np.ptp(fin_all) <= 1e-3 * np.max(np.abs(fin_all)):
@@ -218,7 +264,7 @@ def _figures(cols: dict, summary: dict, out: Path) -> list[str]:
                 dev = np.max(np.abs(fin_all - shift))
                 e = int(np.floor(np.log10(dev))) if dev > 0 else 0
                 scale = 10.0**e
-                xlabel = (f"({k} − {shift:.10g}) / 1e{e}" + (f" ({_UNITS[k]})" if _UNITS.get(k) else ""))
+                xlabel = f"({k} − {shift:.10g}) / 1e{e}" + (f" ({_UNITS[k]})" if _UNITS.get(k) else "")
                 logx = False
                 bins = np.linspace((fin_all.min() - shift) / scale, (fin_all.max() - shift) / scale, 40)
             for key, m in groups:
@@ -233,7 +279,7 @@ def _figures(cols: dict, summary: dict, out: Path) -> list[str]:
             nf = int(np.sum(~np.isfinite(vals_all) & monte))
             ax.set(title=k + (f"  ({nf} failed/diverged not shown)" if nf else ""), xlabel=xlabel, ylabel="rollouts")
             ax.title.set_fontsize(9)
-        for ax in list(axes.flat)[len(metrics):]:
+        for ax in list(axes.flat)[len(metrics) :]:
             ax.set_visible(False)
         axes.flat[0].legend(fontsize=7)
         fig.suptitle(f"{summary['study']}: distribution over {int(monte.sum())} rollouts", fontsize=10)
@@ -247,9 +293,12 @@ def _figures(cols: dict, summary: dict, out: Path) -> list[str]:
         labels = []
         for w in wc:
             extra = ", ".join(f"{p.split('.', 1)[1]}={w[p]:.4g}" for p in summary["perturbations"][:3])
-            labels.append(f"#{w['rollout']} {w['trajectory']}/{w['controller']}"
-                          + (f" case {w['case']}" if "case" in w else "") + (f" ({extra})" if extra else "")
-                          + ("" if w["status"] == "ok" else f" [{w['status']}]"))
+            labels.append(
+                f"#{w['rollout']} {w['trajectory']}/{w['controller']}"
+                + (f" case {w['case']}" if "case" in w else "")
+                + (f" ({extra})" if extra else "")
+                + ("" if w["status"] == "ok" else f" [{w['status']}]")
+            )
         shown = [v if np.isfinite(v) else finite_max * 1.05 for v in vals]
         colors = ["C0" if np.isfinite(v) else "C3" for v in vals]
         ax.barh(range(len(wc))[::-1], shown, color=colors)
@@ -257,9 +306,14 @@ def _figures(cols: dict, summary: dict, out: Path) -> list[str]:
         pos = [x for x in shown if x > 0]
         if pos and max(pos) / min(pos) > 100:
             ax.set_xscale("log")
-        ax.set(xlabel=_label(prim) + "; red: failed/diverged",
-               title=(f"worst 3 rollouts of each trajectory/controller by {prim}" if wc is per
-                      else f"worst {len(wc)} rollouts by {prim}"))
+        ax.set(
+            xlabel=_label(prim) + "; red: failed/diverged",
+            title=(
+                f"worst 3 rollouts of each trajectory/controller by {prim}"
+                if wc is per
+                else f"worst {len(wc)} rollouts by {prim}"
+            ),
+        )
         save(fig, "worst_cases")
     if prim is not None:
         v = np.asarray(cols[prim], float)
@@ -276,16 +330,27 @@ def _figures(cols: dict, summary: dict, out: Path) -> list[str]:
                 # not ~10^4 markers (a few ms instead of ~0.4 s per figure)
                 bad = m & ~np.isfinite(v) & monte
                 if bad.any():
-                    ax.plot(x[bad], np.full(bad.sum(), np.nanmax(v[np.isfinite(v)]) if np.isfinite(v).any() else 1),
-                            "x", color="C3", label=f"{key} failed")
+                    ax.plot(
+                        x[bad],
+                        np.full(bad.sum(), np.nanmax(v[np.isfinite(v)]) if np.isfinite(v).any() else 1),
+                        "x",
+                        color="C3",
+                        label=f"{key} failed",
+                    )
             if np.all(v[np.isfinite(v)] > 0) and np.isfinite(v).any():
                 ax.set_yscale("log")
             group, name = p.split(".", 1)
             spec = summary.get("perturbation_specs", {}).get(group, {}).get(name, {})
-            unit = {"parameters": " (× nominal)" if spec.get("apply", "scale") == "scale" else " (value)",
-                    "q0": " (offset of the initial coordinate)", "qd0": " (offset of the initial velocity)"}[group]
-            ax.set(xlabel=name + unit, ylabel=_label(prim),
-                   title=f"{prim} vs {name}" + (f" (1 in {thin} of {n_all} rollouts)" if thin > 1 else ""))
+            unit = {
+                "parameters": " (× nominal)" if spec.get("apply", "scale") == "scale" else " (value)",
+                "q0": " (offset of the initial coordinate)",
+                "qd0": " (offset of the initial velocity)",
+            }[group]
+            ax.set(
+                xlabel=name + unit,
+                ylabel=_label(prim),
+                title=f"{prim} vs {name}" + (f" (1 in {thin} of {n_all} rollouts)" if thin > 1 else ""),
+            )
             ax.ticklabel_format(axis="x", style="sci", scilimits=(-3, 4))  # no overlapping -0.0004-0.0003
             ax.legend(fontsize=7)
             save(fig, f"metric_vs_{p.replace('.', '_')}")

@@ -40,12 +40,18 @@ def _disturbance_table(d: Disturbances) -> dict:
     default = Disturbances()
     for k in _UNSUPPORTED:
         if getattr(d, k) != getattr(default, k):
-            raise ArgumentError(f"disturbances.{k} is not a key of robustness scenarios; run "
-                                "ukdyn.control.robustness_study for it")
-    out: dict = {"parameter_scale": {k: float(v) for k, v in d.parameter_scale.items()},
-                 "lateral": float(d.lateral), "longitudinal": float(d.longitudinal), "heading": float(d.heading),
-                 "position_noise": float(d.position_noise), "heading_noise": float(d.heading_noise),
-                 "measure_every": int(d.measure_every)}
+            raise ArgumentError(
+                f"disturbances.{k} is not a key of robustness scenarios; run ukdyn.control.robustness_study for it"
+            )
+    out: dict = {
+        "parameter_scale": {k: float(v) for k, v in d.parameter_scale.items()},
+        "lateral": float(d.lateral),
+        "longitudinal": float(d.longitudinal),
+        "heading": float(d.heading),
+        "position_noise": float(d.position_noise),
+        "heading_noise": float(d.heading_noise),
+        "measure_every": int(d.measure_every),
+    }
     if len(d.process_noise):
         out["process_noise"] = [float(x) for x in d.process_noise]
     if d.torque_limit is not None:
@@ -61,13 +67,24 @@ def _disturbance_table(d: Disturbances) -> dict:
     return out
 
 
-def robustness_scenario(*, trajectories: Sequence = ("ellipse", "eight"), runs: int = 10, seed: int = 0,
-                        disturbances: Disturbances | None = None,
-                        controllers: Sequence[str] = ("paper", "regular", "lqr"), t_final: float = 5.0,
-                        dt: float = 5e-3, window: tuple[float, float] | None = None,
-                        omega: float | tuple[float, float] = 40.0, zeta: float | tuple[float, float] = 1.0,
-                        kappa: float = 8.0, accel_std: float = 20.0, max_heading_correction: float | None = None,
-                        histories: bool = True, chunk_size: int | None = None) -> Scenario:
+def robustness_scenario(
+    *,
+    trajectories: Sequence = ("ellipse", "eight"),
+    runs: int = 10,
+    seed: int = 0,
+    disturbances: Disturbances | None = None,
+    controllers: Sequence[str] = ("paper", "regular", "lqr"),
+    t_final: float = 5.0,
+    dt: float = 5e-3,
+    window: tuple[float, float] | None = None,
+    omega: float | tuple[float, float] = 40.0,
+    zeta: float | tuple[float, float] = 1.0,
+    kappa: float = 8.0,
+    accel_std: float = 20.0,
+    max_heading_correction: float | None = None,
+    histories: bool = True,
+    chunk_size: int | None = None,
+) -> Scenario:
     """The robustness scenario of these study options (validated in full).
 
     Parameters
@@ -128,17 +145,36 @@ def robustness_scenario(*, trajectories: Sequence = ("ellipse", "eight"), runs: 
     def gain(v):
         return [float(x) for x in v] if isinstance(v, (tuple, list)) else float(v)
 
-    study: dict = {"kind": "robustness", "name": "robustness", "runs": runs, "seed": seed, "dt": float(dt),
-                   "t_final": float(t_final), "window": [float(window[0]), float(window[1])],
-                   "include_ideal": True, "metrics": list(METRICS), "histories": bool(histories)}
+    study: dict = {
+        "kind": "robustness",
+        "name": "robustness",
+        "runs": runs,
+        "seed": seed,
+        "dt": float(dt),
+        "t_final": float(t_final),
+        "window": [float(window[0]), float(window[1])],
+        "include_ideal": True,
+        "metrics": list(METRICS),
+        "histories": bool(histories),
+    }
     if chunk_size is not None:
         study["chunk_size"] = chunk_size
-    ctrl: dict = {"names": list(controllers), "omega": gain(omega), "zeta": gain(zeta), "kappa": float(kappa),
-                  "accel_std": float(accel_std)}
+    ctrl: dict = {
+        "names": list(controllers),
+        "omega": gain(omega),
+        "zeta": gain(zeta),
+        "kappa": float(kappa),
+        "accel_std": float(accel_std),
+    }
     if max_heading_correction is not None:
         ctrl["max_heading_correction"] = float(max_heading_correction)
-    data = {"study": study, "model": {"robot": "unicycle"}, "trajectory": trs, "controller": ctrl,
-            "disturbances": _disturbance_table(dist)}
+    data = {
+        "study": study,
+        "model": {"robot": "unicycle"},
+        "trajectory": trs,
+        "controller": ctrl,
+        "disturbances": _disturbance_table(dist),
+    }
     return parse_scenario(scenario_text(data), source="ukdyn robustness options")
 
 
@@ -165,8 +201,7 @@ def study_result(sweep_dir: str | os.PathLike):
         raise ArgumentError(f"{sweep_dir} holds no finished robustness sweep")
     if "error_history" not in table.column_names:
         raise ArgumentError(f"{sweep_dir} was run without [study] histories = true; the study's figures need them")
-    sc = parse_scenario(Path(sweep_dir, "scenario.toml").read_text(encoding="utf-8"), source=str(sweep_dir),
-                        full=False)
+    sc = parse_scenario(Path(sweep_dir, "scenario.toml").read_text(encoding="utf-8"), source=str(sweep_dir), full=False)
     ctx = get_job(sc.data, sc.fingerprint).ctx
     cols = {k: table.column(k).to_pylist() for k in ("trajectory", "controller", "case", *METRICS)}
     err = list_column(table, "error_history")
@@ -177,8 +212,7 @@ def study_result(sweep_dir: str | os.PathLike):
     times: dict = {}
     for r in range(table.num_rows):
         tr, c, i = cols["trajectory"][r], cols["controller"][r], cols["case"][r]
-        rows.append({"trajectory": tr, "controller": c, "case": "ideal" if i < 0 else i,
-                     **{m: cols[m][r] for m in METRICS}})
+        rows.append({"trajectory": tr, "controller": c, "case": "ideal" if i < 0 else i, **{m: cols[m][r] for m in METRICS}})
         if i >= 0:
             errors.setdefault((tr, c), []).append(err[r])
             if i == 0:
@@ -188,13 +222,27 @@ def study_result(sweep_dir: str | os.PathLike):
         times[su.name] = float(su.plan.t0) + float(ctx.dt) * np.arange(su.N + 1)
         t_grid = times[su.name]
     runs = int(sc.data["study"]["runs"])
-    return StudyResult(rows=rows, t=cast(np.ndarray, t_grid), errors={k: np.array(v) for k, v in errors.items()}, paths=paths,
-                       references=study_references(ctx), settings=study_settings(ctx, runs), times=times)
+    return StudyResult(
+        rows=rows,
+        t=cast(np.ndarray, t_grid),
+        errors={k: np.array(v) for k, v in errors.items()},
+        paths=paths,
+        references=study_references(ctx),
+        settings=study_settings(ctx, runs),
+        times=times,
+    )
 
 
-def run_robustness(scenario: Scenario, out: str | os.PathLike, *, workers: int | None = None,
-                   scheduler: str | None = None, progress: bool = True, figures: bool = True,
-                   overwrite: bool = False):
+def run_robustness(
+    scenario: Scenario,
+    out: str | os.PathLike,
+    *,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    progress: bool = True,
+    figures: bool = True,
+    overwrite: bool = False,
+):
     """Run a robustness scenario through the sweep runner and write the study's files to ``out``.
 
     Parameters
@@ -221,8 +269,16 @@ def run_robustness(scenario: Scenario, out: str | os.PathLike, *, workers: int |
 
     out = check_output_dir(out, overwrite=overwrite)
     staging = out.with_name(out.name + ".sweep")
-    run_sweep(scenario, staging, backend="dask" if scheduler else "local", scheduler=scheduler,
-              workers=None if scheduler else workers, overwrite=True, progress=progress, figures=False)
+    run_sweep(
+        scenario,
+        staging,
+        backend="dask" if scheduler else "local",
+        scheduler=scheduler,
+        workers=None if scheduler else workers,
+        overwrite=True,
+        progress=progress,
+        figures=False,
+    )
     res = study_result(staging)
     written = write_study(res, out, figures=figures, overwrite=overwrite)
     shutil.rmtree(staging)

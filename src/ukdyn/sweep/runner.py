@@ -77,10 +77,21 @@ def validate(scenario: Scenario) -> None:
         raise scenario.error(problems)
 
 
-def run_sweep(scenario: Scenario | str | os.PathLike, out: str | os.PathLike, *, backend: str = "auto",
-              scheduler: str | None = None, workers: int | None = None, client=None, chunk_size: int | None = None,
-              overwrite: bool = False, progress: bool = True, figures: bool = True, retries: int = 2,
-              kernel_threads: int | None = None) -> SweepOutcome:
+def run_sweep(
+    scenario: Scenario | str | os.PathLike,
+    out: str | os.PathLike,
+    *,
+    backend: str = "auto",
+    scheduler: str | None = None,
+    workers: int | None = None,
+    client=None,
+    chunk_size: int | None = None,
+    overwrite: bool = False,
+    progress: bool = True,
+    figures: bool = True,
+    retries: int = 2,
+    kernel_threads: int | None = None,
+) -> SweepOutcome:
     """Run (or resume) a sweep into ``out``.
 
     Parameters
@@ -142,12 +153,16 @@ def run_sweep(scenario: Scenario | str | os.PathLike, out: str | os.PathLike, *,
     def wants_dask(chunks: list[int]) -> bool:
         rows = sum(layout.rows_in_chunk(c) for c in chunks)
         small = len(chunks) <= 1 or (layout.kind == "tracking" and rows <= _SMALL_KERNEL_RUN)
-        return backend == "dask" or (backend == "auto" and (scheduler is not None or client is not None
-                                                            or (dask_available() and not small)))
+        return backend == "dask" or (
+            backend == "auto" and (scheduler is not None or client is not None or (dask_available() and not small))
+        )
 
     # the cluster starts (processes, imports) in the background while the model is derived and checked here
-    early = (DaskBackend(scheduler=scheduler, workers=workers, client=client, retries=retries,
-                         kernel_threads=kernel_threads or 1) if wants_dask(list(range(layout.n_chunks))) else None)
+    early = (
+        DaskBackend(scheduler=scheduler, workers=workers, client=client, retries=retries, kernel_threads=kernel_threads or 1)
+        if wants_dask(list(range(layout.n_chunks)))
+        else None
+    )
     try:
         validate(sc)
         store = ChunkStore(out, sc, layout, overwrite=overwrite)
@@ -167,14 +182,19 @@ def run_sweep(scenario: Scenario | str | os.PathLike, out: str | os.PathLike, *,
     closer: threading.Thread | None = None
     if missing:
         be: DaskBackend | LocalBackend = (
-            early if early is not None else
-            DaskBackend(scheduler=scheduler, workers=workers, client=client, retries=retries,
-                        kernel_threads=kernel_threads or 1) if use_dask
-            else LocalBackend(kernel_threads=kernel_threads, workers=workers))
+            early
+            if early is not None
+            else DaskBackend(
+                scheduler=scheduler, workers=workers, client=client, retries=retries, kernel_threads=kernel_threads or 1
+            )
+            if use_dask
+            else LocalBackend(kernel_threads=kernel_threads, workers=workers)
+        )
         bar = Progress(layout.n_rows, done=done_rows, enabled=progress)
         if progress and store.resumed:
-            bar.stream.write(f"  resuming {store.out}: {len(done)} of {layout.n_chunks} chunks on disk, "
-                             f"{len(missing)} to compute\n")
+            bar.stream.write(
+                f"  resuming {store.out}: {len(done)} of {layout.n_chunks} chunks on disk, {len(missing)} to compute\n"
+            )
         try:
             for c, cols in be.run(sc.data, sc.fingerprint, layout.chunk_size, missing, bar.partial):
                 store.write_chunk(c, cols)
@@ -186,8 +206,10 @@ def run_sweep(scenario: Scenario | str | os.PathLike, out: str | os.PathLike, *,
                 raise
             # a chunk that failed after its retries, a lost cluster
             on_disk = len(store.done())
-            raise SweepError(f"the sweep stopped: {type(exc).__name__}: {exc}. {on_disk} of {layout.n_chunks} "
-                             f"chunks are on disk in {store.out}; rerun the same command to compute the rest") from exc
+            raise SweepError(
+                f"the sweep stopped: {type(exc).__name__}: {exc}. {on_disk} of {layout.n_chunks} "
+                f"chunks are on disk in {store.out}; rerun the same command to compute the rest"
+            ) from exc
         bar.close()
         be_name = be.describe()
         # the cluster shuts down (seconds of waiting for its processes) while this process writes the
@@ -198,9 +220,13 @@ def run_sweep(scenario: Scenario | str | os.PathLike, out: str | os.PathLike, *,
     try:
         computed = sum(layout.rows_in_chunk(c) for c in missing)
         notes = engine_notes(sc.data, sc.fingerprint)
-        store.manifest["run"] = {"backend": be_name, "seconds": round(seconds, 3), "computed_rollouts": computed,
-                                 "rate_per_s": round(computed / seconds, 1) if seconds > 0 and computed else None,
-                                 "resumed_chunks": len(done)}
+        store.manifest["run"] = {
+            "backend": be_name,
+            "seconds": round(seconds, 3),
+            "computed_rollouts": computed,
+            "rate_per_s": round(computed / seconds, 1) if seconds > 0 and computed else None,
+            "resumed_chunks": len(done),
+        }
         results = store.finalize(notes)
         from .report import write_report
 
@@ -208,6 +234,14 @@ def run_sweep(scenario: Scenario | str | os.PathLike, out: str | os.PathLike, *,
     finally:
         if closer is not None:
             closer.join()
-    return SweepOutcome(out=store.out, results=results, rollouts=layout.n_rows, computed_chunks=len(missing),
-                        resumed_chunks=len(done), seconds=seconds,
-                        rate=computed / seconds if seconds > 0 else 0.0, backend=be_name, summary=summary)
+    return SweepOutcome(
+        out=store.out,
+        results=results,
+        rollouts=layout.n_rows,
+        computed_chunks=len(missing),
+        resumed_chunks=len(done),
+        seconds=seconds,
+        rate=computed / seconds if seconds > 0 else 0.0,
+        backend=be_name,
+        summary=summary,
+    )

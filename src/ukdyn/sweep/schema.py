@@ -116,14 +116,30 @@ __all__ = [
 TRACKING_METRICS = ("x_rms", "y_rms", "final_error", "final_heading_error", "final_state")
 """Metrics of a tracking sweep: RMS of x − ξ and y − η over t¹..tᴺ (Eq. (100)), the final position
 error ||p(T) − r(T)||, the final heading error |θ(T) − φ(T)|, the final state columns ``zf.<coordinate>``."""
-ROBUSTNESS_METRICS = ("x_rms", "y_rms", "pos_rms", "final_error", "max_heading_error", "peak_torque",
-                      "saturated_fraction", "failed")
+ROBUSTNESS_METRICS = (
+    "x_rms",
+    "y_rms",
+    "pos_rms",
+    "final_error",
+    "max_heading_error",
+    "peak_torque",
+    "saturated_fraction",
+    "failed",
+)
 """Metrics of :func:`ukdyn.control.tracking_metrics` (the robustness study's)."""
-ROBUSTNESS_EXTRA_METRICS = ("max_error", "diverged", "effort", "peak_applied_torque", "saturation_time",
-                            "settling_time")
+ROBUSTNESS_EXTRA_METRICS = ("max_error", "diverged", "effort", "peak_applied_torque", "saturation_time", "settling_time")
 """Further metrics of :func:`ukdyn.control.tracking_metrics` a robustness study may list (not in the default)."""
-ROBUSTNESS_CONTROLLERS = ("paper", "paper-stabilized", "regular", "regular-continuous", "lqr", "regular-bounded",
-                          "lqr-bounded", "kanayama", "dfl")
+ROBUSTNESS_CONTROLLERS = (
+    "paper",
+    "paper-stabilized",
+    "regular",
+    "regular-continuous",
+    "lqr",
+    "regular-bounded",
+    "lqr-bounded",
+    "kanayama",
+    "dfl",
+)
 """Controllers of a robustness study (:data:`ukdyn.robots.unicycle_robustness.ALL_CONTROLLERS`)."""
 DISTRIBUTIONS = ("normal", "uniform")
 KINDS = ("tracking", "robustness")
@@ -204,7 +220,7 @@ def key_lines(text: str) -> dict[str, int]:
                 for base, idx in counts.items():
                     bp = base.split(".")
                     if parts[: len(bp)] == bp:
-                        prefix = bp[:-1] + [f"{bp[-1]}[{idx}]"] + parts[len(bp):]
+                        prefix = bp[:-1] + [f"{bp[-1]}[{idx}]"] + parts[len(bp) :]
             out.setdefault(".".join(prefix), no)
             continue
         m = _KEY.match(line)
@@ -213,7 +229,7 @@ def key_lines(text: str) -> dict[str, int]:
         key = prefix + _split_key(m.group(1))
         path = ".".join(key)
         out.setdefault(path, no)
-        rest = line[m.end():]
+        rest = line[m.end() :]
         for mm in _INLINE_KEY.finditer(rest):
             k = mm.group(1).strip("\"'")
             out.setdefault(f"{path}.{k}", no)
@@ -258,8 +274,9 @@ class _Checker:
             return {}
         return v
 
-    def number(self, d: Mapping[str, Any], key: str, path: str, *, positive: bool = False,
-               nonnegative: bool = False) -> float | None:
+    def number(
+        self, d: Mapping[str, Any], key: str, path: str, *, positive: bool = False, nonnegative: bool = False
+    ) -> float | None:
         if key not in d:
             return None
         v = d[key]
@@ -272,8 +289,9 @@ class _Checker:
             self.bad(path, f"must be >= 0, got {v!r}")
         return float(v)
 
-    def integer(self, d: Mapping[str, Any], key: str, path: str, *, minimum: int = 0,
-                maximum: int | None = None, why: str = "") -> int | None:
+    def integer(
+        self, d: Mapping[str, Any], key: str, path: str, *, minimum: int = 0, maximum: int | None = None, why: str = ""
+    ) -> int | None:
         if key not in d:
             return None
         v = d[key]
@@ -304,8 +322,9 @@ class _Checker:
             return
         v = d[key]
         vals = v if isinstance(v, list) else [v]
-        if len(vals) not in (1, 2) or not all(isinstance(x, (int, float)) and not isinstance(x, bool)
-                                              and math.isfinite(x) and x > 0 for x in vals):
+        if len(vals) not in (1, 2) or not all(
+            isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) and x > 0 for x in vals
+        ):
             self.bad(path, f"must be a positive number or [tangential, heading], got {v!r}")
 
 
@@ -314,14 +333,25 @@ MAX_RUNS = 10**9
 """Upper bound of ``study.runs`` (per trajectory and controller): a sweep of more runs is refused
 at validation, before any work."""
 
-_STUDY = ("kind", "name", "runs", "seed", "dt", "t_final", "chunk_size", "metrics", "window", "include_ideal",
-          "histories")
+_STUDY = ("kind", "name", "runs", "seed", "dt", "t_final", "chunk_size", "metrics", "window", "include_ideal", "histories")
 _MODEL = ("robot", "gallery", "entry_point", "parameters")
 _TRAJ = ("builtin", "name", "xi", "eta", "time_law", "heading", "t0")
 _CTRL = ("names", "omega", "zeta", "kappa", "max_heading_correction", "accel_std")
-_DIST = ("parameter_scale", "lateral", "longitudinal", "heading", "position_noise", "heading_noise",
-         "measure_every", "process_noise", "torque_limit", "delay_steps", "external_force", "force_arm",
-         "divergence_error")
+_DIST = (
+    "parameter_scale",
+    "lateral",
+    "longitudinal",
+    "heading",
+    "position_noise",
+    "heading_noise",
+    "measure_every",
+    "process_noise",
+    "torque_limit",
+    "delay_steps",
+    "external_force",
+    "force_arm",
+    "divergence_error",
+)
 _PERT = ("parameters", "q0", "qd0")
 _ONE = ("dist", "mean", "std", "low", "high", "grid", "apply")
 _INITIAL = ("q0", "qd0")
@@ -338,8 +368,11 @@ def _check_distribution(ck: _Checker, spec: Any, path: str, *, parameter: bool) 
         others = sorted(set(spec) - {"grid", "apply"})
         if others:
             ck.bad(path, f"a grid takes no {others}; give either grid = [...] or a distribution")
-        if not (isinstance(g, list) and g and all(isinstance(x, (int, float)) and not isinstance(x, bool)
-                                                  and math.isfinite(x) for x in g)):
+        if not (
+            isinstance(g, list)
+            and g
+            and all(isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) for x in g)
+        ):
             ck.bad(f"{path}.grid", f"must be a non-empty list of finite numbers, got {g!r}")
         return
     kind = ck.string(spec, "dist", f"{path}.dist", choices=DISTRIBUTIONS)
@@ -369,8 +402,14 @@ def _check(data: dict, ck: _Checker) -> None:
     kind = ck.string(st, "kind", "study.kind", choices=KINDS) or "tracking"
     if "runs" not in st:
         ck.bad("study", "needs runs = <Monte-Carlo runs per trajectory> (>= 1)")
-    ck.integer(st, "runs", "study.runs", minimum=1, maximum=MAX_RUNS,
-               why=" (at ~10⁴ rollouts/s on two cores 10⁹ runs take more than a day; split the study)")
+    ck.integer(
+        st,
+        "runs",
+        "study.runs",
+        minimum=1,
+        maximum=MAX_RUNS,
+        why=" (at ~10⁴ rollouts/s on two cores 10⁹ runs take more than a day; split the study)",
+    )
     ck.integer(st, "seed", "study.seed", minimum=0)
     dt = ck.number(st, "dt", "study.dt", positive=True)
     T = ck.number(st, "t_final", "study.t_final", positive=True)
@@ -389,14 +428,21 @@ def _check(data: dict, ck: _Checker) -> None:
             for i, m in enumerate(ms):
                 if m not in metrics_ok:
                     close = difflib.get_close_matches(str(m), metrics_ok, n=1, cutoff=0.5)
-                    ck.bad(f"study.metrics[{i}]", f"unknown metric {m!r} for a {kind} study; "
-                           + (f"did you mean {close[0]!r}?" if close else f"choose from {list(metrics_ok)}"))
+                    ck.bad(
+                        f"study.metrics[{i}]",
+                        f"unknown metric {m!r} for a {kind} study; "
+                        + (f"did you mean {close[0]!r}?" if close else f"choose from {list(metrics_ok)}"),
+                    )
     if "window" in st:
         w = st["window"]
         if kind != "robustness":
             ck.bad("study.window", "window is a setting of robustness studies (pos_rms)")
-        elif not (isinstance(w, list) and len(w) == 2 and all(isinstance(x, (int, float)) and not isinstance(x, bool)
-                                                              for x in w) and w[0] <= w[1]):
+        elif not (
+            isinstance(w, list)
+            and len(w) == 2
+            and all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in w)
+            and w[0] <= w[1]
+        ):
             ck.bad("study.window", f"must be [start, end] with start <= end (s), got {w!r}")
         elif T is not None and not (w[0] <= T and w[1] > 0):
             ck.bad("study.window", f"{w} must overlap the run (0, {T}] s")
@@ -427,8 +473,9 @@ def _check(data: dict, ck: _Checker) -> None:
     if kind == "robustness" and (given and given != ["robot"]):
         ck.bad("model", "a robustness study runs the paper's robot: robot = \"unicycle\"")
     if kind == "robustness" and pars:
-        ck.bad("model.parameters", "a robustness study uses Table 1's robot; perturb the plant with "
-               "[disturbances] parameter_scale")
+        ck.bad(
+            "model.parameters", "a robustness study uses Table 1's robot; perturb the plant with [disturbances] parameter_scale"
+        )
 
     trajs = data.get("trajectory", [])
     if not isinstance(trajs, list) or not all(isinstance(t, dict) for t in trajs):
@@ -456,8 +503,12 @@ def _check(data: dict, ck: _Checker) -> None:
                     _check_expression(ck, tr[k], f"{p}.{k}", var)
                 elif k in tr:
                     ck.bad(f"{p}.{k}", f"must be an expression text of {var}, got {tr[k]!r}")
-        if "heading" in tr and not (isinstance(tr["heading"], str) and tr["heading"] in ("forward", "backward", "arctan")
-                                    or isinstance(tr["heading"], (int, float)) and not isinstance(tr["heading"], bool)):
+        if "heading" in tr and not (
+            isinstance(tr["heading"], str)
+            and tr["heading"] in ("forward", "backward", "arctan")
+            or isinstance(tr["heading"], (int, float))
+            and not isinstance(tr["heading"], bool)
+        ):
             ck.bad(f"{p}.heading", f"must be \"forward\", \"backward\", \"arctan\" or an angle (rad), got {tr['heading']!r}")
         if "heading" in tr and b is not None:
             ck.bad(f"{p}.heading", "the built-in trajectories fix their heading branch (-π/2, Tables 2-3)")
@@ -491,14 +542,19 @@ def _check(data: dict, ck: _Checker) -> None:
             for i, c in enumerate(nms):
                 if c not in allowed:
                     close = difflib.get_close_matches(c, allowed, n=1, cutoff=0.5)
-                    ck.bad(f"controller.names[{i}]", f"unknown controller {c!r} for a {kind} study; "
-                           + (f"did you mean {close[0]!r}?" if close else f"choose from {list(allowed)}"))
+                    ck.bad(
+                        f"controller.names[{i}]",
+                        f"unknown controller {c!r} for a {kind} study; "
+                        + (f"did you mean {close[0]!r}?" if close else f"choose from {list(allowed)}"),
+                    )
             if len(set(nms)) != len(nms):
                 ck.bad("controller.names", f"controllers repeated: {nms}")
     gains = [k for k in ct if k != "names"]
     if kind != "robustness" and gains:
-        ck.bad(f"controller.{gains[0]}", f"{gains} are gains of the robustness controllers; the tracking "
-               "study runs the model's own UK/UEP law")
+        ck.bad(
+            f"controller.{gains[0]}",
+            f"{gains} are gains of the robustness controllers; the tracking study runs the model's own UK/UEP law",
+        )
     for k in ("omega", "zeta"):
         ck.gains(ct, k, f"controller.{k}")
     for k in ("kappa", "accel_std", "max_heading_correction"):
@@ -507,16 +563,22 @@ def _check(data: dict, ck: _Checker) -> None:
     ds = ck.table(data, "disturbances", "disturbances")
     ck.keys(ds, "disturbances", _DIST)
     if ds and kind != "robustness":
-        ck.bad("disturbances", "disturbances (EKF, noise, plant-model mismatch) belong to a robustness study; "
-               "a tracking study perturbs with [perturbations]")
+        ck.bad(
+            "disturbances",
+            "disturbances (EKF, noise, plant-model mismatch) belong to a robustness study; "
+            "a tracking study perturbs with [perturbations]",
+        )
     for k in ("lateral", "longitudinal", "heading"):
         ck.number(ds, k, f"disturbances.{k}")
     for k in ("position_noise", "heading_noise"):
         ck.number(ds, k, f"disturbances.{k}", nonnegative=True)
-    if ("position_noise" in ds or "heading_noise" in ds) and \
-            (bool(ds.get("position_noise", 0)) != bool(ds.get("heading_noise", 0))):
-        ck.bad("disturbances.heading_noise", "give both position_noise and heading_noise (> 0) or neither "
-               "(with one of them zero the EKF's R is singular)")
+    if ("position_noise" in ds or "heading_noise" in ds) and (
+        bool(ds.get("position_noise", 0)) != bool(ds.get("heading_noise", 0))
+    ):
+        ck.bad(
+            "disturbances.heading_noise",
+            "give both position_noise and heading_noise (> 0) or neither (with one of them zero the EKF's R is singular)",
+        )
     ck.integer(ds, "measure_every", "disturbances.measure_every", minimum=1)
     ck.number(ds, "torque_limit", "disturbances.torque_limit", positive=True)
     ck.number(ds, "divergence_error", "disturbances.divergence_error", positive=True)
@@ -524,28 +586,34 @@ def _check(data: dict, ck: _Checker) -> None:
     ck.integer(ds, "delay_steps", "disturbances.delay_steps", minimum=0, maximum=1000)
     if "external_force" in ds:
         ef = ds["external_force"]
-        if not (isinstance(ef, list) and len(ef) == 2 and all(isinstance(x, (int, float)) and not isinstance(x, bool)
-                                                               and math.isfinite(x) for x in ef)):
+        if not (
+            isinstance(ef, list)
+            and len(ef) == 2
+            and all(isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) for x in ef)
+        ):
             ck.bad("disturbances.external_force", f"must be [Fx, Fy] (N, world frame), got {ef!r}")
     if "process_noise" in ds:
         pn = ds["process_noise"]
         vals = pn if isinstance(pn, list) else [pn]
-        if not all(isinstance(x, (int, float)) and not isinstance(x, bool) and x >= 0 for x in vals) \
-                or (isinstance(pn, list) and len(pn) != 3):
+        if not all(isinstance(x, (int, float)) and not isinstance(x, bool) and x >= 0 for x in vals) or (
+            isinstance(pn, list) and len(pn) != 3
+        ):
             ck.bad("disturbances.process_noise", f"must be a number >= 0 or [fx, fy, mz] (N, N, N m), got {pn!r}")
     sc = ck.table(ds, "parameter_scale", "disturbances.parameter_scale")
     for k in sc:
         if k not in ("m", "I_zz", "sigma", "R", "L"):
             close = difflib.get_close_matches(k, ("m", "I_zz", "sigma", "R", "L"), n=1, cutoff=0.4)
-            ck.bad(f"disturbances.parameter_scale.{k}", f"unknown parameter {k!r} of the unicycle; "
-                   + (f"did you mean {close[0]!r}?" if close else "choose from ['I_zz', 'L', 'R', 'm', 'sigma']"))
+            ck.bad(
+                f"disturbances.parameter_scale.{k}",
+                f"unknown parameter {k!r} of the unicycle; "
+                + (f"did you mean {close[0]!r}?" if close else "choose from ['I_zz', 'L', 'R', 'm', 'sigma']"),
+            )
         ck.number(sc, k, f"disturbances.parameter_scale.{k}", positive=True)
 
     pt = ck.table(data, "perturbations", "perturbations")
     ck.keys(pt, "perturbations", _PERT)
     if pt and kind == "robustness":
-        ck.bad("perturbations", "a robustness study draws its cases from [disturbances]; [perturbations] "
-               "is for tracking studies")
+        ck.bad("perturbations", "a robustness study draws its cases from [disturbances]; [perturbations] is for tracking studies")
     for group in _PERT:
         g = ck.table(pt, group, f"perturbations.{group}")
         for name, spec in g.items():
@@ -554,8 +622,10 @@ def _check(data: dict, ck: _Checker) -> None:
     ini = ck.table(data, "initial", "initial")
     ck.keys(ini, "initial", _INITIAL)
     for k in _INITIAL:
-        if k in ini and not (isinstance(ini[k], list) and all(isinstance(x, (int, float)) and not isinstance(x, bool)
-                                                               and math.isfinite(x) for x in ini[k])):
+        if k in ini and not (
+            isinstance(ini[k], list)
+            and all(isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) for x in ini[k])
+        ):
             ck.bad(f"initial.{k}", f"must be a list of finite numbers, got {ini[k]!r}")
     if ini and kind == "robustness":
         ck.bad("initial", "a robustness study starts from the plan's state (offsets in [disturbances])")
@@ -639,12 +709,17 @@ def _defaults(data: dict) -> dict:
 
         ds = d.setdefault("disturbances", {})
         if not ds:  # the combined perturbation COMBINED, as ukdyn robustness by default
-            ds.update({"parameter_scale": dict(COMBINED.parameter_scale), "lateral": COMBINED.lateral,
-                       "heading": COMBINED.heading, "position_noise": COMBINED.position_noise,
-                       "heading_noise": COMBINED.heading_noise})
+            ds.update(
+                {
+                    "parameter_scale": dict(COMBINED.parameter_scale),
+                    "lateral": COMBINED.lateral,
+                    "heading": COMBINED.heading,
+                    "position_noise": COMBINED.position_noise,
+                    "heading_noise": COMBINED.heading_noise,
+                }
+            )
     else:
-        st.setdefault("metrics", ["x_rms", "y_rms", "final_error"] if ("robot" in md or d.get("trajectory"))
-                      else ["final_state"])
+        st.setdefault("metrics", ["x_rms", "y_rms", "final_error"] if ("robot" in md or d.get("trajectory")) else ["final_state"])
         ct.setdefault("names", ["paper"] if ("robot" in md or d.get("trajectory")) else ["none"])
     d.setdefault("trajectory", [])
     d.setdefault("perturbations", {})
@@ -722,8 +797,7 @@ def parse_scenario(text: str, *, source: str = "<text>", full: bool = True) -> S
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         m = re.search(r"line (\d+)", str(exc))
-        raise ScenarioError(source, [Problem("<toml>", f"not valid TOML: {exc}",
-                                             int(m.group(1)) if m else None)]) from None
+        raise ScenarioError(source, [Problem("<toml>", f"not valid TOML: {exc}", int(m.group(1)) if m else None)]) from None
     lines = key_lines(text)
     ck = _Checker(lines)
     _check(data, ck)
@@ -738,8 +812,11 @@ def parse_scenario(text: str, *, source: str = "<text>", full: bool = True) -> S
             sem = [("model", f"cannot check the names against the model: {type(exc).__name__}: {exc}")]
         seen = {(p.path, p.message) for p in problems}
         traj_bad = any(p.path.startswith("trajectory") for p in problems)  # already said, with its key and line
-        problems += [Problem(pth, msg, _line_of(lines, pth)) for pth, msg in sem if (pth, msg) not in seen
-                     and not (traj_bad and pth == "trajectory" and msg.startswith("cannot build the trajectory"))]
+        problems += [
+            Problem(pth, msg, _line_of(lines, pth))
+            for pth, msg in sem
+            if (pth, msg) not in seen and not (traj_bad and pth == "trajectory" and msg.startswith("cannot build the trajectory"))
+        ]
     if problems:
         problems.sort(key=lambda p: (p.line is None, p.line or 0))
         raise ScenarioError(source, problems)

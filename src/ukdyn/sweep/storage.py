@@ -51,8 +51,9 @@ def require_pyarrow():
         import pyarrow as pa
         import pyarrow.parquet as pq
     except ImportError as exc:  # pragma: no cover - depends on the environment
-        raise MissingDependencyError("ukdyn sweep stores results as Parquet and needs pyarrow: "
-                                     "pip install 'ukdyn[sweep]'") from exc
+        raise MissingDependencyError(
+            "ukdyn sweep stores results as Parquet and needs pyarrow: pip install 'ukdyn[sweep]'"
+        ) from exc
     return pa, pq
 
 
@@ -110,7 +111,7 @@ def list_column(table, name: str) -> list[np.ndarray]:
     col = table.column(name).combine_chunks()
     offsets = col.offsets.to_numpy()
     values = col.values.to_numpy(zero_copy_only=False)
-    return [values[offsets[r]:offsets[r + 1]] for r in range(len(col))]
+    return [values[offsets[r] : offsets[r + 1]] for r in range(len(col))]
 
 
 def to_table(cols: dict):
@@ -161,35 +162,50 @@ class ChunkStore:
             raise OutputPathError(f"output path {self.out} is a symbolic link; give the directory itself or a new path")
         why = _protected(Path(os.path.abspath(self.out)).resolve())
         if why:
-            raise OutputPathError(f"refusing to write a sweep into {self.out}: {why}; give a new sub-directory, "
-                                  "e.g. --out sweep-results")
+            raise OutputPathError(
+                f"refusing to write a sweep into {self.out}: {why}; give a new sub-directory, e.g. --out sweep-results"
+            )
         if self.out.exists() and not self.out.is_dir():
             raise OutputExistsError(f"output path {self.out} exists and is not a directory; choose another --out")
         man = self._read_manifest()
         if man is not None:
             same = man.get("fingerprint") == scenario.fingerprint and man.get("chunk_size") == layout.chunk_size
             if not same and not overwrite:
-                why = ("another scenario" if man.get("fingerprint") != scenario.fingerprint
-                       else f"chunk size {man.get('chunk_size')} (this run: {layout.chunk_size})")
-                raise OutputExistsError(f"{self.out} holds a sweep of {why}; rerun with the same scenario and "
-                                        "chunk size to resume it, or pass --overwrite (or another --out)")
+                why = (
+                    "another scenario"
+                    if man.get("fingerprint") != scenario.fingerprint
+                    else f"chunk size {man.get('chunk_size')} (this run: {layout.chunk_size})"
+                )
+                raise OutputExistsError(
+                    f"{self.out} holds a sweep of {why}; rerun with the same scenario and "
+                    "chunk size to resume it, or pass --overwrite (or another --out)"
+                )
             if same:
                 self.resumed = True
             else:
                 self._clear()
                 man = None
         elif self.out.is_dir() and any(self.out.iterdir()):
-            raise OutputExistsError(f"output directory {self.out} exists, is not empty and holds no sweep "
-                                    "manifest, so ukdyn did not write it; choose another --out")
+            raise OutputExistsError(
+                f"output directory {self.out} exists, is not empty and holds no sweep "
+                "manifest, so ukdyn did not write it; choose another --out"
+            )
         self.chunk_dir.mkdir(parents=True, exist_ok=True)
         for tmp in [*self.out.glob(".*.tmp"), *self.chunk_dir.glob(".*.tmp")]:  # left by a killed run
             tmp.unlink(missing_ok=True)
         self.manifest = man or {
-            "format": FORMAT, "fingerprint": scenario.fingerprint, "study": scenario.data["study"].get("name"),
-            "kind": scenario.kind, "n_cases": layout.n_cases, "n_rows": layout.n_rows,
-            "chunk_size": layout.chunk_size, "n_chunks": layout.n_chunks, "controllers": list(layout.controllers),
+            "format": FORMAT,
+            "fingerprint": scenario.fingerprint,
+            "study": scenario.data["study"].get("name"),
+            "kind": scenario.kind,
+            "n_cases": layout.n_cases,
+            "n_rows": layout.n_rows,
+            "chunk_size": layout.chunk_size,
+            "n_chunks": layout.n_chunks,
+            "controllers": list(layout.controllers),
             "perturbations": scenario.data.get("perturbations", {}),
-            "chunks": {}, "complete": False,
+            "chunks": {},
+            "complete": False,
         }
         if man is None:
             _atomic_bytes(self.out / "scenario.toml", scenario.text.encode())
@@ -209,12 +225,15 @@ class ChunkStore:
         _atomic_bytes(self.manifest_path, json.dumps(self.manifest, indent=1).encode())
 
     def _clear(self) -> None:
-        foreign = sorted(p.name for p in self.out.iterdir()
-                         if p.name not in _OWN and not (p.name.startswith(".") and p.name.endswith(".tmp")))
+        foreign = sorted(
+            p.name for p in self.out.iterdir() if p.name not in _OWN and not (p.name.startswith(".") and p.name.endswith(".tmp"))
+        )
         if foreign:
             shown = ", ".join(foreign[:3]) + (f" and {len(foreign) - 3} more" if len(foreign) > 3 else "")
-            raise OutputPathError(f"refusing to replace the sweep in {self.out}: it contains files ukdyn did not "
-                                  f"write ({shown}); move them out or choose another --out")
+            raise OutputPathError(
+                f"refusing to replace the sweep in {self.out}: it contains files ukdyn did not "
+                f"write ({shown}); move them out or choose another --out"
+            )
         for p in self.out.iterdir():
             shutil.rmtree(p) if p.is_dir() else p.unlink()
 
@@ -256,7 +275,6 @@ class ChunkStore:
         self.manifest.update(complete=True, results_sha256=digest, engine=notes)
         self._write_manifest()
         return self.out / "results.parquet"
-
 
     def _concatenate(self, path: Path) -> str:
         """Stream the chunks into one file, in row groups of exactly ``_ROW_GROUP`` rows.

@@ -60,8 +60,7 @@ class DemoSpec:
     notes: dict = field(default_factory=dict)
 
 
-def kinetic_energy(system: MechanicalSystem | NumericSystem, t: float, q: np.ndarray,
-                   qd: np.ndarray) -> float:
+def kinetic_energy(system: MechanicalSystem | NumericSystem, t: float, q: np.ndarray, qd: np.ndarray) -> float:
     """T = ½ q'ᵀ M(q, t) q' (the kinetic energy behind Eq. (1))."""
     from ..model import as_numeric
 

@@ -30,8 +30,7 @@ from ._spec import DemoSpec
 
 __all__ = ["DEFAULTS", "two_link", "joint_tracking", "sine_reference", "coupling", "demo"]
 
-DEFAULTS: dict[str, float] = {"m1": 1.0, "m2": 1.0, "l1": 1.0, "lc1": 0.5, "lc2": 0.5,
-                              "I1": 1.0 / 12, "I2": 1.0 / 12, "g": 9.81}
+DEFAULTS: dict[str, float] = {"m1": 1.0, "m2": 1.0, "l1": 1.0, "lc1": 0.5, "lc2": 0.5, "I1": 1.0 / 12, "I2": 1.0 / 12, "g": 9.81}
 
 Actuated = Literal["elbow", "shoulder"]
 
@@ -65,10 +64,15 @@ def two_link(actuated: Actuated = "elbow", parameters: Mapping[str, float] | Non
     dV2 = m2 * g * lc2 * sp.sin(t1 + t2)
     Q = sp.Matrix([h * (2 * w1 * w2 + w2**2) - dV1, -h * w1**2 - dV2])
     B = sp.Matrix([0, 1]) if actuated == "elbow" else sp.Matrix([1, 0])
-    return MechanicalSystem(coords=c, mass_matrix=sp.Matrix([[M11, M12], [M12, M22]]), forces=Q,
-                            parameters=dict(DEFAULTS if parameters is None else parameters),
-                            input_matrix=B, input_names=("tau",),
-                            name="acrobot" if actuated == "elbow" else "pendubot")
+    return MechanicalSystem(
+        coords=c,
+        mass_matrix=sp.Matrix([[M11, M12], [M12, M22]]),
+        forces=Q,
+        parameters=dict(DEFAULTS if parameters is None else parameters),
+        input_matrix=B,
+        input_names=("tau",),
+        name="acrobot" if actuated == "elbow" else "pendubot",
+    )
 
 
 def joint_tracking(system: MechanicalSystem, joint: Literal["theta1", "theta2"]) -> TrackingLaw:
@@ -117,6 +121,15 @@ def demo() -> DemoSpec:
         p2 = p1 + l2 * np.array([np.sin(a + b), -np.cos(a + b)])
         return [np.array([[0.0, 0.0], p1, p2])]
 
-    return DemoSpec(name="acrobot", description="acrobot, UEP law: elbow follows θ2_d(t), shoulder swings freely",
-                    system=s, q0=q0, qd0=qd0, draw=draw, controller=law.controller(ref), reference=ref,
-                    extent=(-2.2, 2.2, -2.2, 2.2), notes={"law": law})
+    return DemoSpec(
+        name="acrobot",
+        description="acrobot, UEP law: elbow follows θ2_d(t), shoulder swings freely",
+        system=s,
+        q0=q0,
+        qd0=qd0,
+        draw=draw,
+        controller=law.controller(ref),
+        reference=ref,
+        extent=(-2.2, 2.2, -2.2, 2.2),
+        notes={"law": law},
+    )

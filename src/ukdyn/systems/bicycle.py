@@ -69,13 +69,32 @@ __all__ = [
 
 BENCHMARK: dict[str, float] = {
     # Meijaard et al. (2007), Table 1
-    "w": 1.02, "c": 0.08, "lam": np.pi / 10, "g": 9.81,
-    "r_R": 0.3, "m_R": 2.0, "I_Rxx": 0.0603, "I_Ryy": 0.12,
-    "x_B": 0.3, "z_B": -0.9, "m_B": 85.0,
-    "I_Bxx": 9.2, "I_Byy": 11.0, "I_Bzz": 2.8, "I_Bxz": 2.4,
-    "x_H": 0.9, "z_H": -0.7, "m_H": 4.0,
-    "I_Hxx": 0.05892, "I_Hyy": 0.06, "I_Hzz": 0.00708, "I_Hxz": -0.00756,
-    "r_F": 0.35, "m_F": 3.0, "I_Fxx": 0.1405, "I_Fyy": 0.28,
+    "w": 1.02,
+    "c": 0.08,
+    "lam": np.pi / 10,
+    "g": 9.81,
+    "r_R": 0.3,
+    "m_R": 2.0,
+    "I_Rxx": 0.0603,
+    "I_Ryy": 0.12,
+    "x_B": 0.3,
+    "z_B": -0.9,
+    "m_B": 85.0,
+    "I_Bxx": 9.2,
+    "I_Byy": 11.0,
+    "I_Bzz": 2.8,
+    "I_Bxz": 2.4,
+    "x_H": 0.9,
+    "z_H": -0.7,
+    "m_H": 4.0,
+    "I_Hxx": 0.05892,
+    "I_Hyy": 0.06,
+    "I_Hzz": 0.00708,
+    "I_Hxz": -0.00756,
+    "r_F": 0.35,
+    "m_F": 3.0,
+    "I_Fxx": 0.1405,
+    "I_Fyy": 0.28,
 }
 """The benchmark parameters (SI units; the wheels are axisymmetric, I_zz = I_xx)."""
 
@@ -135,10 +154,20 @@ def _derive(values: tuple[tuple[str, float], ...], symbolic: tuple[str, ...] = (
     # (mass, centre, frame of ω and of the inertia, ω, inertia matrix about the centre)
     bodies = [
         (P["m_R"], CR, Rf, WR.ang_vel_in(N), sp.diag(P["I_Rxx"], P["I_Ryy"], P["I_Rxx"])),
-        (P["m_B"], GB, B, B.ang_vel_in(N),
-         sp.Matrix([[P["I_Bxx"], 0, P["I_Bxz"]], [0, P["I_Byy"], 0], [P["I_Bxz"], 0, P["I_Bzz"]]])),
-        (P["m_H"], GH, H, H.ang_vel_in(N),
-         sp.Matrix([[P["I_Hxx"], 0, P["I_Hxz"]], [0, P["I_Hyy"], 0], [P["I_Hxz"], 0, P["I_Hzz"]]])),
+        (
+            P["m_B"],
+            GB,
+            B,
+            B.ang_vel_in(N),
+            sp.Matrix([[P["I_Bxx"], 0, P["I_Bxz"]], [0, P["I_Byy"], 0], [P["I_Bxz"], 0, P["I_Bzz"]]]),
+        ),
+        (
+            P["m_H"],
+            GH,
+            H,
+            H.ang_vel_in(N),
+            sp.Matrix([[P["I_Hxx"], 0, P["I_Hxz"]], [0, P["I_Hyy"], 0], [P["I_Hxz"], 0, P["I_Hzz"]]]),
+        ),
         (P["m_F"], CF, H, WF.ang_vel_in(N), sp.diag(P["I_Fxx"], P["I_Fyy"], P["I_Fxx"])),
     ]
 
@@ -196,10 +225,12 @@ def _check_parameters(p: Mapping[str, float]) -> None:
     """Collect every non-physical value (finite numbers, positive masses, radii and wheelbase,
     semidefinite inertias, steer axis tilt |λ| < π/2) and raise one ParameterError."""
     bad = [f"{k} = {v!r} is not finite" for k, v in p.items() if not np.isfinite(v)]
-    bad += [f"{k} = {p[k]!r} must be > 0" for k in ("w", "r_R", "r_F", "m_R", "m_B", "m_H", "m_F")
-            if np.isfinite(p[k]) and not p[k] > 0.0]
-    bad += [f"{k} = {p[k]!r} must be >= 0" for k in ("g", "I_Rxx", "I_Ryy", "I_Fxx", "I_Fyy")
-            if np.isfinite(p[k]) and p[k] < 0.0]
+    bad += [
+        f"{k} = {p[k]!r} must be > 0"
+        for k in ("w", "r_R", "r_F", "m_R", "m_B", "m_H", "m_F")
+        if np.isfinite(p[k]) and not p[k] > 0.0
+    ]
+    bad += [f"{k} = {p[k]!r} must be >= 0" for k in ("g", "I_Rxx", "I_Ryy", "I_Fxx", "I_Fyy") if np.isfinite(p[k]) and p[k] < 0.0]
     if np.isfinite(p["lam"]) and not abs(p["lam"]) < np.pi / 2:
         bad.append(f"lam = {p['lam']!r} must satisfy |lam| < pi/2 (steer axis tilt from the vertical, rad)")
     for b in ("B", "H"):
@@ -207,14 +238,17 @@ def _check_parameters(p: Mapping[str, float]) -> None:
         if np.all(np.isfinite([xx, yy, zz, xz])):
             eig = np.linalg.eigvalsh(np.array([[xx, 0.0, xz], [0.0, yy, 0.0], [xz, 0.0, zz]]))
             if eig[0] < -1e-12 * max(1.0, abs(eig[-1])):
-                bad.append(f"inertia of {b} (I_{b}xx, I_{b}yy, I_{b}zz, I_{b}xz) is not positive semidefinite "
-                           f"(eigenvalues {np.round(eig, 10).tolist()})")
+                bad.append(
+                    f"inertia of {b} (I_{b}xx, I_{b}yy, I_{b}zz, I_{b}xz) is not positive semidefinite "
+                    f"(eigenvalues {np.round(eig, 10).tolist()})"
+                )
     if bad:
         raise ParameterError("invalid bicycle parameters: " + "; ".join(bad))
 
 
-def bicycle(parameters: Mapping[str, float] | None = None, *, inputs: bool = True,
-            symbolic: Sequence[str] = ()) -> MechanicalSystem:
+def bicycle(
+    parameters: Mapping[str, float] | None = None, *, inputs: bool = True, symbolic: Sequence[str] = ()
+) -> MechanicalSystem:
     """The nonlinear Whipple bicycle (module docstring).
 
     Parameters
@@ -249,17 +283,21 @@ def bicycle(parameters: Mapping[str, float] | None = None, *, inputs: bool = Tru
             raise ParameterError(f"unknown bicycle parameters {unknown}; known: {sorted(BENCHMARK)}")
         p.update({k: float(v) for k, v in parameters.items()})
     if isinstance(symbolic, str) or not set(symbolic) <= set(BENCHMARK):
-        raise ParameterError(f"symbolic must be a sequence of parameter names from {sorted(BENCHMARK)}, "
-                             f"got {symbolic!r}")
+        raise ParameterError(f"symbolic must be a sequence of parameter names from {sorted(BENCHMARK)}, got {symbolic!r}")
     _check_parameters(p)
     sym = tuple(sorted(set(symbolic) - {"g"}))
     co, Mm, Qb, Bu, f_row, g_rows = _derive(tuple(sorted(p.items())), sym)
-    cons = (HolonomicConstraint([f_row], name="front_contact"),
-            VelocityConstraint(g_rows, name="rolling"))
-    return MechanicalSystem(coords=co, mass_matrix=Mm, forces=Qb, parameters={"g": p["g"], **{k: p[k] for k in sym}},
-                            constraints=cons,
-                            input_matrix=Bu if inputs else None,
-                            input_names=("T_phi", "T_delta") if inputs else (), name="Whipple bicycle")
+    cons = (HolonomicConstraint([f_row], name="front_contact"), VelocityConstraint(g_rows, name="rolling"))
+    return MechanicalSystem(
+        coords=co,
+        mass_matrix=Mm,
+        forces=Qb,
+        parameters={"g": p["g"], **{k: p[k] for k in sym}},
+        constraints=cons,
+        input_matrix=Bu if inputs else None,
+        input_names=("T_phi", "T_delta") if inputs else (),
+        name="Whipple bicycle",
+    )
 
 
 def upright_state(system: MechanicalSystem, v: float) -> tuple[np.ndarray, np.ndarray]:
@@ -306,8 +344,7 @@ def benchmark_linear_model(system: MechanicalSystem, v: float, *, method: str = 
     from ..linearization import linearize
 
     q, qd = upright_state(system, v)
-    lin = linearize(system, q, qd, independent_coordinates=("phi", "delta"), independent_speeds=("phi", "delta"),
-                    method=method)  # type: ignore[arg-type]
+    lin = linearize(system, q, qd, independent_coordinates=("phi", "delta"), independent_speeds=("phi", "delta"), method=method)  # type: ignore[arg-type]
     return BenchmarkModel(v=float(v), A=lin.A_min, B=lin.B_min, eigenvalues=lin.eigenvalues)  # type: ignore[arg-type]
 
 

@@ -25,9 +25,7 @@ from ..inverse import TrackingLaw
 from ..model import MechanicalSystem
 from ._spec import DemoSpec
 
-__all__ = ["DEFAULTS", "cartpole", "pole_tracking", "cart_and_pole_tracking", "cart_and_pole_report",
-           "swing_reference",
-           "demo"]
+__all__ = ["DEFAULTS", "cartpole", "pole_tracking", "cart_and_pole_tracking", "cart_and_pole_report", "swing_reference", "demo"]
 
 DEFAULTS: dict[str, float] = {"m_c": 1.0, "m": 0.3, "l": 0.6, "g": 9.81, "c_x": 0.0}
 
@@ -51,9 +49,15 @@ def cartpole(parameters: Mapping[str, float] | None = None) -> MechanicalSystem:
     cx = sp.Symbol("c_x", nonnegative=True)
     M = sp.Matrix([[mc + m, m * l * sp.cos(th)], [m * l * sp.cos(th), m * l**2]])
     Q = sp.Matrix([m * l * thd**2 * sp.sin(th) - cx * xd, -m * g * l * sp.sin(th)])
-    return MechanicalSystem(coords=c, mass_matrix=M, forces=Q,
-                            parameters=dict(DEFAULTS if parameters is None else parameters),
-                            input_matrix=sp.Matrix([1, 0]), input_names=("F",), name="cart-pole")
+    return MechanicalSystem(
+        coords=c,
+        mass_matrix=M,
+        forces=Q,
+        parameters=dict(DEFAULTS if parameters is None else parameters),
+        input_matrix=sp.Matrix([1, 0]),
+        input_names=("F",),
+        name="cart-pole",
+    )
 
 
 def pole_tracking(system: MechanicalSystem | None = None) -> TrackingLaw:
@@ -112,8 +116,10 @@ def swing_reference(amplitude: float = 0.6, period: float = 2.0, *, x_amplitude:
 
     def reference(t: float) -> dict:
         s, c = np.sin(w * t), np.cos(w * t)
-        return {"theta_d": [amplitude * s, amplitude * w * c, -amplitude * w * w * s],
-                "x_d": [x_amplitude * s, x_amplitude * w * c, -x_amplitude * w * w * s]}
+        return {
+            "theta_d": [amplitude * s, amplitude * w * c, -amplitude * w * w * s],
+            "x_d": [x_amplitude * s, x_amplitude * w * c, -x_amplitude * w * w * s],
+        }
 
     return reference
 
@@ -133,6 +139,14 @@ def demo() -> DemoSpec:
         cart = np.array([[x - 0.2, -0.1], [x + 0.2, -0.1], [x + 0.2, 0.1], [x - 0.2, 0.1], [x - 0.2, -0.1]])
         return [cart, np.array([[x, 0.0], [x + l * np.sin(th), -l * np.cos(th)]])]
 
-    return DemoSpec(name="cartpole", description="cart-pole, UEP inverse dynamics: pole follows θ_d(t)",
-                    system=s, q0=q0, qd0=qd0, draw=draw, controller=law.controller(ref), reference=ref,
-                    notes={"law": law})
+    return DemoSpec(
+        name="cartpole",
+        description="cart-pole, UEP inverse dynamics: pole follows θ_d(t)",
+        system=s,
+        q0=q0,
+        qd0=qd0,
+        draw=draw,
+        controller=law.controller(ref),
+        reference=ref,
+        notes={"law": law},
+    )

@@ -81,8 +81,14 @@ def _spec(name: str) -> DemoSpec:
         raise ModelError(f"unknown gallery system {name!r}; choose one of {sorted(DEMOS)}") from None
 
 
-def simulate_demo(spec: DemoSpec, *, t_final: float | None = None, dt: float | None = None,
-                  stabilization: Stabilization = "none", alpha: float = 1.0) -> tuple[SimulationResult, dict]:
+def simulate_demo(
+    spec: DemoSpec,
+    *,
+    t_final: float | None = None,
+    dt: float | None = None,
+    stabilization: Stabilization = "none",
+    alpha: float = 1.0,
+) -> tuple[SimulationResult, dict]:
     """Simulate one gallery entry; returns the result and its drift/energy summary."""
     if not isinstance(stabilization, str) or stabilization not in ("none", "baumgarte", "projection"):
         raise ModelError(f"stabilization must be 'none', 'baumgarte' or 'projection', got {stabilization!r}")
@@ -99,9 +105,15 @@ def simulate_demo(spec: DemoSpec, *, t_final: float | None = None, dt: float | N
     else:
         res = simulate(s, spec.q0, spec.qd0, t_final=T, dt=h, controller=spec.controller)
     elapsed = time.perf_counter() - t0
-    summary: dict = {"name": spec.name, "description": spec.description, "t_final": T, "dt": h,
-                     "stabilization": stabilization if constrained else "none (no physical constraints)",
-                     "simulation_seconds": elapsed, "steps": int(res.t.size - 1)}
+    summary: dict = {
+        "name": spec.name,
+        "description": spec.description,
+        "t_final": T,
+        "dt": h,
+        "stabilization": stabilization if constrained else "none (no physical constraints)",
+        "simulation_seconds": elapsed,
+        "steps": int(res.t.size - 1),
+    }
     if ms is not None:
         d = drift(ms, res)
         summary["max_f"] = float(d["f"].max())
@@ -118,8 +130,7 @@ def simulate_demo(spec: DemoSpec, *, t_final: float | None = None, dt: float | N
     return res, summary
 
 
-def _plots(spec: DemoSpec, res: SimulationResult, summary: dict, out: Path, *, animation: bool,
-           fps: int) -> list[str]:
+def _plots(spec: DemoSpec, res: SimulationResult, summary: dict, out: Path, *, animation: bool, fps: int) -> list[str]:
     """The gallery's figures (drawn by :mod:`ukdyn.plotting`), animation and report.html."""
     from .. import plotting
     from ..report import ReportFigure, ReportTable, write_html_report
@@ -136,12 +147,13 @@ def _plots(spec: DemoSpec, res: SimulationResult, summary: dict, out: Path, *, a
     ms = s if isinstance(s, MechanicalSystem) and s.constraints else None  # the physically constrained case
     constrained = ms is not None
     save(plotting.gallery_motion_figure(res.t, res.q, names, units, title=spec.name), "motion.png")
-    save(plotting.gallery_force_figure(res.t, res.Qc, names, units, title=spec.name, constrained=constrained),
-         "forces.png")
+    save(plotting.gallery_force_figure(res.t, res.Qc, names, units, title=spec.name, constrained=constrained), "forces.png")
     if res.u is not None:
         inames = list(res.input_names) or [f"u{i + 1}" for i in range(res.u.shape[1])]
-        save(plotting.gallery_inputs_figure(res.t, res.u, inames, [_input_unit(spec, nm) for nm in inames],
-                                            title=spec.name), "inputs.png")
+        save(
+            plotting.gallery_inputs_figure(res.t, res.u, inames, [_input_unit(spec, nm) for nm in inames], title=spec.name),
+            "inputs.png",
+        )
     d = drift(ms, res) if ms is not None else None
     E = None
     if spec.energy is not None:
@@ -153,24 +165,53 @@ def _plots(spec: DemoSpec, res: SimulationResult, summary: dict, out: Path, *, a
         ref = np.array([spec.reference(t)["theta_d"][0] for t in res.t])
         tu = {units[i] for i in idx}
         track = (np.max(np.abs(res.q[:, idx] - ref[:, None]), axis=1), tu.pop() if len(tu) == 1 else "m or rad")
-    save(plotting.gallery_drift_figure(res.t, f=None if d is None else d["f"], g=None if d is None else d["g"],
-                                       energy_error=None if E is None else np.abs(E - E[0]), title=spec.name,
-                                       stabilization=summary["stabilization"], tracking_error=track), "drift.png")
+    save(
+        plotting.gallery_drift_figure(
+            res.t,
+            f=None if d is None else d["f"],
+            g=None if d is None else d["g"],
+            energy_error=None if E is None else np.abs(E - E[0]),
+            title=spec.name,
+            stabilization=summary["stabilization"],
+            tracking_error=track,
+        ),
+        "drift.png",
+    )
     if animation:
-        plotting.gallery_animation(out / "animation.gif", res.t, res.q, spec.draw, title=spec.name, fps=fps,
-                                   extent=spec.extent)
+        plotting.gallery_animation(out / "animation.gif", res.t, res.q, spec.draw, title=spec.name, fps=fps, extent=spec.extent)
         files.append("animation.gif")
     rows = [(k, v) for k, v in summary.items() if isinstance(v, (int, float)) and not isinstance(v, bool)]
-    units_of = {"t_final": "s", "dt": "s", "simulation_seconds": "s", "steps": "–", "max_f": "units of f",
-                "max_g": "units of ḟ, g", "energy_error": "J",
-                "tracking_error": "units of the prescribed coordinates"}
-    table = ReportTable("Summary", ["quantity", "value", "unit"],
-                        [[k, v, units_of.get(k, "–")] for k, v in rows], float_format="{:.4g}")
-    figs = [ReportFigure(out / f, cap) for f, cap in (
-        ("motion.png", "generalized coordinates q(t)"), ("forces.png", "constraint force Q_c, Eq. (26)"),
-        ("inputs.png", "inputs u(t)"), ("drift.png", "constraint drift, energy error, tracking error")) if f in files]
-    write_html_report(out, f"ukdyn gallery: {spec.name}", figs, [table],
-                      {k: v for k, v in summary.items() if isinstance(v, str)}, intro=spec.description)
+    units_of = {
+        "t_final": "s",
+        "dt": "s",
+        "simulation_seconds": "s",
+        "steps": "–",
+        "max_f": "units of f",
+        "max_g": "units of ḟ, g",
+        "energy_error": "J",
+        "tracking_error": "units of the prescribed coordinates",
+    }
+    table = ReportTable(
+        "Summary", ["quantity", "value", "unit"], [[k, v, units_of.get(k, "–")] for k, v in rows], float_format="{:.4g}"
+    )
+    figs = [
+        ReportFigure(out / f, cap)
+        for f, cap in (
+            ("motion.png", "generalized coordinates q(t)"),
+            ("forces.png", "constraint force Q_c, Eq. (26)"),
+            ("inputs.png", "inputs u(t)"),
+            ("drift.png", "constraint drift, energy error, tracking error"),
+        )
+        if f in files
+    ]
+    write_html_report(
+        out,
+        f"ukdyn gallery: {spec.name}",
+        figs,
+        [table],
+        {k: v for k, v in summary.items() if isinstance(v, str)},
+        intro=spec.description,
+    )
     files.append("report.html")
     return files
 
@@ -194,9 +235,18 @@ def _coordinate_unit(name: str) -> str:
 
 
 @refuses_text(text=("name", "out_dir", "stabilization"))
-def run_demo(name: str, out_dir: str | os.PathLike, *, t_final: float | None = None, dt: float | None = None,
-             stabilization: Stabilization = "projection", alpha: float = 1.0, animation: bool = True,
-             fps: int = 15, overwrite: bool = False) -> GalleryOutput:
+def run_demo(
+    name: str,
+    out_dir: str | os.PathLike,
+    *,
+    t_final: float | None = None,
+    dt: float | None = None,
+    stabilization: Stabilization = "projection",
+    alpha: float = 1.0,
+    animation: bool = True,
+    fps: int = 15,
+    overwrite: bool = False,
+) -> GalleryOutput:
     """Simulate gallery system ``name`` and write figures, animation and summary.
 
     Parameters
@@ -228,8 +278,9 @@ def run_demo(name: str, out_dir: str | os.PathLike, *, t_final: float | None = N
         If ``out_dir`` is a file, or a non-empty directory without ``overwrite``.
     """
     if name in ROBOT_DEMOS:  # robots from URDF (ukdyn.multibody, extra ukdyn[robots])
-        return run_robot_demo(name, out_dir, t_final=t_final, dt=dt, stabilization=stabilization,
-                              animation=animation, fps=fps, overwrite=overwrite)
+        return run_robot_demo(
+            name, out_dir, t_final=t_final, dt=dt, stabilization=stabilization, animation=animation, fps=fps, overwrite=overwrite
+        )
     spec = _spec(name)
     out = check_output_dir(out_dir, overwrite=overwrite)
     if not (isinstance(fps, int) and fps > 0):

@@ -88,16 +88,14 @@ from ..model import MechanicalSystem
 
 __all__ = ["from_mechanics", "mechanics_substitution"]
 
-_MAKERS = {"holonomic": HolonomicConstraint, "velocity": VelocityConstraint,
-           "acceleration": AccelerationConstraint}
+_MAKERS = {"holonomic": HolonomicConstraint, "velocity": VelocityConstraint, "acceleration": AccelerationConstraint}
 
 
 def _name(f: sp.Basic) -> str:
     return f.func.__name__ if isinstance(f, sp.core.function.AppliedUndef) else str(f)
 
 
-def mechanics_substitution(q: Sequence[sp.Basic], coords: Coordinates,
-                           speeds: Sequence[sp.Basic] | None = None) -> dict:
+def mechanics_substitution(q: Sequence[sp.Basic], coords: Coordinates, speeds: Sequence[sp.Basic] | None = None) -> dict:
     """Mapping from mechanics dynamic symbols to ukdyn symbols.
 
     q_i(t) → q_i, q_i'(t) → q_i', q_i''(t) → q_i'', the Kane speeds u_i(t) → q_i'
@@ -132,10 +130,10 @@ class _Imported:
     """The unconstrained model and its constraints, in mechanics dynamic symbols."""
 
     q: list
-    M: sp.Matrix          # in q'' form: M q'' = F
+    M: sp.Matrix  # in q'' form: M q'' = F
     F: sp.Matrix
-    holonomic: list       # f(q, t)
-    velocity: list        # g(q, q', t)
+    holonomic: list  # f(q, t)
+    velocity: list  # g(q, q', t)
 
 
 def _zero_dynamic(exprs: sp.MatrixBase, syms: Sequence[sp.Basic]) -> sp.Matrix:
@@ -218,7 +216,8 @@ def _from_kane(km: Any) -> _Imported:
             f"KanesMethod with {len(u)} generalized speeds {u} for {len(q)} coordinates {q}: its kinematic "
             "equations embed velocity constraints, and Kane's equations give no dynamics in the directions "
             "they exclude, which the Udwadia–Kalaba form needs; declare one speed per coordinate (dependent "
-            "ones with velocity_constraints=) instead")
+            "ones with velocity_constraints=) instead"
+        )
     uaux = list(getattr(km, "_uaux", []) or [])
     udep = list(getattr(km, "_udep", []) or [])
     Ku, Kq, fk = _kane_kinematics(km)
@@ -242,16 +241,20 @@ def _from_kane(km: Any) -> _Imported:
     from ..symbolic import generic_rank
 
     if generic_rank(W) < len(q_model):
-        raise ModelError(f"the kinematic differential equations of the KanesMethod do not determine the "
-                         f"speeds {u} from the coordinates' derivatives {qd} (W = ∂u/∂q' is singular at "
-                         "generic states)")
+        raise ModelError(
+            f"the kinematic differential equations of the KanesMethod do not determine the "
+            f"speeds {u} from the coordinates' derivatives {qd} (W = ∂u/∂q' is singular at "
+            "generic states)"
+        )
     if udep:
         # sympy's equations are reduced to the independent speeds: form the unconstrained ones
         bodies = getattr(km, "bodies", None) or getattr(km, "bodylist", None)
         loads = getattr(km, "loads", None) or getattr(km, "forcelist", None)
         if not bodies:
-            raise ModelError("the KanesMethod has dependent speeds but no bodies stored; construct it "
-                             "with bodies= or call kanes_equations(bodies, loads)")
+            raise ModelError(
+                "the KanesMethod has dependent speeds but no bodies stored; construct it "
+                "with bodies= or call kanes_equations(bodies, loads)"
+            )
         free = KanesMethod(km._inertial, q_ind=q, u_ind=u, kd_eqs=kd_user)
         free.kanes_equations(bodies, loads if loads else None)
         Mu, Fu = sp.Matrix(free.mass_matrix), sp.Matrix(free.forcing)
@@ -288,8 +291,9 @@ def _from_kane(km: Any) -> _Imported:
     return _Imported(q=q, M=M, F=F, holonomic=hol, velocity=vel)
 
 
-def _split_redundant(coords: Coordinates, hol: list, vel: list, parameters: Mapping[str, float],
-                     *, points: int = 3, seed: int = 0) -> tuple[list[int], list[int]]:
+def _split_redundant(
+    coords: Coordinates, hol: list, vel: list, parameters: Mapping[str, float], *, points: int = 3, seed: int = 0
+) -> tuple[list[int], list[int]]:
     """Indices of the velocity constraints to enforce and of those implied by the holonomic ones.
 
     Greedy numeric rank test of the velocity-level constraint rows [f_q; g_q']
@@ -349,10 +353,15 @@ def _split_redundant(coords: Coordinates, hol: list, vel: list, parameters: Mapp
     return keep, drop
 
 
-def from_mechanics(method: object, *, parameters: Mapping[str, float] | None = None,
-                   inputs: Sequence[sp.Basic] = (), input_names: Sequence[str] | None = None,
-                   constraints: Iterable[Constraint | tuple[str, object]] = (),
-                   name: str = "mechanics model") -> MechanicalSystem:
+def from_mechanics(
+    method: object,
+    *,
+    parameters: Mapping[str, float] | None = None,
+    inputs: Sequence[sp.Basic] = (),
+    input_names: Sequence[str] | None = None,
+    constraints: Iterable[Constraint | tuple[str, object]] = (),
+    name: str = "mechanics model",
+) -> MechanicalSystem:
     """A :class:`~ukdyn.MechanicalSystem` from a formed Lagrange or Kane method or a System.
 
     Parameters
@@ -405,8 +414,9 @@ def from_mechanics(method: object, *, parameters: Mapping[str, float] | None = N
     elif isinstance(method, KanesMethod):
         imp = _from_kane(method)
     else:
-        raise ModelError(f"expected a sympy.physics.mechanics LagrangesMethod or KanesMethod (or a System), "
-                         f"got {type(method).__name__}")
+        raise ModelError(
+            f"expected a sympy.physics.mechanics LagrangesMethod or KanesMethod (or a System), got {type(method).__name__}"
+        )
     q = imp.q
     names = [_name(qi) for qi in q]
     coords = coordinates(names)
@@ -416,19 +426,30 @@ def from_mechanics(method: object, *, parameters: Mapping[str, float] | None = N
     u_syms = [_apply(u, rep) for u in inputs]
     u_plain = [sp.Symbol(f"__u{i}") for i in range(len(u_syms))]
     F = F.xreplace(dict(zip(u_syms, u_plain)))
-    stray = sorted({str(f) for f in (M.atoms(sp.Derivative) | F.atoms(sp.Derivative)
-                                     | M.atoms(sp.core.function.AppliedUndef) | F.atoms(sp.core.function.AppliedUndef))})
+    stray = sorted(
+        {
+            str(f)
+            for f in (
+                M.atoms(sp.Derivative)
+                | F.atoms(sp.Derivative)
+                | M.atoms(sp.core.function.AppliedUndef)
+                | F.atoms(sp.core.function.AppliedUndef)
+            )
+        }
+    )
     if stray:
         raise ModelError(
             f"the equations contain dynamic symbols that are neither coordinates, speeds nor inputs: {stray}. "
             "Pass actuator inputs as inputs=; constraint forces brought into evidence (e.g. with auxiliary "
-            "speeds) must be left out of the loads, the Udwadia–Kalaba solve computes them")
+            "speeds) must be left out of the loads, the Udwadia–Kalaba solve computes them"
+        )
     B = None
     if u_plain:
         B = F.jacobian(u_plain)
         if any(sp.simplify(e.diff(w)) != 0 for e in B if e.has(*u_plain) for w in u_plain):
-            raise ModelError(f"the forcing is not affine in the inputs {list(inputs)}; B_u = ∂F/∂u "
-                             "must not depend on u (Eq. (29))")
+            raise ModelError(
+                f"the forcing is not affine in the inputs {list(inputs)}; B_u = ∂F/∂u must not depend on u (Eq. (29))"
+            )
         F = F.xreplace({u: 0 for u in u_plain})
     hol = [_apply(h, rep) for h in imp.holonomic]
     vel = [_apply(g, rep) for g in imp.velocity]
@@ -455,6 +476,14 @@ def from_mechanics(method: object, *, parameters: Mapping[str, float] | None = N
         cons.append(_MAKERS[kind]([_apply(e, rep) for e in ex], name=f"{kind}_{k}"))
     if input_names is None:
         input_names = [_name(u) for u in inputs]
-    return MechanicalSystem(coords=coords, mass_matrix=M, forces=F, parameters=dict(parameters or {}),
-                            constraints=tuple(cons), input_matrix=B, monitored=tuple(mons),
-                            input_names=tuple(input_names) if B is not None else (), name=name)
+    return MechanicalSystem(
+        coords=coords,
+        mass_matrix=M,
+        forces=F,
+        parameters=dict(parameters or {}),
+        constraints=tuple(cons),
+        input_matrix=B,
+        monitored=tuple(mons),
+        input_names=tuple(input_names) if B is not None else (),
+        name=name,
+    )

@@ -46,8 +46,9 @@ def _params(parameters: Mapping[str, float] | None) -> dict[str, float]:
     unknown = sorted(set(p) - set(DEFAULTS))
     missing = sorted(set(DEFAULTS) - set(p))
     if unknown or missing:
-        raise ParameterError(f"N-link chain parameters: unknown {unknown}, missing {missing}; "
-                             f"expected exactly {sorted(DEFAULTS)}")
+        raise ParameterError(
+            f"N-link chain parameters: unknown {unknown}, missing {missing}; expected exactly {sorted(DEFAULTS)}"
+        )
     return {k: float(v) for k, v in p.items()}
 
 
@@ -74,7 +75,7 @@ def nlink_chain(N: int, parameters: Mapping[str, float] | None = None) -> Mechan
     half = L / 2
 
     def end(i: int, sign: int) -> sp.Matrix:
-        x, y, ph = c.q[3 * i: 3 * i + 3]
+        x, y, ph = c.q[3 * i : 3 * i + 3]
         return sp.Matrix([x + sign * half * sp.sin(ph), y - sign * half * sp.cos(ph)])
 
     f = [*end(0, -1)]
@@ -82,8 +83,14 @@ def nlink_chain(N: int, parameters: Mapping[str, float] | None = None) -> Mechan
         f.extend(end(i + 1, -1) - end(i, +1))
     Mdiag = [m, m, m * L**2 / 12] * N
     Q = [e for _ in range(N) for e in (0, -m * g, 0)]
-    return MechanicalSystem(coords=c, mass_matrix=sp.diag(*Mdiag), forces=sp.Matrix(Q), parameters=p,
-                            constraints=(HolonomicConstraint(f, name="joints"),), name=f"{N}-link chain")
+    return MechanicalSystem(
+        coords=c,
+        mass_matrix=sp.diag(*Mdiag),
+        forces=sp.Matrix(Q),
+        parameters=p,
+        constraints=(HolonomicConstraint(f, name="joints"),),
+        name=f"{N}-link chain",
+    )
 
 
 def nlink_chain_numeric(N: int, parameters: Mapping[str, float] | None = None) -> NumericSystem:
@@ -138,9 +145,17 @@ def nlink_chain_numeric(N: int, parameters: Mapping[str, float] | None = None) -
         return constraints(t, q, qd)[0] @ qd
 
     names = tuple(f"{v}{i}" for i in range(1, N + 1) for v in ("x", "y", "phi"))
-    return NumericSystem(n=n, mass_matrix=lambda t, q: M, forces=lambda t, q, qd: Q, constraints=constraints,
-                         groups=(("joints", 2 * N),), position_residual=f, velocity_residual=fdot,
-                         coordinate_names=names, name=f"{N}-link chain (numeric)")
+    return NumericSystem(
+        n=n,
+        mass_matrix=lambda t, q: M,
+        forces=lambda t, q, qd: Q,
+        constraints=constraints,
+        groups=(("joints", 2 * N),),
+        position_residual=f,
+        velocity_residual=fdot,
+        coordinate_names=names,
+        name=f"{N}-link chain (numeric)",
+    )
 
 
 def chain_state(N: int, phi: np.ndarray, omega: np.ndarray, L: float = DEFAULTS["L"]) -> tuple[np.ndarray, np.ndarray]:
@@ -178,7 +193,14 @@ def demo(N: int = 5) -> DemoSpec:
         return [np.array(pts)]
 
     R = N * L * 1.05
-    return DemoSpec(name="nlink", description=f"{N}-link chain in absolute coordinates, revolute joints",
-                    system=s, q0=q0, qd0=qd0, draw=draw, dt=0.005,
-                    energy=lambda t, q, qd: kinetic_energy(s, t, q, qd) + mg * np.sum(q[1::3]),
-                    extent=(-R, R, -R, 0.3 * R))
+    return DemoSpec(
+        name="nlink",
+        description=f"{N}-link chain in absolute coordinates, revolute joints",
+        system=s,
+        q0=q0,
+        qd0=qd0,
+        draw=draw,
+        dt=0.005,
+        energy=lambda t, q, qd: kinetic_energy(s, t, q, qd) + mg * np.sum(q[1::3]),
+        extent=(-R, R, -R, 0.3 * R),
+    )

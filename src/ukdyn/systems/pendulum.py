@@ -20,8 +20,16 @@ from ..coordinates import coordinates
 from ..model import MechanicalSystem
 from ._spec import DemoSpec, kinetic_energy
 
-__all__ = ["SIMPLE_DEFAULTS", "DOUBLE_DEFAULTS", "simple_pendulum", "double_pendulum",
-           "simple_pendulum_state", "double_pendulum_state", "simple_demo", "double_demo"]
+__all__ = [
+    "SIMPLE_DEFAULTS",
+    "DOUBLE_DEFAULTS",
+    "simple_pendulum",
+    "double_pendulum",
+    "simple_pendulum_state",
+    "double_pendulum_state",
+    "simple_demo",
+    "double_demo",
+]
 
 SIMPLE_DEFAULTS: dict[str, float] = {"m": 1.0, "l": 1.0, "g": 9.81}
 DOUBLE_DEFAULTS: dict[str, float] = {"m1": 1.0, "m2": 0.7, "l1": 1.0, "l2": 0.8, "g": 9.81}
@@ -44,9 +52,14 @@ def simple_pendulum(parameters: Mapping[str, float] | None = None) -> Mechanical
     x, y = c.q
     m, l, g = sp.symbols("m l g", positive=True)
     rod = HolonomicConstraint(sp.Rational(1, 2) * (x**2 + y**2 - l**2), name="rod")
-    return MechanicalSystem(coords=c, mass_matrix=sp.diag(m, m), forces=sp.Matrix([0, -m * g]),
-                            parameters=dict(SIMPLE_DEFAULTS if parameters is None else parameters),
-                            constraints=(rod,), name="simple pendulum")
+    return MechanicalSystem(
+        coords=c,
+        mass_matrix=sp.diag(m, m),
+        forces=sp.Matrix([0, -m * g]),
+        parameters=dict(SIMPLE_DEFAULTS if parameters is None else parameters),
+        constraints=(rod,),
+        name="simple pendulum",
+    )
 
 
 def double_pendulum(parameters: Mapping[str, float] | None = None) -> MechanicalSystem:
@@ -65,12 +78,15 @@ def double_pendulum(parameters: Mapping[str, float] | None = None) -> Mechanical
     x1, y1, x2, y2 = c.q
     m1, m2, l1, l2, g = sp.symbols("m1 m2 l1 l2 g", positive=True)
     half = sp.Rational(1, 2)
-    rods = HolonomicConstraint([half * (x1**2 + y1**2 - l1**2),
-                                half * ((x2 - x1)**2 + (y2 - y1)**2 - l2**2)], name="rods")
-    return MechanicalSystem(coords=c, mass_matrix=sp.diag(m1, m1, m2, m2),
-                            forces=sp.Matrix([0, -m1 * g, 0, -m2 * g]),
-                            parameters=dict(DOUBLE_DEFAULTS if parameters is None else parameters),
-                            constraints=(rods,), name="double pendulum")
+    rods = HolonomicConstraint([half * (x1**2 + y1**2 - l1**2), half * ((x2 - x1) ** 2 + (y2 - y1) ** 2 - l2**2)], name="rods")
+    return MechanicalSystem(
+        coords=c,
+        mass_matrix=sp.diag(m1, m1, m2, m2),
+        forces=sp.Matrix([0, -m1 * g, 0, -m2 * g]),
+        parameters=dict(DOUBLE_DEFAULTS if parameters is None else parameters),
+        constraints=(rods,),
+        name="double pendulum",
+    )
 
 
 def _p(system: MechanicalSystem, name: str) -> float:
@@ -90,8 +106,7 @@ def simple_pendulum_state(system: MechanicalSystem, theta: float, omega: float) 
     return q, qd
 
 
-def double_pendulum_state(system: MechanicalSystem, theta: np.ndarray,
-                          omega: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def double_pendulum_state(system: MechanicalSystem, theta: np.ndarray, omega: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Consistent (q, q') from absolute rod angles θ = [θ1, θ2] (from the downward
     vertical) and rates ω = [θ1', θ2'].
 
@@ -115,11 +130,15 @@ def simple_demo() -> DemoSpec:
     q0, qd0 = simple_pendulum_state(s, np.pi / 3, 0.0)
     m, g = _p(s, "m"), _p(s, "g")
     return DemoSpec(
-        name="pendulum", description="simple pendulum, Cartesian coordinates, one rod constraint",
-        system=s, q0=q0, qd0=qd0,
+        name="pendulum",
+        description="simple pendulum, Cartesian coordinates, one rod constraint",
+        system=s,
+        q0=q0,
+        qd0=qd0,
         draw=lambda q: [np.array([[0.0, 0.0], [q[0], q[1]]])],
         energy=lambda t, q, qd: kinetic_energy(s, t, q, qd) + m * g * q[1],
-        extent=(-1.2, 1.2, -1.2, 0.4))
+        extent=(-1.2, 1.2, -1.2, 0.4),
+    )
 
 
 def double_demo() -> DemoSpec:
@@ -128,8 +147,12 @@ def double_demo() -> DemoSpec:
     q0, qd0 = double_pendulum_state(s, np.array([np.pi / 2, 3 * np.pi / 4]), np.zeros(2))
     m1, m2, g = _p(s, "m1"), _p(s, "m2"), _p(s, "g")
     return DemoSpec(
-        name="double-pendulum", description="double pendulum, Cartesian coordinates, two rod constraints",
-        system=s, q0=q0, qd0=qd0,
+        name="double-pendulum",
+        description="double pendulum, Cartesian coordinates, two rod constraints",
+        system=s,
+        q0=q0,
+        qd0=qd0,
         draw=lambda q: [np.array([[0.0, 0.0], [q[0], q[1]], [q[2], q[3]]])],
         energy=lambda t, q, qd: kinetic_energy(s, t, q, qd) + g * (m1 * q[1] + m2 * q[3]),
-        extent=(-2.0, 2.0, -2.0, 1.0))
+        extent=(-2.0, 2.0, -2.0, 1.0),
+    )

@@ -80,8 +80,7 @@ def _quadruped_scenario(robot, q0, feet, base_frame, name, description) -> Robot
         R = np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]])  # pitch about the world y axis
         return R, np.array([0.0, dth, 0.0]), np.array([0.0, ddth, 0.0])
 
-    task = ConstraintSet(robot, [FrameTask(robot, base_frame, position=position, orientation=orientation,
-                                           kp=100.0, kd=20.0)])
+    task = ConstraintSet(robot, [FrameTask(robot, base_frame, position=position, orientation=orientation, kp=100.0, kd=20.0)])
     B = robot.input_matrix()
     reports: list = []
 
@@ -91,9 +90,20 @@ def _quadruped_scenario(robot, q0, feet, base_frame, name, description) -> Robot
         res.report.raise_if_infeasible()
         return B @ res.u
 
-    return RobotScenario(name=name, description=description, robot=robot, constraints=cs, q0=q0,
-                         v0=np.zeros(robot.nv), controller=controller, t_final=10.0, dt=0.01,
-                         base_frame=base_frame, base_reference=position, notes={"uep_residuals": reports})
+    return RobotScenario(
+        name=name,
+        description=description,
+        robot=robot,
+        constraints=cs,
+        q0=q0,
+        v0=np.zeros(robot.nv),
+        controller=controller,
+        t_final=10.0,
+        dt=0.01,
+        base_frame=base_frame,
+        base_reference=position,
+        notes={"uep_residuals": reports},
+    )
 
 
 def _box_quadruped() -> RobotScenario:
@@ -106,9 +116,15 @@ def _box_quadruped() -> RobotScenario:
         q[r.model.joints[r.joint_id(leg + "_HFE")].idx_q] = 0.6
         q[r.model.joints[r.joint_id(leg + "_KFE")].idx_q] = -1.2
     q[2] = 0.35
-    return _quadruped_scenario(r, q, ("FL_foot", "FR_foot", "HL_foot", "HR_foot"), "trunk", "quadruped",
-                               "box-legged quadruped (shipped URDF) on four point feet; the trunk follows a "
-                               "prescribed sway, squat and pitch; joint torques by the UEP (B_u = [0; I])")
+    return _quadruped_scenario(
+        r,
+        q,
+        ("FL_foot", "FR_foot", "HL_foot", "HR_foot"),
+        "trunk",
+        "quadruped",
+        "box-legged quadruped (shipped URDF) on four point feet; the trunk follows a "
+        "prescribed sway, squat and pitch; joint torques by the UEP (B_u = [0; I])",
+    )
 
 
 def _solo12() -> RobotScenario:
@@ -125,9 +141,15 @@ def _solo12() -> RobotScenario:
         elif j.endswith("KFE"):
             q[idx] = -1.6 if front else 1.6
     q[2] = 0.25
-    return _quadruped_scenario(r, q, ("FL_FOOT", "FR_FOOT", "HL_FOOT", "HR_FOOT"), "base_link", "solo12",
-                               "Solo-12 (example-robot-data) standing on four feet; the base follows a "
-                               "prescribed sway, squat and pitch; joint torques by the UEP (B_u = [0; I])")
+    return _quadruped_scenario(
+        r,
+        q,
+        ("FL_FOOT", "FR_FOOT", "HL_FOOT", "HR_FOOT"),
+        "base_link",
+        "solo12",
+        "Solo-12 (example-robot-data) standing on four feet; the base follows a "
+        "prescribed sway, squat and pitch; joint torques by the UEP (B_u = [0; I])",
+    )
 
 
 def _four_bar() -> RobotScenario:
@@ -137,10 +159,19 @@ def _four_bar() -> RobotScenario:
     r = four_bar()
     th = np.pi / 2 - 0.7
     loop = LoopConstraint(r, "coupler_tip", "rocker_tip", kind="hinge", axis=(0, 1, 0))
-    return RobotScenario(name="four-bar", description="planar parallelogram four-bar (shipped URDF), loop "
-                         "closed by a 5-row hinge constraint of rank 2, swinging under gravity",
-                         robot=r, constraints=[loop], q0=np.array([th, -th, th]), v0=np.zeros(3),
-                         t_final=10.0, dt=0.01, view=(0.0, -90.0), energy=r.energy)
+    return RobotScenario(
+        name="four-bar",
+        description="planar parallelogram four-bar (shipped URDF), loop "
+        "closed by a 5-row hinge constraint of rank 2, swinging under gravity",
+        robot=r,
+        constraints=[loop],
+        q0=np.array([th, -th, th]),
+        v0=np.zeros(3),
+        t_final=10.0,
+        dt=0.01,
+        view=(0.0, -90.0),
+        energy=r.energy,
+    )
 
 
 def _panda_chain() -> RobotScenario:
@@ -150,8 +181,7 @@ def _panda_chain() -> RobotScenario:
     r = example_robot("panda")
     q0 = np.array([0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785, 0.02, 0.02])
     hold = PointContact(r, "panda_hand_tcp", q=q0, name="handle")
-    fingers = [JointConstraint(r, {f"panda_finger_joint{i}": 1.0}, value=0.02, name=f"finger {i} locked")
-               for i in (1, 2)]
+    fingers = [JointConstraint(r, {f"panda_finger_joint{i}": 1.0}, value=0.02, name=f"finger {i} locked") for i in (1, 2)]
     v0 = np.zeros(r.nv)
     v0[0], v0[2] = 0.6, -0.6  # shoulder and upper-arm rotation: the elbow swings, the hand stays
     from ..multibody import ConstraintSet, project_state
@@ -165,11 +195,21 @@ def _panda_chain() -> RobotScenario:
     def kinetic(q, v):  # with τ = g(q) the kinetic energy is conserved (constraint forces do no work)
         return 0.5 * float(v @ r.mass_matrix(q) @ v)
 
-    return RobotScenario(name="panda-chain", description="Franka Panda (example-robot-data), fingers locked "
-                         "(joint constraints), hand holding a fixed handle (3-D loop to the world): a closed "
-                         "chain with 4 degrees of freedom, gravity-compensated (τ = g(q)), moving by inertia",
-                         robot=r, constraints=cs, q0=q0, v0=v0, controller=gravity_compensation, t_final=6.0,
-                         dt=0.01, view=(25.0, -50.0), energy=kinetic)
+    return RobotScenario(
+        name="panda-chain",
+        description="Franka Panda (example-robot-data), fingers locked "
+        "(joint constraints), hand holding a fixed handle (3-D loop to the world): a closed "
+        "chain with 4 degrees of freedom, gravity-compensated (τ = g(q)), moving by inertia",
+        robot=r,
+        constraints=cs,
+        q0=q0,
+        v0=v0,
+        controller=gravity_compensation,
+        t_final=6.0,
+        dt=0.01,
+        view=(25.0, -50.0),
+        energy=kinetic,
+    )
 
 
 ROBOT_DEMOS: dict[str, Callable[[], RobotScenario]] = {
@@ -181,8 +221,9 @@ ROBOT_DEMOS: dict[str, Callable[[], RobotScenario]] = {
 """Robot gallery entries by name (``solo12`` and ``panda-chain`` need example-robot-data)."""
 
 
-def simulate_robot_demo(sc: RobotScenario, *, t_final: float | None = None, dt: float | None = None,
-                        stabilization: str = "projection"):
+def simulate_robot_demo(
+    sc: RobotScenario, *, t_final: float | None = None, dt: float | None = None, stabilization: str = "projection"
+):
     """Simulate one scenario; returns the SimulationResult and the summary dict."""
     from ..multibody import ConstraintSet, simulate
 
@@ -194,15 +235,23 @@ def simulate_robot_demo(sc: RobotScenario, *, t_final: float | None = None, dt: 
     cs = sc.constraints if isinstance(sc.constraints, ConstraintSet) else ConstraintSet(r, sc.constraints)
     tic = time.perf_counter()
     mode: Literal["none", "projection"] = "none" if stabilization == "none" else "projection"
-    res = simulate(r, sc.q0, sc.v0, constraints=cs, t_final=T, dt=h, controller=sc.controller,
-                   stabilization=mode)
-    summary: dict = {"name": sc.name, "description": sc.description, "robot": r.name, "nq": r.nq, "nv": r.nv,
-                     "t_final": T, "dt": h, "steps": int(res.t.size - 1), "stabilization": stabilization,
-                     "simulation_seconds": time.perf_counter() - tic,
-                     "constraints": {k: int(v) for k, v in cs.groups.items()},
-                     "max_position_drift": float(np.abs(res.residual_f).max()) if res.residual_f is not None else 0.0,
-                     "max_velocity_drift": float(np.abs(res.residual_g).max()) if res.residual_g is not None else 0.0,
-                     "max_acceleration_residual": float(res.residual_acc.max())}
+    res = simulate(r, sc.q0, sc.v0, constraints=cs, t_final=T, dt=h, controller=sc.controller, stabilization=mode)
+    summary: dict = {
+        "name": sc.name,
+        "description": sc.description,
+        "robot": r.name,
+        "nq": r.nq,
+        "nv": r.nv,
+        "t_final": T,
+        "dt": h,
+        "steps": int(res.t.size - 1),
+        "stabilization": stabilization,
+        "simulation_seconds": time.perf_counter() - tic,
+        "constraints": {k: int(v) for k, v in cs.groups.items()},
+        "max_position_drift": float(np.abs(res.residual_f).max()) if res.residual_f is not None else 0.0,
+        "max_velocity_drift": float(np.abs(res.residual_g).max()) if res.residual_g is not None else 0.0,
+        "max_acceleration_residual": float(res.residual_acc.max()),
+    }
     if sc.energy is not None:
         E = np.array([sc.energy(q, v) for q, v in zip(res.q, res.qd)])
         summary["energy_error"] = float(np.max(np.abs(E - E[0])))
@@ -227,8 +276,11 @@ def _forces(cs, res) -> dict[str, np.ndarray]:
     time-major; joint constraints (generalized forces, not world vectors) are left out."""
     from ..multibody import JointConstraint, RollingWheel
 
-    return {c.name: -res.lam[:, cs.slices[c.name]] for c in cs.constraints
-            if not isinstance(c, (JointConstraint, RollingWheel)) and c.n_rows >= 3}
+    return {
+        c.name: -res.lam[:, cs.slices[c.name]]
+        for c in cs.constraints
+        if not isinstance(c, (JointConstraint, RollingWheel)) and c.n_rows >= 3
+    }
 
 
 def _segments(robot, q) -> tuple[list[np.ndarray], list[np.ndarray], list[np.ndarray]]:
@@ -317,14 +369,12 @@ def _plots(sc: RobotScenario, res, summary: dict, out, *, animation: bool, fps: 
     fig, ax = plt.subplots(figsize=(7, 4))
     clipped = False
     if res.residual_f is not None:
-        clipped |= _log_with_floor(ax, res.t, np.abs(res.residual_f).max(axis=1),
-                                   label="max |position residual| [m, rad]")
+        clipped |= _log_with_floor(ax, res.t, np.abs(res.residual_f).max(axis=1), label="max |position residual| [m, rad]")
         clipped |= _log_with_floor(ax, res.t, np.abs(res.residual_g).max(axis=1), label="max |A v - c| [m/s, rad/s]")
     if sc.energy is not None:
         E = np.array([sc.energy(q, v) for q, v in zip(res.q, res.qd)])
         clipped |= _log_with_floor(ax, res.t, np.abs(E - E[0]), label="|E - E0| [J]")
-    ax.set(xlabel="t [s]", ylabel="residual (log scale)",
-           title=f"{sc.name}: constraint drift ({summary['stabilization']})")
+    ax.set(xlabel="t [s]", ylabel="residual (log scale)", title=f"{sc.name}: constraint drift ({summary['stabilization']})")
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3, which="both")
     if clipped:  # exact zeros and round-off below the floor: say so instead of drawing an unexplained 1e-18
@@ -341,8 +391,11 @@ def _plots(sc: RobotScenario, res, summary: dict, out, *, animation: bool, fps: 
         for c, lab in enumerate("xyz"):
             ax.plot(res.t, p[:, c] - p0[c], color=f"C{c}", alpha=0.5, lw=4, label=f"{lab} simulated")
             ax.plot(res.t, pd[:, c] - p0[c], "--", color="k" if c == 0 else f"C{c}", lw=1.2, label=f"{lab} prescribed")
-        ax.set(xlabel="t [s]", ylabel="base displacement from the start [m]",
-               title=f"{sc.name}: base motion (max error {summary['base_tracking_error']:.1e} m)")
+        ax.set(
+            xlabel="t [s]",
+            ylabel="base displacement from the start [m]",
+            title=f"{sc.name}: base motion (max error {summary['base_tracking_error']:.1e} m)",
+        )
         ax.legend(fontsize=7, ncol=3)
         ax.grid(alpha=0.3)
         save(fig, "tracking.png")
@@ -350,8 +403,9 @@ def _plots(sc: RobotScenario, res, summary: dict, out, *, animation: bool, fps: 
     if animation:
         stride = max(1, int(round(1.0 / (fps * (res.t[1] - res.t[0])))))
         frames = list(range(0, res.t.size, stride))
-        allp = np.vstack([np.vstack(_segments(r, res.q[i])[0] + _segments(r, res.q[i])[1])
-                          for i in frames[:: max(1, len(frames) // 10)]])
+        allp = np.vstack(
+            [np.vstack(_segments(r, res.q[i])[0] + _segments(r, res.q[i])[1]) for i in frames[:: max(1, len(frames) // 10)]]
+        )
         lo, hi = allp.min(axis=0), allp.max(axis=0)
         c, half = (lo + hi) / 2, max(float(np.max(hi - lo)) / 2, 0.05) * 1.15
         fig = plt.figure(figsize=(5.5, 5.5))
@@ -402,46 +456,74 @@ def _plots(sc: RobotScenario, res, summary: dict, out, *, animation: bool, fps: 
 
 
 def _torque_unit(robot, velocity_indices) -> str:
-    """"N m" when every actuated velocity belongs to a revolute joint, "N" when all are prismatic."""
+    """ "N m" when every actuated velocity belongs to a revolute joint, "N" when all are prismatic."""
     m = robot.model
     kinds = set()
     for j in range(1, m.njoints):
         if any(m.idx_vs[j] <= i < m.idx_vs[j] + m.nvs[j] for i in velocity_indices):
             sn = m.joints[j].shortname()
-            kinds.add("P" if sn.startswith(("JointModelP", "JointModelPrismatic")) and "Planar" not in sn
-                      else "R" if sn.startswith(("JointModelR", "JointModelRevolute")) else "?")
+            kinds.add(
+                "P"
+                if sn.startswith(("JointModelP", "JointModelPrismatic")) and "Planar" not in sn
+                else "R"
+                if sn.startswith(("JointModelR", "JointModelRevolute"))
+                else "?"
+            )
     return {frozenset("R"): "N m", frozenset("P"): "N"}.get(frozenset(kinds), "N m or N")
 
 
-_SUMMARY_UNITS = {"t_final": "s", "dt": "s", "simulation_seconds": "s", "max_position_drift": "m, rad",
-                  "max_velocity_drift": "m/s, rad/s", "max_acceleration_residual": "m/s², rad/s²",
-                  "max_abs_torque": "N m or N", "base_tracking_error": "m", "min_normal_force": "N",
-                  "energy_error": "J", "energy_initial": "J"}
+_SUMMARY_UNITS = {
+    "t_final": "s",
+    "dt": "s",
+    "simulation_seconds": "s",
+    "max_position_drift": "m, rad",
+    "max_velocity_drift": "m/s, rad/s",
+    "max_acceleration_residual": "m/s², rad/s²",
+    "max_abs_torque": "N m or N",
+    "base_tracking_error": "m",
+    "min_normal_force": "N",
+    "energy_error": "J",
+    "energy_initial": "J",
+}
 
 
 def _report(sc: RobotScenario, summary: dict, out, files: list[str]) -> None:
     """``report.html``: the figures and the summary in one self-contained page (as the other gallery entries)."""
     from ..report import ReportFigure, ReportTable, write_html_report
 
-    captions = {"snapshot.png": "the robot at mid-run (red squares: contacts and loop closures)",
-                "torques.png": "joint torques u(t)", "contact_forces.png": "contact and loop forces f = -λ",
-                "drift.png": "constraint drift", "tracking.png": "prescribed and simulated base position"}
+    captions = {
+        "snapshot.png": "the robot at mid-run (red squares: contacts and loop closures)",
+        "torques.png": "joint torques u(t)",
+        "contact_forces.png": "contact and loop forces f = -λ",
+        "drift.png": "constraint drift",
+        "tracking.png": "prescribed and simulated base position",
+    }
     figs = [ReportFigure(out / f, captions[f]) for f in captions if f in files]
-    rows = [[k, v, _SUMMARY_UNITS.get(k, "–")] for k, v in summary.items()
-            if isinstance(v, (int, float)) and not isinstance(v, bool)]
+    rows = [
+        [k, v, _SUMMARY_UNITS.get(k, "–")] for k, v in summary.items() if isinstance(v, (int, float)) and not isinstance(v, bool)
+    ]
     rows += [[f"rows of {k}", v, "–"] for k, v in summary.get("constraints", {}).items()]
     if "max_abs_torque" in summary:
-        rows = [[k, v, _torque_unit(sc.robot, sc.robot.actuated_velocity_indices) if k == "max_abs_torque" else u]
-                for k, v, u in rows]
+        rows = [
+            [k, v, _torque_unit(sc.robot, sc.robot.actuated_velocity_indices) if k == "max_abs_torque" else u] for k, v, u in rows
+        ]
     table = ReportTable("Summary", ["quantity", "value", "unit"], rows, float_format="{:.4g}")
     settings = {k: v for k, v in summary.items() if isinstance(v, str) and k != "description"}
     write_html_report(out, f"ukdyn gallery: {sc.name}", figs, [table], settings, intro=sc.description)
     files.append("report.html")
 
 
-def run_robot_demo(name: str, out_dir: str | os.PathLike, *, t_final: float | None = None, dt: float | None = None,
-                   stabilization: str = "projection", animation: bool = True, fps: int = 15,
-                   overwrite: bool = False):
+def run_robot_demo(
+    name: str,
+    out_dir: str | os.PathLike,
+    *,
+    t_final: float | None = None,
+    dt: float | None = None,
+    stabilization: str = "projection",
+    animation: bool = True,
+    fps: int = 15,
+    overwrite: bool = False,
+):
     """Simulate robot gallery entry ``name`` and write figures, animation and summary.
 
     Returns

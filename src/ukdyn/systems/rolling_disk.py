@@ -48,13 +48,19 @@ def rolling_disk(parameters: Mapping[str, float] | None = None) -> MechanicalSys
     roll = VelocityConstraint([xd - R * sp.cos(th) * phd, yd - R * sp.sin(th) * phd], name="rolling")
     M = sp.diag(m, m, m * R**2 / 4, m * R**2 / 2)
     Q = sp.Matrix([m * g * sp.sin(alpha), 0, 0, 0])
-    return MechanicalSystem(coords=c, mass_matrix=M, forces=Q,
-                            parameters=dict(DEFAULTS if parameters is None else parameters),
-                            constraints=(roll,), name="rolling disk")
+    return MechanicalSystem(
+        coords=c,
+        mass_matrix=M,
+        forces=Q,
+        parameters=dict(DEFAULTS if parameters is None else parameters),
+        constraints=(roll,),
+        name="rolling disk",
+    )
 
 
-def disk_state(system: MechanicalSystem, x: float, y: float, theta: float, phi: float,
-               omega: float, spin: float) -> tuple[np.ndarray, np.ndarray]:
+def disk_state(
+    system: MechanicalSystem, x: float, y: float, theta: float, phi: float, omega: float, spin: float
+) -> tuple[np.ndarray, np.ndarray]:
     """Consistent (q, q') from the heading rate ω = θ' and the spin rate φ'.
 
     Returns
@@ -62,8 +68,7 @@ def disk_state(system: MechanicalSystem, x: float, y: float, theta: float, phi: 
     q, qd : ndarray, shape (4,)
     """
     R = float(system.parameters[system.symbol("R")])
-    return (np.array([x, y, theta, phi]),
-            np.array([R * np.cos(theta) * spin, R * np.sin(theta) * spin, omega, spin]))
+    return (np.array([x, y, theta, phi]), np.array([R * np.cos(theta) * spin, R * np.sin(theta) * spin, omega, spin]))
 
 
 def demo() -> DemoSpec:
@@ -83,5 +88,12 @@ def demo() -> DemoSpec:
     def energy(t: float, q: np.ndarray, qd: np.ndarray) -> float:
         return kinetic_energy(s, t, q, qd) - p["m"] * p["g"] * np.sin(p["alpha"]) * q[0]
 
-    return DemoSpec(name="rolling-disk", description="vertical rolling disk on an inclined plane (top view)",
-                    system=s, q0=q0, qd0=qd0, draw=draw, energy=energy)
+    return DemoSpec(
+        name="rolling-disk",
+        description="vertical rolling disk on an inclined plane (top view)",
+        system=s,
+        q0=q0,
+        qd0=qd0,
+        draw=draw,
+        energy=energy,
+    )

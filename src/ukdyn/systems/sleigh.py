@@ -46,13 +46,19 @@ def chaplygin_sleigh(parameters: Mapping[str, float] | None = None) -> Mechanica
     xd, yd, thd = c.qd
     m, I, a = sp.symbols("m I_G a", positive=True)
     g = VelocityConstraint(-sp.sin(th) * xd + sp.cos(th) * yd - a * thd, name="knife")
-    return MechanicalSystem(coords=c, mass_matrix=sp.diag(m, m, I), forces=sp.zeros(3, 1),
-                            parameters=dict(DEFAULTS if parameters is None else parameters),
-                            constraints=(g,), name="Chaplygin sleigh")
+    return MechanicalSystem(
+        coords=c,
+        mass_matrix=sp.diag(m, m, I),
+        forces=sp.zeros(3, 1),
+        parameters=dict(DEFAULTS if parameters is None else parameters),
+        constraints=(g,),
+        name="Chaplygin sleigh",
+    )
 
 
-def sleigh_state(system: MechanicalSystem, x: float, y: float, theta: float, v: float,
-                 omega: float) -> tuple[np.ndarray, np.ndarray]:
+def sleigh_state(
+    system: MechanicalSystem, x: float, y: float, theta: float, v: float, omega: float
+) -> tuple[np.ndarray, np.ndarray]:
     """Consistent (q, q') from the forward speed v of G and the yaw rate ω.
 
     The lateral speed of G is then a ω (the edge does not slide).
@@ -78,10 +84,24 @@ def demo() -> DemoSpec:
         x, y, th = q
         e, n = np.array([np.cos(th), np.sin(th)]), np.array([-np.sin(th), np.cos(th)])
         G = np.array([x, y])
-        body = np.array([G + 0.15 * e + 0.08 * n, G + 0.15 * e - 0.08 * n, G - (a + 0.05) * e - 0.08 * n,
-                         G - (a + 0.05) * e + 0.08 * n, G + 0.15 * e + 0.08 * n])
+        body = np.array(
+            [
+                G + 0.15 * e + 0.08 * n,
+                G + 0.15 * e - 0.08 * n,
+                G - (a + 0.05) * e - 0.08 * n,
+                G - (a + 0.05) * e + 0.08 * n,
+                G + 0.15 * e + 0.08 * n,
+            ]
+        )
         P = G - a * e
         return [body, np.array([P - 0.06 * e, P + 0.06 * e])]
 
-    return DemoSpec(name="sleigh", description="Chaplygin sleigh, knife edge behind the centre of mass",
-                    system=s, q0=q0, qd0=qd0, draw=draw, energy=lambda t, q, qd: kinetic_energy(s, t, q, qd))
+    return DemoSpec(
+        name="sleigh",
+        description="Chaplygin sleigh, knife edge behind the centre of mass",
+        system=s,
+        q0=q0,
+        qd0=qd0,
+        draw=draw,
+        energy=lambda t, q, qd: kinetic_energy(s, t, q, qd),
+    )

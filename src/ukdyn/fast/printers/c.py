@@ -26,13 +26,30 @@ __all__ = ["c_source", "INLINE_MAX_LINES"]
 INLINE_MAX_LINES = 400
 """Largest ``_rhs`` (C statements) inlined into the RK stages; larger ones are called."""
 
-_MATH = {"sqrt": "sqrt", "sin": "sin", "cos": "cos", "tan": "tan", "exp": "exp", "log": "log", "atan2": "atan2",
-         "floor": "floor", "asin": "asin", "acos": "acos", "atan": "atan", "sinh": "sinh", "cosh": "cosh",
-         "tanh": "tanh", "fabs": "fabs", "isfinite": "isfinite", "pow": "pow", "ceil": "ceil", "log10": "log10"}
+_MATH = {
+    "sqrt": "sqrt",
+    "sin": "sin",
+    "cos": "cos",
+    "tan": "tan",
+    "exp": "exp",
+    "log": "log",
+    "atan2": "atan2",
+    "floor": "floor",
+    "asin": "asin",
+    "acos": "acos",
+    "atan": "atan",
+    "sinh": "sinh",
+    "cosh": "cosh",
+    "tanh": "tanh",
+    "fabs": "fabs",
+    "isfinite": "isfinite",
+    "pow": "pow",
+    "ceil": "ceil",
+    "log10": "log10",
+}
 _MATH_CONST = {"pi": repr(math.pi), "e": repr(math.e), "tau": repr(math.tau), "inf": "INFINITY", "nan": "NAN"}
 _BIN = {ast.Add: "+", ast.Sub: "-", ast.Mult: "*", ast.Div: "/"}
 _CMP = {ast.Gt: ">", ast.GtE: ">=", ast.Lt: "<", ast.LtE: "<=", ast.Eq: "==", ast.NotEq: "!="}
-
 
 
 class _Unsupported(ValueError):
@@ -49,8 +66,12 @@ def _expr(node: ast.AST) -> str:
         raise _Unsupported(f"constant {v!r}")
     if isinstance(node, ast.Name):
         return node.id
-    if isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name) and node.value.id == "math" \
-            and node.attr in _MATH_CONST:
+    if (
+        isinstance(node, ast.Attribute)
+        and isinstance(node.value, ast.Name)
+        and node.value.id == "math"
+        and node.attr in _MATH_CONST
+    ):
         return _MATH_CONST[node.attr]
     if isinstance(node, ast.Subscript):
         return f"{_expr(node.value)}[{_index(node.slice)}]"
@@ -85,8 +106,7 @@ def _expr(node: ast.AST) -> str:
     if isinstance(node, ast.Call):
         f = node.func
         args = [_expr(a) for a in node.args]
-        if isinstance(f, ast.Attribute) and isinstance(f.value, ast.Name) and f.value.id == "math" \
-                and f.attr in _MATH:
+        if isinstance(f, ast.Attribute) and isinstance(f.value, ast.Name) and f.value.id == "math" and f.attr in _MATH:
             return f"{_MATH[f.attr]}({', '.join(args)})"
         if isinstance(f, ast.Name) and f.id == "abs" and len(args) == 1:
             return f"fabs({args[0]})"
@@ -150,8 +170,12 @@ class _Func:
             if isinstance(tg, ast.Subscript):
                 w(f"{ind}{_expr(tg)} = {_expr(st.value)};")
                 return
-            if isinstance(tg, ast.Tuple) and isinstance(st.value, ast.Call) and isinstance(st.value.func, ast.Name) \
-                    and st.value.func.id.startswith("_pinv"):
+            if (
+                isinstance(tg, ast.Tuple)
+                and isinstance(st.value, ast.Call)
+                and isinstance(st.value.func, ast.Name)
+                and st.value.func.id.startswith("_pinv")
+            ):
                 m = int(st.value.func.id[5:])
                 K, v, rtol = st.value.args
                 names = [e.id for e in tg.elts]  # type: ignore[attr-defined]
@@ -193,7 +217,7 @@ class _Func:
         raise _Unsupported(ast.dump(st)[:120])
 
     def text(self, head: str) -> str:
-        decl = [f"    double {', '.join(self.locals[i:i + 12])};" for i in range(0, len(self.locals), 12)]
+        decl = [f"    double {', '.join(self.locals[i : i + 12])};" for i in range(0, len(self.locals), 12)]
         return head + " {\n" + "\n".join(decl + self.body) + "\n    return 0;\n}\n"
 
 
@@ -201,7 +225,6 @@ def prelude() -> str:
     """The C helpers every library starts with (``prelude.c`` next to this module): numba's integer
     power, Python's max/min, and the Jacobi pseudoinverse of :mod:`ukdyn.fast.jacobi` in C."""
     return "\n" + (Path(__file__).parent / "prelude.c").read_text(encoding="utf-8")
-
 
 
 def _functions(py_source: str) -> dict[str, ast.FunctionDef]:
@@ -218,10 +241,14 @@ def _run_c(layout: Layout, tab: ButcherTableau, nt: int, npp: int) -> str:
     ny = layout.n_outputs
     nf = layout.n_residuals
     nr = n + nu
-    L = ["int ukdyn_rollout(const double *z0, const double *p, double *s, double t0, double dt, long nsteps,",
-         "                  double *Z, double *U, double *acc, int record, double *zout, long *step) {",
-         f"    double pp[{npp}], TA[{nt}], r[{nr + 1}], y[{nz}], zz[{nz}];", "    long n;",
-         "    int code = prepare(p, pp);", "    if (code != 0) { *step = 0; return code; }"]
+    L = [
+        "int ukdyn_rollout(const double *z0, const double *p, double *s, double t0, double dt, long nsteps,",
+        "                  double *Z, double *U, double *acc, int record, double *zout, long *step) {",
+        f"    double pp[{npp}], TA[{nt}], r[{nr + 1}], y[{nz}], zz[{nz}];",
+        "    long n;",
+        "    int code = prepare(p, pp);",
+        "    if (code != 0) { *step = 0; return code; }",
+    ]
     w = L.append
     L += [f"    double x{i} = z0[{i}];" for i in range(nz)] + [f"    double acc{i} = acc[{i}];" for i in range(ny)]
     L += [f"    double k{i}_{j};" for i in range(st) for j in range(nz)]
@@ -310,33 +337,36 @@ def _run_c(layout: Layout, tab: ButcherTableau, nt: int, npp: int) -> str:
     w("    *step = nsteps;")
     w("    return 0;")
     w("}")
-    L += ["", "/* rollouts b0 .. b1-1 of a batch, each by ukdyn_rollout (the same numbers as one by one) */",
-          "int ukdyn_rollout_batch(const double *Z0, const double *P, const double *S0, double t0, double dt,",
-          "                        long nsteps, double *Zout, int store_all, double *acc, int64_t *status, int64_t *fail,",
-          "                        long b0, long b1) {",
-          f"    const int nz = {nz}, npar = {max(layout.n_params, 0)}, ny = {ny}, nu = {max(nu, 1)};",
-          "    double *U = NULL;",
-          "    long b;",
-          "    if (store_all) {",
-          "        U = (double *)malloc(sizeof(double) * (size_t)(nsteps + 1) * (size_t)nu);",
-          "        if (U == NULL) return -1;",
-          "    }",
-          "    for (b = b0; b < b1; b++) {",
-          "        double s[2], a[ny > 0 ? ny : 1];",
-          "        long step = 0, j;",
-          "        s[0] = S0[0]; s[1] = S0[1];",
-          "        for (j = 0; j < ny; j++) a[j] = 0.0;",
-          "        double *Z = store_all ? Zout + (size_t)b * (size_t)(nsteps + 1) * nz : NULL;",
-          "        double *zf = store_all ? Z + (size_t)nsteps * nz : Zout + (size_t)b * nz;",
-          "        int code = ukdyn_rollout(Z0 + (size_t)b * nz, P + (size_t)b * npar, s, t0, dt, nsteps, Z, U, a,",
-          "                                 store_all, zf, &step);",
-          "        status[b] = (int64_t)code;",
-          "        fail[b] = (int64_t)step;",
-          "        for (j = 0; j < ny; j++) acc[(size_t)b * ny + j] = a[j];",
-          "    }",
-          "    free(U);",
-          "    return 0;",
-          "}"]
+    L += [
+        "",
+        "/* rollouts b0 .. b1-1 of a batch, each by ukdyn_rollout (the same numbers as one by one) */",
+        "int ukdyn_rollout_batch(const double *Z0, const double *P, const double *S0, double t0, double dt,",
+        "                        long nsteps, double *Zout, int store_all, double *acc, int64_t *status, int64_t *fail,",
+        "                        long b0, long b1) {",
+        f"    const int nz = {nz}, npar = {max(layout.n_params, 0)}, ny = {ny}, nu = {max(nu, 1)};",
+        "    double *U = NULL;",
+        "    long b;",
+        "    if (store_all) {",
+        "        U = (double *)malloc(sizeof(double) * (size_t)(nsteps + 1) * (size_t)nu);",
+        "        if (U == NULL) return -1;",
+        "    }",
+        "    for (b = b0; b < b1; b++) {",
+        "        double s[2], a[ny > 0 ? ny : 1];",
+        "        long step = 0, j;",
+        "        s[0] = S0[0]; s[1] = S0[1];",
+        "        for (j = 0; j < ny; j++) a[j] = 0.0;",
+        "        double *Z = store_all ? Zout + (size_t)b * (size_t)(nsteps + 1) * nz : NULL;",
+        "        double *zf = store_all ? Z + (size_t)nsteps * nz : Zout + (size_t)b * nz;",
+        "        int code = ukdyn_rollout(Z0 + (size_t)b * nz, P + (size_t)b * npar, s, t0, dt, nsteps, Z, U, a,",
+        "                                 store_all, zf, &step);",
+        "        status[b] = (int64_t)code;",
+        "        fail[b] = (int64_t)step;",
+        "        for (j = 0; j < ny; j++) acc[(size_t)b * ny + j] = a[j];",
+        "    }",
+        "    free(U);",
+        "    return 0;",
+        "}",
+    ]
     return "\n".join(L) + "\n"
 
 
@@ -359,18 +389,28 @@ def c_source(spec: ClosedLoopSpec, py_source: str) -> str:
     nr = n + spec.n_inputs
     parts = [prelude()]
     parts.append(_Func(fs["prepare"], "code").text("static int prepare(const double *p, double *pp)"))
-    parts.append(_Func(fs["timeblock"], "tuple").text(
-        "static inline __attribute__((always_inline)) int timeblock(double t, const double *p, const double *pp, "
-        "double *s, double *out)"))
+    parts.append(
+        _Func(fs["timeblock"], "tuple").text(
+            "static inline __attribute__((always_inline)) int timeblock(double t, const double *p, const double *pp, "
+            "double *s, double *out)"
+        )
+    )
     rhs = _Func(fs["_rhs"], "code_tuple", nr)
     # inlined into the stages when small (no call, as numba's forceinline); a large closed loop is
     # called (five inlined copies of the bicycle's multiply gcc's compile time and slow the
     # rollout down through instruction-cache misses)
     inline = "inline __attribute__((always_inline))" if len(rhs.body) <= INLINE_MAX_LINES else "__attribute__((noinline))"
-    parts.append(rhs.text(
-        f"static {inline} int rhs_(double t, const double *T, const double *z, const double *p, const double *pp, double *out)"))
-    parts.append(_Func(fs["outputs"], "tuple").text(
-        "static int outputs(double t, const double *T, const double *z, const double *p, double *out)"))
+    parts.append(
+        rhs.text(
+            f"static {inline} int rhs_(double t, const double *T, const double *z, const double *p,"
+            " const double *pp, double *out)"
+        )
+    )
+    parts.append(
+        _Func(fs["outputs"], "tuple").text(
+            "static int outputs(double t, const double *T, const double *z, const double *p, double *out)"
+        )
+    )
     parts.append(_Func(fs["posres"], "tuple").text("static int posres(double t, const double *z, const double *p, double *out)"))
     parts.append(_run_c(Layout.of(spec), spec.tableau, ns["NT"], ns["NPP"]))
     return "\n".join(parts)

@@ -39,11 +39,13 @@ def pinv_helper(m: int) -> str:
     that the straight-line ``_rhs`` handles no arrays (no reference counting on its hot path)."""
     res = ", ".join(f"x[{i}]" for i in range(m))
     entry = f"K[{m} * i + j]" if m * m < E.TUPLE_MAX else "K[i][j]"  # a tuple of rows for a large K
-    return (f"@_jit\ndef _pinv{m}(K, v, rtol):\n"
-            f"    a = np.empty(({m}, {m}))\n    w = np.empty({m})\n"
-            f"    for i in range({m}):\n        w[i] = v[i]\n"
-            f"        for j in range({m}):\n            a[i, j] = {entry}\n"
-            f"    x = _sym_pinv_apply(a, w, rtol)\n    return ({res},)\n")
+    return (
+        f"@_jit\ndef _pinv{m}(K, v, rtol):\n"
+        f"    a = np.empty(({m}, {m}))\n    w = np.empty({m})\n"
+        f"    for i in range({m}):\n        w[i] = v[i]\n"
+        f"        for j in range({m}):\n            a[i, j] = {entry}\n"
+        f"    x = _sym_pinv_apply(a, w, rtol)\n    return ({res},)\n"
+    )
 
 
 def _matrices(spec: ClosedLoopSpec) -> list[sp.Matrix]:
@@ -56,8 +58,9 @@ def _matrices(spec: ClosedLoopSpec) -> list[sp.Matrix]:
     return mats
 
 
-def _timeblock(layout: Layout, spec: ClosedLoopSpec, timed: list[tuple[sp.Symbol, sp.Basic]],
-               static: set[str]) -> tuple[E.Emitter, list[str]]:
+def _timeblock(
+    layout: Layout, spec: ClosedLoopSpec, timed: list[tuple[sp.Symbol, sp.Basic]], static: set[str]
+) -> tuple[E.Emitter, list[str]]:
     """The time-only values, once per distinct stage time; returns the emitter and the values."""
     et = E.Emitter(prefix="_x", static=set(static))
     prologue(et, layout, spec, free_symbols([e for _, e in timed]), params=False, angles=True)
@@ -67,8 +70,9 @@ def _timeblock(layout: Layout, spec: ClosedLoopSpec, timed: list[tuple[sp.Symbol
     return et, tvals
 
 
-def _closed_loop(layout: Layout, spec: ClosedLoopSpec, exprs: list[sp.Basic], sub: dict[sp.Basic, sp.Basic],
-                 static: set[str]) -> tuple[E.Emitter, list[E.Val]]:
+def _closed_loop(
+    layout: Layout, spec: ClosedLoopSpec, exprs: list[sp.Basic], sub: dict[sp.Basic, sp.Basic], static: set[str]
+) -> tuple[E.Emitter, list[E.Val]]:
     """``_rhs``: plant forces, tracking law (UEP + UK, Eqs. (67)–(88)), the plant's UK solve; returns
     the emitter and the accelerations q''."""
     n = layout.n
@@ -87,11 +91,19 @@ def _closed_loop(layout: Layout, spec: ClosedLoopSpec, exprs: list[sp.Basic], su
     if law is not None:
         lM, lQ, lA, lb, lB = (sm(law[k]) for k in ("M", "Q", "A", "b", "B"))
         Ll = Lp if lM == pM else E.cholesky(em, matrix_vals(lM, table), "return 1")
-        Qt, _ = E.udwadia_kalaba(em, Ll, vec_vals(lQ, table), matrix_vals(lA, table), vec_vals(lb, table),
-                                 rtol=float(law["singular_rtol"]), equilibrate=True, consistency_rtol=1e-8,
-                                 fail_inconsistent="return 2", need_qdd=False)
-        u = E.recover_inputs(em, matrix_vals(lB, table), Qt, rtol=float(law["input_rtol"]), atol=1e-10,
-                             fail="return 3")
+        Qt, _ = E.udwadia_kalaba(
+            em,
+            Ll,
+            vec_vals(lQ, table),
+            matrix_vals(lA, table),
+            vec_vals(lb, table),
+            rtol=float(law["singular_rtol"]),
+            equilibrate=True,
+            consistency_rtol=1e-8,
+            fail_inconsistent="return 2",
+            need_qdd=False,
+        )
+        u = E.recover_inputs(em, matrix_vals(lB, table), Qt, rtol=float(law["input_rtol"]), atol=1e-10, fail="return 3")
     Qp = vec_vals(pQ, table)
     if u:
         Bp = matrix_vals(pB, table)
@@ -100,16 +112,24 @@ def _closed_loop(layout: Layout, spec: ClosedLoopSpec, exprs: list[sp.Basic], su
     # ClosedLoopSpec.plant_A is always a matrix (possibly with no rows) and sm maps a matrix to a matrix
     assert pA is not None
     m = pA.shape[0]
-    _, qdd = E.udwadia_kalaba(em, Lp, Qp, matrix_vals(pA, table), vec_vals(pb, table),
-                              rtol=max(m, n, 1) * _EPS, equilibrate=False, consistency_rtol=1e-8,
-                              fail_inconsistent="return 5", need_qdd=True)
+    _, qdd = E.udwadia_kalaba(
+        em,
+        Lp,
+        Qp,
+        matrix_vals(pA, table),
+        vec_vals(pb, table),
+        rtol=max(m, n, 1) * _EPS,
+        equilibrate=False,
+        consistency_rtol=1e-8,
+        fail_inconsistent="return 5",
+        need_qdd=True,
+    )
     assert qdd is not None
     em.sline(f"return 0, {', '.join([E.zero(x) for x in qdd] + list(u))}")
     return em, qdd
 
 
-def _tuple_function(layout: Layout, spec: ClosedLoopSpec, exprs: list[sp.Basic], prefix: str,
-                    cse_prefix: str) -> list[str]:
+def _tuple_function(layout: Layout, spec: ClosedLoopSpec, exprs: list[sp.Basic], prefix: str, cse_prefix: str) -> list[str]:
     """Lines of a function returning ``exprs`` as a tuple (parameters loaded from ``p``)."""
     e = E.Emitter(prefix=prefix)
     prologue(e, layout, spec, free_symbols(exprs), params=True)
@@ -123,9 +143,12 @@ def _rhs_wrapper(layout: Layout) -> str:
     """``rhs``: ``_rhs`` on arrays (for :meth:`CompiledSystem.rhs`)."""
     n = layout.n
     zt = ", ".join(f"z[{i}]" for i in range(layout.nz))
-    w = ["@_jit", "def rhs(t, z, p, pp, s, out, u):",
-         "    \"\"\"z' = N(z, t) into ``out`` and the inputs into ``u``; returns the error code.\"\"\"",
-         f"    r = _rhs(t, timeblock(t, p, pp, s), ({zt},), p, pp)"]
+    w = [
+        "@_jit",
+        "def rhs(t, z, p, pp, s, out, u):",
+        "    \"\"\"z' = N(z, t) into ``out`` and the inputs into ``u``; returns the error code.\"\"\"",
+        f"    r = _rhs(t, timeblock(t, p, pp, s), ({zt},), p, pp)",
+    ]
     w += [f"    out[{i}] = z[{n + i}]\n    out[{n + i}] = r[{1 + i}]" for i in range(n)]
     w += [f"    u[{j}] = r[{1 + n + j}]" for j in range(layout.n_inputs)]
     w.append("    return r[0]")
@@ -139,7 +162,7 @@ def closed_loop_source(spec: ClosedLoopSpec, layout: Layout) -> tuple[str, Vecto
     exprs = [e for m in mats for e in m]
     outs = [e for _, e in spec.outputs]
     split, timed = split_time(exprs + outs)
-    exprs, outs = split[: len(exprs)], split[len(exprs):]
+    exprs, outs = split[: len(exprs)], split[len(exprs) :]
     sub = dict(zip([e for m in mats for e in m], exprs))
     static = {f"_p{j}" for j in range(layout.n_params)}
     et, tvals = _timeblock(layout, spec, timed, static)
@@ -155,24 +178,35 @@ def closed_loop_source(spec: ClosedLoopSpec, layout: Layout) -> tuple[str, Vecto
 
     src = [f"NPP = {max(len(hoisted), 1)}\nNT = {len(tvals)}\n\n"]
     src += [pinv_helper(k) + "\n\n" for k in sorted(em.pinv_sizes)]
-    src.append("@_jit\ndef prepare(p, pp):\n"
-               "    \"\"\"Parameter-only subexpressions (e.g. the Cholesky factor of a constant M), once per rollout.\"\"\"\n"
-               + "\n".join(pre) + "\n\n\n")
-    src.append("@_jit\ndef timeblock(t, p, pp, s):\n"
-               "    \"\"\"The subexpressions of t (and parameters) alone, as a tuple; unwraps the angle signals.\"\"\"\n"
-               + "\n".join(head(et) + et.lines) + "\n\n\n")
+    src.append(
+        "@_jit\ndef prepare(p, pp):\n"
+        "    \"\"\"Parameter-only subexpressions (e.g. the Cholesky factor of a constant M), once per rollout.\"\"\"\n"
+        + "\n".join(pre)
+        + "\n\n\n"
+    )
+    src.append(
+        "@_jit\ndef timeblock(t, p, pp, s):\n"
+        "    \"\"\"The subexpressions of t (and parameters) alone, as a tuple; unwraps the angle signals.\"\"\"\n"
+        + "\n".join(head(et) + et.lines)
+        + "\n\n\n"
+    )
     # one ``_rhs``, inlined by LLVM wherever it is called (the stages of ``_run``, ``_vfix``, ``rhs``): no
     # call, no spills of the RK state around it, and numba types and lowers the text once (a second,
     # non-inlined copy cost as much JIT time as the inlined one)
     src.append("@_ijit\ndef _rhs(t, T, z, p, pp):\n" + "\n".join(head(em) + em.lines) + "\n\n\n")
     src.append(_rhs_wrapper(layout))
     fs = list(spec.position_residuals)
-    src.append("@_jit\ndef posres(t, z, p):\n"
-               "    \"\"\"The plant's holonomic constraints f(q, t) (drift monitor, code 8).\"\"\"\n"
-               + "\n".join(_tuple_function(layout, spec, fs, "_r", "_h")) + "\n\n\n")
-    src.append("@_jit\ndef outputs(t, T, z, p):\n"
-               "    \"\"\"The outputs at (t, z), given the time-only values T of ``timeblock`` at t.\"\"\"\n"
-               + "\n".join(_tuple_function(layout, spec, outs, "_o", "_d")) + "\n")
-    vec = VectorBody(lines=em.vlines, qdd=[E.zero(x) for x in qdd], hoisted=hoisted,
-                     shared_time=not head(et), nt=len(tvals))
+    src.append(
+        "@_jit\ndef posres(t, z, p):\n"
+        "    \"\"\"The plant's holonomic constraints f(q, t) (drift monitor, code 8).\"\"\"\n"
+        + "\n".join(_tuple_function(layout, spec, fs, "_r", "_h"))
+        + "\n\n\n"
+    )
+    src.append(
+        "@_jit\ndef outputs(t, T, z, p):\n"
+        "    \"\"\"The outputs at (t, z), given the time-only values T of ``timeblock`` at t.\"\"\"\n"
+        + "\n".join(_tuple_function(layout, spec, outs, "_o", "_d"))
+        + "\n"
+    )
+    vec = VectorBody(lines=em.vlines, qdd=[E.zero(x) for x in qdd], hoisted=hoisted, shared_time=not head(et), nt=len(tvals))
     return "".join(src), vec

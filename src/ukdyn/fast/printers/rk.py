@@ -62,8 +62,13 @@ def run_source(layout: Layout, tab: ButcherTableau) -> str:
     nz = layout.nz
     nu = layout.n_inputs
     ny = layout.n_outputs
-    L = ["def _run(z0, p, s, t0, dt, nsteps, Z, U, acc, record, zout):",
-         "    pp = np.empty(NPP)", "    code = prepare(p, pp)", "    if code != 0:", "        return code, 0"]
+    L = [
+        "def _run(z0, p, s, t0, dt, nsteps, Z, U, acc, record, zout):",
+        "    pp = np.empty(NPP)",
+        "    code = prepare(p, pp)",
+        "    if code != 0:",
+        "        return code, 0",
+    ]
     w = L.append
     L += [f"    x{r} = z0[{r}]" for r in range(nz)] + [f"    acc{r} = acc[{r}]" for r in range(ny)]
     L.append(f"    lim2 = BLOWUP2 * max(1.0, {' + '.join(f'x{r} * x{r}' for r in range(nz))})")

@@ -35,8 +35,7 @@ def matrix_vals(mat: sp.Matrix | None, table: dict[sp.Basic, str]) -> list[list[
     """Entries of ``mat`` as their text in ``table`` (None for a structural zero)."""
     if mat is None:
         return []
-    return [[table.get(mat[i, j]) if mat[i, j] != 0 else None for j in range(mat.shape[1])]
-            for i in range(mat.shape[0])]
+    return [[table.get(mat[i, j]) if mat[i, j] != 0 else None for j in range(mat.shape[1])] for i in range(mat.shape[0])]
 
 
 def vec_vals(mat: sp.Matrix | None, table: dict[sp.Basic, str]) -> list[E.Val]:
@@ -72,8 +71,9 @@ def free_symbols(exprs: Sequence[sp.Basic]) -> set[sp.Symbol]:
     return set().union(*(as_expr(e).free_symbols for e in exprs)) if exprs else set()
 
 
-def prologue(em: E.Emitter, layout: Layout, spec: ClosedLoopSpec, free: set[sp.Symbol], *, params: bool,
-             angles: bool = False) -> None:
+def prologue(
+    em: E.Emitter, layout: Layout, spec: ClosedLoopSpec, free: set[sp.Symbol], *, params: bool, angles: bool = False
+) -> None:
     """Loads of the inputs that ``free`` uses: q, q' from ``z``, parameters from ``p`` (if ``params``),
     time-only values from ``T``, ``_t``; with ``angles`` the unwrapped angle signals."""
     names = {s.name for s in free}
@@ -90,7 +90,7 @@ def prologue(em: E.Emitter, layout: Layout, spec: ClosedLoopSpec, free: set[sp.S
         em.sline(f"{k} = T[{k[2:]}]")
     if "_t" in names or angles:
         em.sline("_t = t")
-    for name, raw in (spec.angles if angles else ()):
+    for name, raw in spec.angles if angles else ():
         if f"_ang_{name}" in names:
             for line in angle_lines(layout, name, pr(raw)):
                 em.sline(line)

@@ -82,6 +82,8 @@ def angle_lines(layout: Layout, name: str, raw: str) -> list[str]:
     and keep the result as the last angle."""
     last, off = layout.ANGLE_LAST, layout.ANGLE_OFFSET
     a = f"_ang_{name}"
-    return [f"{a} = {raw} + s[{off}]",
-            f"{a} = {a} + 6.283185307179586 * math.floor((s[{last}] - {a}) / 6.283185307179586 + 0.5)",
-            f"s[{last}] = {a}"]
+    return [
+        f"{a} = {raw} + s[{off}]",
+        f"{a} = {a} + 6.283185307179586 * math.floor((s[{last}] - {a}) / 6.283185307179586 + 0.5)",
+        f"s[{last}] = {a}",
+    ]

@@ -78,8 +78,9 @@ def _split_lanes(vec: VectorBody) -> _LaneSplit:
     s_lines = [f"{nm} = {ex}" for (nm, ex, _), sc in zip(parsed, scal) if sc]
     v_lines = [f"{nm} = {ex}" for (nm, ex, _), sc in zip(parsed, scal) if not sc]
     s_ids = set().union(*(ids for (_, _, ids), sc in zip(parsed, scal) if sc)) if s_lines else set()
-    return _LaneSplit(scalar_lines=s_lines, vector_lines=v_lines, scalar_ids=s_ids, vector_ids=used_v,
-                      cross=sorted(defined_s & used_v))
+    return _LaneSplit(
+        scalar_lines=s_lines, vector_lines=v_lines, scalar_ids=s_ids, vector_ids=used_v, cross=sorted(defined_s & used_v)
+    )
 
 
 def _time_keys(tab: ButcherTableau) -> list[int | str]:
@@ -92,10 +93,16 @@ def _time_keys(tab: ButcherTableau) -> list[int | str]:
 def vector_source(layout: Layout, tab: ButcherTableau, vec: VectorBody) -> str:
     """Source of ``_vrhs``, ``_runv`` and ``_vfix`` (see the module docstring)."""
     split = _split_lanes(vec)
-    ch = chunk_layout(layout, stages=tab.stages, n_hoisted=len(vec.hoisted), cross=split.cross, n_time=vec.nt,
-                      shared_time=vec.shared_time, time_keys=_time_keys(tab))
-    return _vrhs_source(layout, vec, ch, split) + "\n\n\n" + _runv_source(layout, tab, vec, ch) + _vfix_source(
-        layout, vec, ch)
+    ch = chunk_layout(
+        layout,
+        stages=tab.stages,
+        n_hoisted=len(vec.hoisted),
+        cross=split.cross,
+        n_time=vec.nt,
+        shared_time=vec.shared_time,
+        time_keys=_time_keys(tab),
+    )
+    return _vrhs_source(layout, vec, ch, split) + "\n\n\n" + _runv_source(layout, tab, vec, ch) + _vfix_source(layout, vec, ch)
 
 
 def _vrhs_source(layout: Layout, vec: VectorBody, ch: ChunkLayout, split: _LaneSplit) -> str:
@@ -116,13 +123,17 @@ def _vrhs_source(layout: Layout, vec: VectorBody, ch: ChunkLayout, split: _LaneS
     def loads(ids: set[str]) -> list[str]:
         return [f"{nm} = {src[nm]}" for nm in sorted(ids) if nm in src]
 
-    body = ["@_jit", "def _vrhs(B, t, T):",
-            (f"    \"\"\"q'' of the closed loop on the {VW} lanes: state rows Y, q'' into rows QD; row FL flags the\n"
-             "    lanes that the scalar ``_rhs`` must redo (failure or fallback); returns their number.\"\"\""),
-            "    nfl = 0"]
+    body = [
+        "@_jit",
+        "def _vrhs(B, t, T):",
+        (
+            f"    \"\"\"q'' of the closed loop on the {VW} lanes: state rows Y, q'' into rows QD; row FL flags the\n"
+            "    lanes that the scalar ``_rhs`` must redo (failure or fallback); returns their number.\"\"\""
+        ),
+        "    nfl = 0",
+    ]
     if split.scalar_lines:
-        body += _lane_loop(loads(split.scalar_ids) + split.scalar_lines
-                           + [f"{_at(ch.CR[nm])} = {nm}" for nm in split.cross])
+        body += _lane_loop(loads(split.scalar_ids) + split.scalar_lines + [f"{_at(ch.CR[nm])} = {nm}" for nm in split.cross])
     for nm in split.cross:
         src[nm] = _at(ch.CR[nm])
     v_ids = split.vector_ids - {E.OK}
@@ -144,14 +155,26 @@ def _runv_source(layout: Layout, tab: ButcherTableau, vec: VectorBody, ch: Chunk
     X, Y, K, QD, TR, TB = ch.X, ch.Y, ch.K, ch.QD, ch.TR, ch.TB
     consts, cs, first = rk_constants(tab)
     one = first.get(1.0)
-    L = ["@_jit", "def _runv(Z0, P, S0, t0, dt, nsteps, Zf, acc, status, b0, nl):",
-         (f"    \"\"\"Rollouts b0 .. b0 + nl - 1 (nl <= {VW}; the other lanes repeat b0) on the lanes;\n"
-          "    status 0, or 1 where the rollout must be rerun by ``_run``.\"\"\""),
-         f"    B = np.zeros({ch.rows * VW})",
-         f"    PL = np.empty(({VW}, P.shape[1]))", f"    PP = np.zeros(({VW}, NPP))", f"    SS = np.empty(({VW}, 2))",
-         f"    for l in range({VW}):", "        b = b0 + l if l < nl else b0", "        for j in range(P.shape[1]):",
-         "            PL[l, j] = P[b, j]", "        SS[l, 0] = S0[0]", "        SS[l, 1] = S0[1]",
-         "        if prepare(PL[l], PP[l]) != 0:", f"            {_at(ch.BAD)} = 1.0"]
+    L = [
+        "@_jit",
+        "def _runv(Z0, P, S0, t0, dt, nsteps, Zf, acc, status, b0, nl):",
+        (
+            f"    \"\"\"Rollouts b0 .. b0 + nl - 1 (nl <= {VW}; the other lanes repeat b0) on the lanes;\n"
+            "    status 0, or 1 where the rollout must be rerun by ``_run``.\"\"\""
+        ),
+        f"    B = np.zeros({ch.rows * VW})",
+        f"    PL = np.empty(({VW}, P.shape[1]))",
+        f"    PP = np.zeros(({VW}, NPP))",
+        f"    SS = np.empty(({VW}, 2))",
+        f"    for l in range({VW}):",
+        "        b = b0 + l if l < nl else b0",
+        "        for j in range(P.shape[1]):",
+        "            PL[l, j] = P[b, j]",
+        "        SS[l, 0] = S0[0]",
+        "        SS[l, 1] = S0[1]",
+        "        if prepare(PL[l], PP[l]) != 0:",
+        f"            {_at(ch.BAD)} = 1.0",
+    ]
     # rows of one kind are consecutive (``chunk_layout``): copies are loops over the rows, not unrolled lines
     for rs, arr in ((ch.PR, "PL[l, j]"), (ch.PPR, "PP[l, j]"), (X, "Z0[b, j]")):
         if rs:
@@ -172,8 +195,12 @@ def _runv_source(layout: Layout, tab: ButcherTableau, vec: VectorBody, ch: Chunk
         if shared:
             w(f"{ind}{tvar(name)} = timeblock({tname}, PL[0], PP[0], SS[0])")
         else:
-            L.extend(_lane_loop([f"_tb = timeblock({tname}, PL[l], PP[l], SS[l])"]
-                                + [f"{_at(r)} = _tb[{k}]" for k, r in enumerate(TB[name])], ind))
+            L.extend(
+                _lane_loop(
+                    [f"_tb = timeblock({tname}, PL[l], PP[l], SS[l])"] + [f"{_at(r)} = _tb[{k}]" for k, r in enumerate(TB[name])],
+                    ind,
+                )
+            )
 
     def tvalue(name: int | str) -> str:
         return tvar(name) if shared else f"({''.join(_at(r) + ', ' for r in TB[name])})"
@@ -190,8 +217,10 @@ def _runv_source(layout: Layout, tab: ButcherTableau, vec: VectorBody, ch: Chunk
         tname, tkey = ("t", "A") if cs[i] == 0.0 else (f"tc{first[cs[i]]}", first[cs[i]])
         copy = [] if shared else [f"{_at(TR[k])} = {_at(r)}" for k, r in enumerate(TB[tkey])]
         # the stage sum of every row in one loop over rows x lanes (the same operations as row by row)
-        L += _flat_loop(nz, f"B[{Y[0] * VW} + k] = "
-                        + stage_sum(f"B[{X[0] * VW} + k]", f"ha{i}", [(j, f"B[{K[j][0] * VW} + k]") for j in terms]))
+        L += _flat_loop(
+            nz,
+            f"B[{Y[0] * VW} + k] = " + stage_sum(f"B[{X[0] * VW} + k]", f"ha{i}", [(j, f"B[{K[j][0] * VW} + k]") for j in terms]),
+        )
         if copy:
             L += _lane_loop(copy, "        ")
         targs = f"B, {tname}, {tvar(tkey) if shared else '(0.0,)'}"
@@ -199,18 +228,28 @@ def _runv_source(layout: Layout, tab: ButcherTableau, vec: VectorBody, ch: Chunk
         w(f"            _vfix({targs}, PL, PP)")
         L += _flat_loop(n, f"B[{K[i][0] * VW} + k] = B[{Y[n] * VW} + k]", f"B[{K[i][n] * VW} + k] = B[{QD[0] * VW} + k]")
     bs = [i for i in range(st) if tab.b[i] != 0.0]
-    L += _flat_loop(nz, f"B[{X[0] * VW} + k] = "
-                    + stage_sum(f"B[{X[0] * VW} + k]", "hb", [(i, f"B[{K[i][0] * VW} + k]") for i in bs]))
+    L += _flat_loop(
+        nz, f"B[{X[0] * VW} + k] = " + stage_sum(f"B[{X[0] * VW} + k]", "hb", [(i, f"B[{K[i][0] * VW} + k]") for i in bs])
+    )
     # blown up or NaN/inf (the comparison is False for both): rerun alone by _run for its code 6 or 7
-    L += _lane_loop([f"{_at(ch.BAD)} = {_at(ch.BAD)} + (0.0 if "
-                     f"{' + '.join(f'{_at(X[r])} * {_at(X[r])}' for r in range(nz))} <= {_at(ch.LIM)} else 1.0)"],
-                    "        ")
+    L += _lane_loop(
+        [
+            f"{_at(ch.BAD)} = {_at(ch.BAD)} + (0.0 if "
+            f"{' + '.join(f'{_at(X[r])} * {_at(X[r])}' for r in range(nz))} <= {_at(ch.LIM)} else 1.0)"
+        ],
+        "        ",
+    )
     if nf:  # constraint drift (code 8 in the rerun)
         xs_ = ", ".join(_at(X[r]) for r in range(nz))
         dterms = [f"abs(_fv[{k}] - {_at(ch.F0[k])})" for k in range(nf)]
         dr = dterms[0] if nf == 1 else f"max({', '.join(dterms)})"
-        L += _lane_loop([f"_fv = posres(t0 + dt * (n + 1), ({xs_},), PL[l])",
-                         f"{_at(ch.BAD)} = {_at(ch.BAD)} + (0.0 if {dr} <= {_at(ch.F0[nf])} else 1.0)"], "        ")
+        L += _lane_loop(
+            [
+                f"_fv = posres(t0 + dt * (n + 1), ({xs_},), PL[l])",
+                f"{_at(ch.BAD)} = {_at(ch.BAD)} + (0.0 if {dr} <= {_at(ch.F0[nf])} else 1.0)",
+            ],
+            "        ",
+        )
     w("        tn = t0 + dt * (n + 1)")
     if one is not None:
         w(f"        if tn == tc{one}:")
@@ -224,8 +263,11 @@ def _runv_source(layout: Layout, tab: ButcherTableau, vec: VectorBody, ch: Chunk
         timeblock("A", "tn", "        ")
     if ny:
         xs = ", ".join(_at(r) for r in X)
-        L += _lane_loop([f"{', '.join(f'o{r}' for r in range(ny))}, = outputs(tn, {tvalue('A')}, ({xs},), PL[l])"]
-                        + [f"{_at(ch.ACC[r])} += o{r} * o{r}" for r in range(ny)], "        ")
+        L += _lane_loop(
+            [f"{', '.join(f'o{r}' for r in range(ny))}, = outputs(tn, {tvalue('A')}, ({xs},), PL[l])"]
+            + [f"{_at(ch.ACC[r])} += o{r} * o{r}" for r in range(ny)],
+            "        ",
+        )
     w("        nbad = 0")
     L += _lane_loop([f"if {_at(ch.BAD)} != 0.0:", "    nbad += 1"], "        ")
     w(f"        if nbad == {VW}:")
@@ -246,12 +288,21 @@ def _vfix_source(layout: Layout, vec: VectorBody, ch: ChunkLayout) -> str:
     n = layout.n
     res = ", ".join(["_code"] + [f"_a{r}" for r in range(n)] + [f"_u{j}" for j in range(layout.n_inputs)])
     tv = "T" if vec.shared_time else f"({''.join(_at(r) + ', ' for r in ch.TR)})"
-    F = ["", "", "@_jit", "def _vfix(B, t, T, PL, PP):",
-         "    \"\"\"The lanes flagged by ``_vrhs`` (row FL) by the scalar ``_rhs``; row BAD where it fails.\"\"\""]
-    F += _lane_loop([f"if {_at(ch.FL)} != 0.0:",
-                     f"    {res} = _rhs(t, {tv}, ({''.join(_at(r) + ', ' for r in ch.Y)}), PL[l], PP[l])",
-                     "    if _code != 0:", f"        {_at(ch.BAD)} = 1.0"]
-                    + [f"    {_at(ch.QD[r])} = _a{r}" for r in range(n)])
+    F = [
+        "",
+        "",
+        "@_jit",
+        "def _vfix(B, t, T, PL, PP):",
+        "    \"\"\"The lanes flagged by ``_vrhs`` (row FL) by the scalar ``_rhs``; row BAD where it fails.\"\"\"",
+    ]
+    F += _lane_loop(
+        [
+            f"if {_at(ch.FL)} != 0.0:",
+            f"    {res} = _rhs(t, {tv}, ({''.join(_at(r) + ', ' for r in ch.Y)}), PL[l], PP[l])",
+            "    if _code != 0:",
+            f"        {_at(ch.BAD)} = 1.0",
+        ]
+        + [f"    {_at(ch.QD[r])} = _a{r}" for r in range(n)]
+    )
     F.append("    return 0")
     return "\n" + "\n".join(F) + "\n"
-

@@ -19,8 +19,7 @@ from ...stabilization import (
     simulate_projected,
 )
 
-__all__ = ["ConstraintFunctions", "constraint_functions", "baumgarte_system", "project", "simulate_projected",
-           "drift"]
+__all__ = ["ConstraintFunctions", "constraint_functions", "baumgarte_system", "project", "simulate_projected", "drift"]
 
 
 def baumgarte(system: MechanicalSystem, *, alpha: float, beta: float | None = None) -> NumericSystem:
@@ -32,6 +31,9 @@ def baumgarte(system: MechanicalSystem, *, alpha: float, beta: float | None = No
     alpha : float
     beta : float, optional
     """
-    warnings.warn("ukdyn.systems.stabilization.baumgarte is deprecated: use ukdyn.stabilization.baumgarte_system "
-                  "(the same function)", DeprecationWarning, stacklevel=2)
+    warnings.warn(
+        "ukdyn.systems.stabilization.baumgarte is deprecated: use ukdyn.stabilization.baumgarte_system (the same function)",
+        DeprecationWarning,
+        stacklevel=2,
+    )
     return baumgarte_system(system, alpha=alpha, beta=beta)

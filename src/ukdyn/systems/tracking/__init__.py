@@ -12,5 +12,4 @@ from ...feasibility import (
     tracking_residual,
 )
 
-__all__ = ["FeasibilityReport", "tracking_residual", "check_feasibility", "prescribed_motion_report",
-           "simulate_tracking"]
+__all__ = ["FeasibilityReport", "tracking_residual", "check_feasibility", "prescribed_motion_report", "simulate_tracking"]
