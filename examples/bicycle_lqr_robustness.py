@@ -85,8 +85,8 @@ for run in range(RUNS):
     settled = ro.t >= 1.0
     rows.append([run, s_m, s_i, lean0, float(np.max(np.abs(lean))), float(np.mean(np.abs(lean[ro.t >= 2.5]))),
                  float(np.max(np.abs(ro.z[:, DELTA]))), float(np.max(np.abs(ro.u))),
-                 float(np.max(np.abs(ro.zhat[settled, PHI] - lean[settled]))), met["effort"],
-                 met["max_heading_error"], met["final_error"], ro.status])
+                 float(np.max(np.abs(ro.zhat[settled, PHI] - lean[settled]))), met.effort,
+                 met.max_heading_error, met.final_error, ro.status])
     leans.append(lean)
 study = time.perf_counter() - t1
 

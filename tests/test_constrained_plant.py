@@ -212,7 +212,7 @@ def test_bicycle_monte_carlo_with_rider_mismatch_and_ekf():
         assert np.max(np.abs(lean[ro.t >= 1.5])) < 0.4 * abs(lean0)  # decaying (slowest closed-loop pole -2.1)
         assert np.max(np.abs(ro.zhat[ro.t >= 1.0, 3] - lean[ro.t >= 1.0])) < 0.01  # the EKF tracks the lean
         met = tracking_metrics(plan, ro)
-        assert met["failed"] == 0.0 and np.isfinite(met["effort"])
+        assert not met.failed and np.isfinite(met.effort)
 
 
 def test_bicycle_symbolic_parameters_are_checked():
