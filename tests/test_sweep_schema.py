@@ -215,3 +215,13 @@ def test_robustness_options_as_a_scenario_read_back_bit_for_bit():
     assert "disturbances.delay_steps: must be >= 0" in msgs and "disturbances.force_arm: must be a finite number" in msgs
     with pytest.raises(ScenarioError, match="histories are stored by robustness studies|histories"):
         parse_scenario(load_scenario("paper-ellipse", full=False).text.replace("[study]\n", "[study]\nhistories = true\n"))
+
+
+def test_robustness_names_match_the_study():
+    """The schema keeps its own copy of the study's controller and metric names (so that validating a
+    scenario imports no model code); the copies must stay equal to the study's."""
+    from ukdyn.robots import unicycle_robustness as ur
+    from ukdyn.sweep import schema
+
+    assert schema.ROBUSTNESS_CONTROLLERS == ur.ALL_CONTROLLERS
+    assert schema.ROBUSTNESS_METRICS + schema.ROBUSTNESS_EXTRA_METRICS == ur.METRICS

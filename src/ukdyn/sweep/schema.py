@@ -140,7 +140,8 @@ ROBUSTNESS_CONTROLLERS = (
     "kanayama",
     "dfl",
 )
-"""Controllers of a robustness study (:data:`ukdyn.robots.unicycle_robustness.ALL_CONTROLLERS`)."""
+"""Controllers of a robustness study: a copy of :data:`ukdyn.robots.unicycle_robustness.ALL_CONTROLLERS`, so that
+validating a scenario imports no model code (tests/test_sweep_schema.py keeps the two equal)."""
 DISTRIBUTIONS = ("normal", "uniform")
 KINDS = ("tracking", "robustness")
 ROBOTS = ("unicycle",)
