@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import os
 import sys
 import time
@@ -149,6 +150,14 @@ class FastResult(TimeHistory):
         """State z = [q; q'] (Eq. (91)), shape (N+1, 2n)."""
         return np.hstack([self.q, self.qd])
 
+    @classmethod
+    def _of(cls, **fields: object) -> FastResult:
+        """The result of a successful run, every field given (``status`` a :class:`Status` already):
+        what the frozen dataclass's ``__init__`` and ``__post_init__`` would store, without their cost."""
+        r = object.__new__(cls)
+        r.__dict__.update(fields)
+        return r
+
 
 @dataclass(frozen=True, eq=False)
 class BatchResult:
@@ -201,8 +210,11 @@ class BatchResult:
         return [Status(int(c)) for c in self.status]
 
 
+_DONE = "integration finished"
+
+
 def _message(code: int) -> str:
-    return "integration finished" if code == 0 else ERRORS[code][1]
+    return _DONE if code == 0 else ERRORS[code][1]
 
 
 def _failure_text(code: int, t: float, z: np.ndarray) -> str:
@@ -326,6 +338,7 @@ class CompiledSystem:
         self._numba_loader: Callable[[], ModuleType | None] | None = None
         self._numba_mod: ModuleType | None = module if backend == "numba" else None  # type: ignore[assignment]
         self._batch_numba = False  # backend="auto" with the C rollout: batches on numba's SIMD kernel
+        self._grids: dict[tuple[object, object, object], tuple[int, np.ndarray]] = {}  # see _grid
 
     def _numba_module(self) -> ModuleType | None:
         """The numba flavour of the generated module (loaded on first use), or None without numba."""
@@ -386,6 +399,23 @@ class CompiledSystem:
             )
 
     def _z0(self, q0: object, qd0: object) -> np.ndarray:
+        n = self.n
+        if (
+            type(q0) is np.ndarray
+            and type(qd0) is np.ndarray
+            and q0.dtype == np.float64
+            and qd0.dtype == np.float64
+            and q0.shape == (n,)
+            and qd0.shape == (n,)
+        ):
+            # the common case, checked cheaply: a NaN or inf entry makes the sum NaN or inf (finite
+            # entries whose sum overflows take the full check below, which accepts them)
+            z = np.concatenate((q0, qd0))
+            if math.isfinite(sum(z.tolist())):
+                return z
+        return self._z0_checked(q0, qd0)
+
+    def _z0_checked(self, q0: object, qd0: object) -> np.ndarray:
         q0 = as_float_array(q0, "q0").reshape(-1)
         qd0 = as_float_array(qd0, "qd0").reshape(-1)
         if q0.shape != (self.n,) or qd0.shape != (self.n,):
@@ -457,7 +487,7 @@ class CompiledSystem:
         UkdynError
             Bad input, before the run: shapes, parameters, an initial state off the constraints.
         """
-        nsteps = time_grid(t_final, dt, t0=t0)
+        nsteps, t = self._grid(t_final, dt, t0)
         z0 = self._z0(q0, qd0)
         p = self.parameters(params)
         if check_initial:
@@ -467,8 +497,8 @@ class CompiledSystem:
         acc = np.zeros(max(len(self.output_names), 1))
         w0 = time.perf_counter()
         code, step = self._rollout(z0, p, self._angle0.copy(), float(t0), float(dt), int(nsteps), Z, U, acc)  # type: ignore[operator]
-        self.timings.setdefault("jit_rollout", time.perf_counter() - w0)
-        t = t0 + dt * np.arange(nsteps + 1)
+        if "jit_rollout" not in self.timings:
+            self.timings["jit_rollout"] = time.perf_counter() - w0
         if code:
             # the grid points up to the failure (Z holds them; step 0 when prepare() failed)
             k = int(step)
@@ -484,17 +514,35 @@ class CompiledSystem:
                 message=_failure_text(int(code), float(t[k]), Z[k]),
                 backend=self.backend,
             )
-        rms = {nm: float(np.sqrt(acc[i] / nsteps)) for i, nm in enumerate(self.output_names)}
-        return FastResult(
+        rms = {nm: math.sqrt(acc[i] / nsteps) for i, nm in enumerate(self.output_names)}
+        return FastResult._of(
             t=t,
             q=Z[:, : self.n],
             qd=Z[:, self.n :],
             u=U if self.n_inputs else None,
             rms=rms,
             status=Status.SUCCESS,
-            message=_message(0),
+            message=_DONE,
             backend=self.backend,
         )
+
+    def _grid(self, t_final: object, dt: object, t0: object) -> tuple[int, np.ndarray]:
+        """N of :func:`ukdyn.simulate.time_grid` and the grid t^i = t0 + i·dt (Eq. (93)), a fresh array.
+
+        Both are remembered for the last few float (t_final, dt, t0): a repeated call only copies the grid.
+        """
+        key = (t_final, dt, t0)
+        hit = self._grids.get(key) if type(t_final) is float and type(dt) is float and type(t0) is float else None
+        if hit is None:
+            nsteps = time_grid(t_final, dt, t0=t0)  # type: ignore[arg-type]
+            t = t0 + dt * np.arange(nsteps + 1)  # type: ignore[operator]
+            if type(t_final) is float and type(dt) is float and type(t0) is float:
+                if len(self._grids) >= 8:
+                    self._grids.clear()
+                self._grids[key] = hit = (nsteps, t)
+            else:
+                return nsteps, t
+        return hit[0], hit[1].copy()
 
     def rollout_batch(
         self, q0: object, qd0: object, *, t_final: float, dt: float, t0: float = 0.0, params: object = None, store: str = "final"
