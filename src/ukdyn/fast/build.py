@@ -28,7 +28,7 @@ from .codegen import CODEGEN_VERSION
 from .reference import signal_expressions, used_signals
 from .spec import ClosedLoopSpec
 
-__all__ = ["cache_key", "build_spec", "parameter_table", "angle_state"]
+__all__ = ["cache_key", "build_spec", "parameter_table", "angle_state", "singular_factors"]
 
 
 def _sr(e: object) -> str:
@@ -106,9 +106,12 @@ def cache_key(
     reference: object,
     outputs: Mapping[str, sp.Basic] | None,
     tableau: ButcherTableau,
+    solve: str = "uk",
 ) -> str:
     """SHA-256 (first 24 hex digits) of every input of the generated code (see :mod:`ukdyn.fast.cache`)."""
     parts = ["ukdyn.fast", CODEGEN_VERSION, source_fingerprint(), *_system_fingerprint(system)]
+    if solve != "uk":  # the default's key is the one of every earlier version
+        parts.append(f"solve:{solve}")
     if law is not None:
         parts += [
             "law",
@@ -177,6 +180,21 @@ def _fewer_trig(e: sp.Basic) -> sp.Basic:
     return e.xreplace(rep) if rep else e
 
 
+def singular_factors(exprs: list[sp.Basic]) -> list[sp.Basic]:
+    """The factors of the denominators of ``exprs`` (in the renamed symbols) that depend on the
+    state ``_q{i}``, ``_v{i}``: where one of them vanishes the closed form is singular (for the
+    paper's law, Eq. (87), cos θ).  Each factor once, powers by their base, in order of appearance."""
+    out: list[sp.Basic] = []
+    for e in exprs:
+        _, den = sp.fraction(sp.together(e))
+        for f in sp.Mul.make_args(den):
+            if f.is_Pow and f.exp.is_positive:
+                f = f.base
+            if any(s.name.startswith(("_q", "_v")) for s in f.free_symbols) and f not in out:
+                out.append(f)
+    return out
+
+
 def build_spec(
     system: MechanicalSystem,
     law: TrackingLaw | None,
@@ -184,8 +202,14 @@ def build_spec(
     outputs: Mapping[str, sp.Basic] | None,
     tableau: ButcherTableau = RK4,
     key: str = "",
+    solve: str = "uk",
 ) -> ClosedLoopSpec:
-    """Derive (through ukdyn's symbolic layer) and rename every expression of the closed loop."""
+    """Derive (through ukdyn's symbolic layer) and rename every expression of the closed loop.
+
+    With ``solve="closed"`` (and a law) the spec also holds the law's closed-form inputs u_t
+    (Eq. (87), :attr:`ukdyn.TrackingLaw.inputs`) and the factors of their denominators that
+    depend on the state (:func:`singular_factors`), the guard of that closed form.
+    """
     c = system.coords
     n = c.n
     t = c.t
@@ -244,6 +268,10 @@ def build_spec(
         law_d = {k: pm(v) for k, v in lmats.items()}
         law_d["singular_rtol"] = law.singular_rtol
         law_d["input_rtol"] = law.input_rtol
+        if solve == "closed":
+            u = pm(law.inputs)
+            law_d["inputs"] = u
+            law_d["guard"] = sp.Matrix(singular_factors(list(u)))
     angles = [(nm, raw.xreplace(ren)) for nm, raw in angle_raw.items()]
     return ClosedLoopSpec(
         n=n,

@@ -683,7 +683,7 @@ class CompiledSystem:
         )
 
 
-@refuses_text(text=("backend",), keyed=("outputs", "reference"))
+@refuses_text(text=("backend", "solve"), keyed=("outputs", "reference"))
 def compile_system(
     system: MechanicalSystem,
     *,
@@ -693,6 +693,7 @@ def compile_system(
     method: ButcherTableau = RK4,
     backend: str = "auto",
     cache: bool = True,
+    solve: str = "uk",
 ) -> CompiledSystem:
     """Compile a symbolic plant (and optionally its tracking law and reference) into fast kernels.
 
@@ -733,6 +734,18 @@ def compile_system(
         private directory (mode 0700) whose entries are authenticated before
         they run; a directory writable by others is refused with a
         :class:`~ukdyn.fast.CacheWarning` (see :mod:`ukdyn.fast.cache`).
+    solve : {"uk", "closed"}
+        How the tracking law's inputs are evaluated.  ``"uk"`` (default): the
+        UEP + Udwadia–Kalaba solve of Eqs. (78)–(84) at every stage (rank
+        certificate, pseudoinverse where the rank is in doubt).  ``"closed"``:
+        the closed-form inputs u_t of Eq. (87) (:attr:`ukdyn.TrackingLaw.inputs`,
+        derived symbolically at code generation: seconds more on a cold start),
+        wherever every state-dependent factor of their denominators (cos θ for
+        the paper's law) exceeds :data:`ukdyn.fast.printers.closed_loop.CLOSED_GUARD`
+        in magnitude, and the UK solve elsewhere (so the behaviour at a singular
+        configuration, e.g. the paper's t = 0, and the failure codes are those of
+        ``"uk"``).  The numbers then differ from ``"uk"`` by rounding; batches
+        still equal their single rollouts bit for bit.  Ignored without a law.
 
     Returns
     -------
@@ -743,19 +756,23 @@ def compile_system(
         raise ArgumentError(f"system must be a symbolic MechanicalSystem, got {type(system).__name__}")
     if law is not None and not isinstance(law, TrackingLaw):
         raise ArgumentError(f"law must be a TrackingLaw, got {type(law).__name__}")
+    if not isinstance(solve, str) or solve not in ("uk", "closed"):
+        raise ArgumentError(f"solve must be 'uk' or 'closed', got {solve!r:.60}")
+    if law is None:
+        solve = "uk"
     be = _resolve_backend(backend, cache)
     c_path = be == "c"
     # the C rollout loads the pure-Python text of the module (no numba import); numba's flavour follows on demand
     mod_be = "python" if c_path else be
     timings: dict[str, float] = {}
-    key = cache_key(system, law, reference, outputs, method)
+    key = cache_key(system, law, reference, outputs, method, solve)
     w1 = time.perf_counter()
     timings["key"] = w1 - w0
     mod = _cache.load_module(key, mod_be) if cache else None
     from_cache = mod is not None
     spec = src = None
     if mod is None:
-        spec = build_spec(system, law, reference, outputs, method, key=key)
+        spec = build_spec(system, law, reference, outputs, method, key=key, solve=solve)
         w2 = time.perf_counter()
         timings["spec"] = w2 - w1
         src = generate_source(spec, mod_be)
@@ -775,7 +792,7 @@ def compile_system(
         crun, tcc, _ = load_or_build(key, None, None, system.n) if cache else (None, 0.0, False)
         if crun is None and cache:
             if spec is None:
-                spec = build_spec(system, law, reference, outputs, method, key=key)
+                spec = build_spec(system, law, reference, outputs, method, key=key, solve=solve)
                 src = generate_source(spec, mod_be)
             crun, tcc, _ = load_or_build(key, spec, src, system.n)
         timings["cc"] = tcc

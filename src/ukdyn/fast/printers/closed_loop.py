@@ -22,6 +22,12 @@ __all__ = ["VectorBody", "closed_loop_source", "pinv_helper"]
 
 _EPS = 2.220446049250313e-16
 
+CLOSED_GUARD = 1e-3
+"""``solve="closed"``: the closed-form inputs are used where every state factor of their
+denominators (:func:`ukdyn.fast.build.singular_factors`) is larger than this in magnitude, the
+UK solve (rank certificate, pseudoinverse fallback, failure codes) elsewhere.  For the paper's law
+(Eq. (87), the factor cos θ) the certificate of the UK solve fails only for |cos θ| ≲ 3·10⁻⁶."""
+
 
 @dataclass(frozen=True)
 class VectorBody:
@@ -70,11 +76,34 @@ def _timeblock(
     return et, tvals
 
 
+def _closed_form(em: E.Emitter, closed: list[sp.Basic], nu: int) -> tuple[list[str], str]:
+    """The closed-form inputs (``solve="closed"``) and their guard: returns the names of u and of
+    the flag that holds when every singular factor is larger than :data:`CLOSED_GUARD` (vector
+    text: the lane flag is cleared where it is not, and the scalar code redoes that stage)."""
+    ctab = cse_block(em, closed, "_k")
+    uc = [E.zero(ctab.get(e) if e != 0 else None) for e in closed[:nu]]
+    g = em.fresh()
+    em.sline(f"{g} = True")
+    for f in closed[nu:]:
+        fv = ctab.get(f, "0.0")
+        em.sline(f"if not abs({fv}) > {CLOSED_GUARD!r}:")
+        em.sline(f"    {g} = False")
+        em.flag_unless(f"abs({fv}) > {CLOSED_GUARD!r}")
+    return uc, g
+
+
 def _closed_loop(
-    layout: Layout, spec: ClosedLoopSpec, exprs: list[sp.Basic], sub: dict[sp.Basic, sp.Basic], static: set[str]
+    layout: Layout,
+    spec: ClosedLoopSpec,
+    exprs: list[sp.Basic],
+    sub: dict[sp.Basic, sp.Basic],
+    static: set[str],
+    closed: list[sp.Basic] | None = None,
 ) -> tuple[E.Emitter, list[E.Val]]:
     """``_rhs``: plant forces, tracking law (UEP + UK, Eqs. (67)–(88)), the plant's UK solve; returns
-    the emitter and the accelerations q''."""
+    the emitter and the accelerations q''.  With ``closed`` (the law's closed-form inputs, then the
+    singular factors of :func:`ukdyn.fast.build.singular_factors`, time-split) the law's inputs are
+    the closed form wherever its guard holds, the UK solve elsewhere."""
     n = layout.n
     law = spec.law
 
@@ -83,13 +112,24 @@ def _closed_loop(
 
     em = E.Emitter(prefix="_w", static=set(static))
     em.ret_tail = ", 0.0" * (n + layout.n_inputs)
-    prologue(em, layout, spec, free_symbols(exprs), params=False)
+    prologue(em, layout, spec, free_symbols(exprs + list(closed or [])), params=False)
     table = cse_block(em, exprs, "_c")
     pM, pQ, pA, pb, pB = (sm(x) for x in (spec.plant_M, spec.plant_Q, spec.plant_A, spec.plant_b, spec.plant_B))
     Lp = E.cholesky(em, matrix_vals(pM, table), "return 4")
     u: list[str] = []
     if law is not None:
         lM, lQ, lA, lb, lB = (sm(law[k]) for k in ("M", "Q", "A", "b", "B"))
+        guard = None
+        if closed is not None:
+            uc, guard = _closed_form(em, closed, layout.n_inputs)
+            u = [em.fresh() for _ in uc]
+            em.sline(f"if {guard}:")
+            for uj, cj in zip(u, uc):
+                em.sline(f"    {uj} = {cj}")
+                em.vline(f"{uj} = {cj}")
+            em.sline("else:")
+            em.level += 1
+            em.scalar_only += 1  # the vector text never runs the UK solve: its lane flag is cleared
         Ll = Lp if lM == pM else E.cholesky(em, matrix_vals(lM, table), "return 1")
         Qt, _ = E.udwadia_kalaba(
             em,
@@ -103,7 +143,14 @@ def _closed_loop(
             fail_inconsistent="return 2",
             need_qdd=False,
         )
-        u = E.recover_inputs(em, matrix_vals(lB, table), Qt, rtol=float(law["input_rtol"]), atol=1e-10, fail="return 3")
+        uk = E.recover_inputs(em, matrix_vals(lB, table), Qt, rtol=float(law["input_rtol"]), atol=1e-10, fail="return 3")
+        if guard is None:
+            u = uk
+        else:
+            for uj, kj in zip(u, uk):
+                em.sline(f"{uj} = {kj}")
+            em.scalar_only -= 1
+            em.level -= 1
     Qp = vec_vals(pQ, table)
     if u:
         Bp = matrix_vals(pB, table)
@@ -161,12 +208,15 @@ def closed_loop_source(spec: ClosedLoopSpec, layout: Layout) -> tuple[str, Vecto
     mats = _matrices(spec)
     exprs = [e for m in mats for e in m]
     outs = [e for _, e in spec.outputs]
-    split, timed = split_time(exprs + outs)
-    exprs, outs = split[: len(exprs)], split[len(exprs) :]
+    # solve="closed": the closed-form inputs and their singular factors, split last (the time-only
+    # values of the other expressions keep their numbers)
+    closed = [*spec.law["inputs"], *spec.law["guard"]] if spec.law is not None and "inputs" in spec.law else []
+    split, timed = split_time(exprs + outs + closed)
+    exprs, outs, closed = split[: len(exprs)], split[len(exprs) : len(exprs) + len(outs)], split[len(exprs) + len(outs) :]
     sub = dict(zip([e for m in mats for e in m], exprs))
     static = {f"_p{j}" for j in range(layout.n_params)}
     et, tvals = _timeblock(layout, spec, timed, static)
-    em, qdd = _closed_loop(layout, spec, exprs, sub, static)
+    em, qdd = _closed_loop(layout, spec, exprs, sub, static, closed or None)
     hoisted = et.hoisted + em.hoisted
     loads = [f"    _p{j} = p[{j}]" for j in range(layout.n_params)]
     pre = loads + et.pre + em.pre + [f"    pp[{k}] = {nm}" for k, nm in enumerate(hoisted)] + ["    return 0"]
