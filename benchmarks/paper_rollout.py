@@ -214,6 +214,12 @@ def main():
     comp.rollout_batch(q0, qd0, t_final=0.01, dt=DT)
     comp_c = fast.compile_system(plant, law=tr.law, reference=plan, outputs=outs, backend="c")
     comp_c.rollout(q0, qd0, t_final=T, dt=DT)
+    # solve="closed": the law's inputs from their closed form (Eq. (87)), guarded (opt-in)
+    closed = fast.compile_system(plant, law=tr.law, reference=plan, outputs=outs, backend="numba", solve="closed")
+    closed.rollout(q0, qd0, t_final=T, dt=DT)
+    closed.rollout_batch(q0, qd0, t_final=0.01, dt=DT)
+    closed_c = fast.compile_system(plant, law=tr.law, reference=plan, outputs=outs, backend="c", solve="closed")
+    closed_c.rollout(q0, qd0, t_final=T, dt=DT)
     z0 = np.r_[q0, qd0]
     hp = np.array([P["L"], P["R"], P["m"], P["Izz"], P["sigma"]])
     hand_kernel(z0, hp, DT, N)
@@ -226,7 +232,7 @@ def main():
     tp, rp = med(lambda: pure.rollout(q0, qd0, t_final=T, dt=DT), 5)
     rows.append(("ukdyn.fast pure path (python)", tp, rp.rms["y"]))
     # hand kernel and compiled single interleaved, so that the load of the machine hits both alike
-    th_, tc_, tcc_ = [], [], []
+    th_, tc_, tcc_, tk_, tkc_ = [], [], [], [], []
     for _ in range(101):
         w = time.perf_counter()
         yh = hand_kernel(z0, hp, DT, N)
@@ -237,10 +243,19 @@ def main():
         w = time.perf_counter()
         rcc = comp_c.rollout(q0, qd0, t_final=T, dt=DT)
         tcc_.append(time.perf_counter() - w)
+        w = time.perf_counter()
+        rk = closed.rollout(q0, qd0, t_final=T, dt=DT)
+        tk_.append(time.perf_counter() - w)
+        w = time.perf_counter()
+        rkc = closed_c.rollout(q0, qd0, t_final=T, dt=DT)
+        tkc_.append(time.perf_counter() - w)
     th, tc, tcc = statistics.median(th_), statistics.median(tc_), statistics.median(tcc_)
+    tk, tkc = statistics.median(tk_), statistics.median(tkc_)
     rows.append(("hand-written numba kernel (scalars)", th, yh))
     rows.append(("ukdyn.fast compiled single", tc, rc.rms["y"]))
     rows.append((f"ukdyn.fast single, backend={comp_c.backend!r}", tcc, rcc.rms["y"]))
+    rows.append(("ukdyn.fast single, solve='closed'", tk, rk.rms["y"]))
+    rows.append((f"  solve='closed', backend={closed_c.backend!r}", tkc, rkc.rms["y"]))
     B = 10_000
     ZB, PB, yb = np.tile(z0, (B, 1)), np.tile(hp, (B, 1)), np.empty(B)
     thb, _ = med(lambda: hand_batch(ZB, PB, DT, N, yb), 3)
@@ -249,6 +264,8 @@ def main():
     rows.append((f"ukdyn.fast batch {B} (per rollout)", tb / B, float(rb.rms["y"][0])))
     tbc, rbc = med(lambda: comp_c.rollout_batch(np.tile(q0, (B, 1)), qd0, t_final=T, dt=DT), 3)
     rows.append((f"ukdyn.fast batch {B}, backend={comp_c.backend!r}", tbc / B, float(rbc.rms["y"][0])))
+    tkb, rkb = med(lambda: closed.rollout_batch(np.tile(q0, (B, 1)), qd0, t_final=T, dt=DT), 3)
+    rows.append((f"ukdyn.fast batch {B}, solve='closed'", tkb / B, float(rkb.rms["y"][0])))
     print(f"ukdyn.simulate reference y_RMS = {y_ref:.10e}   (numba threads: {__import__('numba').config.NUMBA_NUM_THREADS})")
     print(f"{'variant':40s} {'median/rollout':>14s} {'ratio to NumPy':>15s} {'y_RMS':>18s} {'rel. to NumPy':>14s} {'rel. to simulate':>17s}")
     for name, tt, yr in rows:
@@ -259,6 +276,12 @@ def main():
           f"{bool(np.array_equal(rcc.z, rc.z) and np.array_equal(rcc.u, rc.u))}")
     print(f"ratio compiled batch / hand kernel batch:   {tb / thb:.2f}  (issue 16 target <= 0.5); "
           f"backend={comp_c.backend!r}: {tbc / thb:.2f} (scalar C kernel on threads, no numba compile)")
+    print(f"solve='closed': single / hand kernel single: {tk / th:.2f}, backend={closed_c.backend!r}: {tkc / th:.2f}; "
+          f"batch / hand kernel batch: {tkb / thb:.2f}; batch == single bit for bit: "
+          f"{bool(np.all(rkb.rms['y'] == rk.rms['y']) and np.array_equal(rkb.z_final[0], rk.z[-1]))}; "
+          f"C == numba: {bool(np.array_equal(rkc.z, rk.z))}")
+    print(f"solve='closed' vs 'uk': max |dq| {np.abs(rk.q - rc.q).max():.2e}, max |dqd| {np.abs(rk.qd - rc.qd).max():.2e}, "
+          f"max |du| {np.abs(rk.u - rc.u).max():.2e}, y_RMS {abs(rk.rms['y'] - rc.rms['y']) / rc.rms['y']:.2e} relative")
     ct = compile_times()
     print(f"symbolic model build (ukdyn core, not cached): {ct[0][0]:.2f} s")
     print(f"compile cold  (spec + codegen + numba JIT, rollout + batch): {ct[0][1]:.2f} s  from_cache={ct[0][2]}")

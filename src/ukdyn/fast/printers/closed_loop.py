@@ -76,11 +76,14 @@ def _timeblock(
     return et, tvals
 
 
-def _closed_form(em: E.Emitter, closed: list[sp.Basic], nu: int) -> tuple[list[str], str]:
+def _closed_form(em: E.Emitter, closed: list[sp.Basic], nu: int, calls: dict[sp.Basic, sp.Symbol]) -> tuple[list[str], str]:
     """The closed-form inputs (``solve="closed"``) and their guard: returns the names of u and of
     the flag that holds when every singular factor is larger than :data:`CLOSED_GUARD` (vector
-    text: the lane flag is cleared where it is not, and the scalar code redoes that stage)."""
-    ctab = cse_block(em, closed, "_k")
+    text: the lane flag is cleared where it is not, and the scalar code redoes that stage).  The
+    calls ``calls`` of the main block (cos θ, sin θ) are reused, not evaluated again (the SIMD
+    kernel evaluates such calls lane by lane)."""
+    ctab = cse_block(em, [e.xreplace(calls) for e in closed], "_k")
+    ctab = {e: ctab[x] for e, x in zip(closed, (e.xreplace(calls) for e in closed)) if x in ctab}
     uc = [E.zero(ctab.get(e) if e != 0 else None) for e in closed[:nu]]
     g = em.fresh()
     em.sline(f"{g} = True")
@@ -113,7 +116,8 @@ def _closed_loop(
     em = E.Emitter(prefix="_w", static=set(static))
     em.ret_tail = ", 0.0" * (n + layout.n_inputs)
     prologue(em, layout, spec, free_symbols(exprs + list(closed or [])), params=False)
-    table = cse_block(em, exprs, "_c")
+    calls: dict[sp.Basic, sp.Symbol] = {}
+    table = cse_block(em, exprs, "_c", calls if closed is not None else None)
     pM, pQ, pA, pb, pB = (sm(x) for x in (spec.plant_M, spec.plant_Q, spec.plant_A, spec.plant_b, spec.plant_B))
     Lp = E.cholesky(em, matrix_vals(pM, table), "return 4")
     u: list[str] = []
@@ -121,7 +125,7 @@ def _closed_loop(
         lM, lQ, lA, lb, lB = (sm(law[k]) for k in ("M", "Q", "A", "b", "B"))
         guard = None
         if closed is not None:
-            uc, guard = _closed_form(em, closed, layout.n_inputs)
+            uc, guard = _closed_form(em, closed, layout.n_inputs, calls)
             u = [em.fresh() for _ in uc]
             em.sline(f"if {guard}:")
             for uj, cj in zip(u, uc):

@@ -45,8 +45,14 @@ def vec_vals(mat: sp.Matrix | None, table: dict[sp.Basic, str]) -> list[E.Val]:
     return [table.get(e) if e != 0 else None for e in mat]
 
 
-def cse_block(em: E.Emitter, exprs: list[sp.Basic], prefix: str) -> dict[sp.Basic, str]:
-    """Emit one CSE block; map each distinct nonzero expression to source text."""
+def cse_block(
+    em: E.Emitter, exprs: list[sp.Basic], prefix: str, calls: dict[sp.Basic, sp.Symbol] | None = None
+) -> dict[sp.Basic, str]:
+    """Emit one CSE block; map each distinct nonzero expression to source text.
+
+    With ``calls`` (a dict, filled here) the block's named function calls of the inputs alone
+    (``cos(_q2)``, ...) are recorded by expression, for a later block to reuse (:func:`reuse_calls`).
+    """
     uniq: list[sp.Basic] = []
     seen = set()
     for e in exprs:
@@ -58,6 +64,8 @@ def cse_block(em: E.Emitter, exprs: list[sp.Basic], prefix: str) -> dict[sp.Basi
     reps, red = sp.cse(uniq, symbols=sp.numbered_symbols(prefix), order="none")
     for s, v in reps:
         em.assign_any(str(s), pr(v))
+        if calls is not None and isinstance(v, sp.Function) and all(a.is_Symbol for a in v.args):
+            calls.setdefault(v, s)
     table: dict[sp.Basic, str] = {}
     for e, r in zip(uniq, red):
         if r.is_Symbol or r.is_Number:
