@@ -5,7 +5,8 @@ one call of the generated closed loop ``_rhs`` (UEP + UK solves, Eqs. (67)-(88))
 time-only block ``timeblock`` (reference, Eqs. (54), (57)) against one call of the hand kernel's
 closed forms; the generated RK loop ``_run`` alone; ``CompiledSystem.rollout`` (input checks,
 arrays, result) with and without the initial-constraint check; and the SIMD batch kernel on one
-thread (per rollout) against the hand kernel's single rollout.  Medians; ratios in one run.
+thread (per rollout) against the hand kernel's single rollout; the same with ``solve="closed"``.
+Medians; ratios in one run.
 Run: python benchmarks/paper_rollout_profile.py
 """
 
@@ -46,6 +47,11 @@ def main():
     cs = fast.compile_system(plant, law=tr.law, reference=plan, outputs={"y": y - sp.Function("eta")(t)},
                              backend="numba")
     cs.rollout(q0, qd0, t_final=PR.T, dt=PR.DT)
+    # solve="closed": the law's closed-form inputs (Eq. (87)), guarded
+    ck = fast.compile_system(plant, law=tr.law, reference=plan, outputs={"y": y - sp.Function("eta")(t)},
+                             backend="numba", solve="closed")
+    ck.rollout(q0, qd0, t_final=PR.T, dt=PR.DT)
+    mk = ck._m
     m = cs._m
     p, s0, z0 = cs.parameters(None), cs._angle0.copy(), np.r_[q0, qd0]
     hp = np.array([PR.P[k] for k in ("L", "R", "m", "Izz", "sigma")])
@@ -85,6 +91,7 @@ def main():
     ZB, PB = np.tile(z0, (B, 1)), np.ascontiguousarray(np.tile(p, (B, 1)))
     Zf, accb, st, fs = np.zeros((B, 6)), np.zeros((B, 1)), np.zeros(B, dtype=np.int64), np.zeros(B, dtype=np.int64)
     m._batch(ZB, PB, s0.copy(), 0.0, PR.DT, 2, Zf, accb, st, fs, 0, 1)
+    mk._batch(ZB, PB, s0.copy(), 0.0, PR.DT, 2, Zf, accb, st, fs, 0, 1)
     fns = {
         "hand kernel, one rollout": lambda: PR.hand_kernel(z0, hp, PR.DT, PR.N),
         f"{CALLS} x hand closed forms (ref. inside)": lambda: loop_hand(CALLS, *hp),
@@ -94,6 +101,8 @@ def main():
         "CompiledSystem.rollout": lambda: cs.rollout(q0, qd0, t_final=PR.T, dt=PR.DT),
         "CompiledSystem.rollout, no initial check": lambda: cs.rollout(q0, qd0, t_final=PR.T, dt=PR.DT,
                                                                        check_initial=False),
+        "solve='closed': generated _run": lambda: mk._run(z0, p, s0.copy(), 0.0, PR.DT, PR.N, Z, U, acc, True, Z[-1]),
+        "solve='closed': CompiledSystem.rollout": lambda: ck.rollout(q0, qd0, t_final=PR.T, dt=PR.DT),
     }
     res = {k: [] for k in fns}
     for _ in range(101):  # interleaved, so that the load of the machine hits all alike
@@ -109,6 +118,8 @@ def main():
     tv = med(lambda: m._batch(ZB, PB, s0.copy(), 0.0, PR.DT, PR.N, Zf, accb, st, fs, 0, B // 8), 5) / B
     tw = med(lambda: [PR.hand_kernel(z0, hp, PR.DT, PR.N) for _ in range(64)], 5) / 64
     print(f"{'SIMD batch kernel, one thread, per rollout':44s} {tv * 1e6:8.1f} us {tv / tw:14.2f}")
+    tk = med(lambda: mk._batch(ZB, PB, s0.copy(), 0.0, PR.DT, PR.N, Zf, accb, st, fs, 0, B // 8), 5) / B
+    print(f"{'  the same, solve=closed':44s} {tk * 1e6:8.1f} us {tk / tw:14.2f}")
 
 
 if __name__ == "__main__":
