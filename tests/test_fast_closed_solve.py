@@ -30,11 +30,11 @@ def _cart():
 
 
 @pytest.fixture(scope="module")
-def cart(tmp_path_factory):
+def cart():
+    # the pure path: the same generated text as numba's, no JIT for this short test
     plant, law, ref = _cart()
-    be = "numba" if "numba" in fast.available_backends() else "python"
-    uk = fast.compile_system(plant, law=law, reference=ref, backend=be, cache=False)
-    closed = fast.compile_system(plant, law=law, reference=ref, backend=be, cache=False, solve="closed")
+    uk = fast.compile_system(plant, law=law, reference=ref, backend="python", cache=False)
+    closed = fast.compile_system(plant, law=law, reference=ref, backend="python", cache=False, solve="closed")
     return plant, law, ref, uk, closed
 
 
@@ -80,8 +80,9 @@ def test_closed_form_tracks_like_the_uk_solve_and_simulate(cart):
 
 
 @pytest.mark.skipif("numba" not in fast.available_backends(), reason="the SIMD batch needs numba")
-def test_closed_batch_is_its_single_rollouts_bit_for_bit(cart):
-    _, _, _, _, closed = cart
+def test_closed_batch_is_its_single_rollouts_bit_for_bit():
+    plant, law, ref = _cart()
+    closed = fast.compile_system(plant, law=law, reference=ref, backend="numba", solve="closed")
     nb = 19  # not a multiple of the lane count
     rng = np.random.default_rng(3)
     P = np.tile(closed.default_parameters, (nb, 1))

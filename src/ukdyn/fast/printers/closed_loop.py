@@ -77,22 +77,32 @@ def _timeblock(
 
 
 def _closed_form(em: E.Emitter, closed: list[sp.Basic], nu: int, calls: dict[sp.Basic, sp.Symbol]) -> tuple[list[str], str]:
-    """The closed-form inputs (``solve="closed"``) and their guard: returns the names of u and of
-    the flag that holds when every singular factor is larger than :data:`CLOSED_GUARD` (vector
-    text: the lane flag is cleared where it is not, and the scalar code redoes that stage).  The
-    calls ``calls`` of the main block (cos θ, sin θ) are reused, not evaluated again (the SIMD
-    kernel evaluates such calls lane by lane)."""
-    ctab = cse_block(em, [e.xreplace(calls) for e in closed], "_k")
-    ctab = {e: ctab[x] for e, x in zip(closed, (e.xreplace(calls) for e in closed)) if x in ctab}
-    uc = [E.zero(ctab.get(e) if e != 0 else None) for e in closed[:nu]]
+    """The closed-form inputs (``solve="closed"``) and their guard.
+
+    Emits the singular factors, the flag that holds when each is larger than :data:`CLOSED_GUARD`
+    in magnitude, and ``if flag:`` with the closed form inside (so that it is not evaluated at the
+    singular point); returns the names of u and of the flag, the caller writes the ``else:``.  The
+    vector text computes the closed form on every lane and clears the lane flag where the guard
+    fails (the scalar code redoes that stage).  The calls ``calls`` of the main block (cos θ,
+    sin θ) are reused, not evaluated again (the SIMD kernel evaluates such calls lane by lane).
+    """
+    cl = [e.xreplace(calls) for e in closed]
+    gtab = cse_block(em, cl[nu:], "_g")
     g = em.fresh()
     em.sline(f"{g} = True")
-    for f in closed[nu:]:
-        fv = ctab.get(f, "0.0")
+    for f in cl[nu:]:
+        fv = gtab.get(f, "0.0")
         em.sline(f"if not abs({fv}) > {CLOSED_GUARD!r}:")
         em.sline(f"    {g} = False")
         em.flag_unless(f"abs({fv}) > {CLOSED_GUARD!r}")
-    return uc, g
+    em.sline(f"if {g}:")
+    em.level += 1
+    utab = cse_block(em, cl[:nu], "_k")
+    u = [em.fresh() for _ in range(nu)]
+    for uj, e in zip(u, cl[:nu]):
+        em.line(f"{uj} = {E.zero(utab.get(e) if e != 0 else None)}")
+    em.level -= 1
+    return u, g
 
 
 def _closed_loop(
@@ -125,12 +135,7 @@ def _closed_loop(
         lM, lQ, lA, lb, lB = (sm(law[k]) for k in ("M", "Q", "A", "b", "B"))
         guard = None
         if closed is not None:
-            uc, guard = _closed_form(em, closed, layout.n_inputs, calls)
-            u = [em.fresh() for _ in uc]
-            em.sline(f"if {guard}:")
-            for uj, cj in zip(u, uc):
-                em.sline(f"    {uj} = {cj}")
-                em.vline(f"{uj} = {cj}")
+            u, guard = _closed_form(em, closed, layout.n_inputs, calls)
             em.sline("else:")
             em.level += 1
             em.scalar_only += 1  # the vector text never runs the UK solve: its lane flag is cleared
