@@ -122,3 +122,18 @@ def test_paper_ellipse_closed_within_rounding_of_the_uk_solve():
         B = 2 * 8 + 3
         rb = closed.rollout_batch(np.tile(q0, (B, 1)), qd0, t_final=5.0, dt=5e-3)
         assert np.all(rb.rms["y"] == b.rms["y"]) and np.array_equal(rb.z_final[0], b.z[-1])
+
+
+@pytest.mark.skipif(__import__("ukdyn.fast.cbackend", fromlist=["c_compiler"]).c_compiler() is None, reason="no C compiler")
+def test_closed_c_rollout_is_the_generated_text(cart, tmp_path, monkeypatch):
+    # the guard and the closed form printed as C (ahead of time) against the same text run as Python
+    monkeypatch.setenv("UKDYN_CACHE_DIR", str(tmp_path / "cache"))
+    plant, law, ref, uk, closed = cart
+    c = fast.compile_system(plant, law=law, reference=ref, backend="c", solve="closed")
+    assert c.backend == "c"
+    a = c.rollout([0.0], [0.5], t_final=2 * np.pi, dt=np.pi / 500)
+    b = closed.rollout([0.0], [0.5], t_final=2 * np.pi, dt=np.pi / 500)
+    np.testing.assert_allclose(a.z, b.z, rtol=0, atol=1e-15)
+    far = np.abs(b.q[:, 0]) > 1e-2
+    np.testing.assert_allclose(a.u[far], b.u[far], rtol=1e-14, atol=0)
+    assert a.u[0, 0] == b.u[0, 0] == uk.rollout([0.0], [0.5], t_final=0.01, dt=0.01).u[0, 0]
