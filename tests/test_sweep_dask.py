@@ -63,6 +63,45 @@ def cluster():
         lc.close()
 
 
+def test_own_cluster_runs_kernels_on_worker_threads_bit_identical(tmp_path):
+    # the default local cluster of a compiled study: 2 workers as threads of this process
+    sc = parse_scenario(HEAVY.format(runs=600, chunk=100).replace("t_final = 5.0", "t_final = 0.5"))
+    ref = run_sweep(sc, tmp_path / "local", backend="local", progress=False, figures=False)
+    res = run_sweep(sc, tmp_path / "dask", backend="dask", workers=2, progress=False, figures=False, chunk_size=35)
+    assert "local cluster (threads): 2 workers, 2 threads" in res.backend
+    assert _bytes(ref.out) == _bytes(res.out)
+
+
+@pytest.mark.parametrize("scenario, processes, expected", [
+    ("kernels", None, False),  # the batch kernels release the GIL: threads
+    ("kernels", True, True),  # asked for
+    ("python", None, True),  # a gallery system's Python controller holds the GIL: processes
+    ("robustness", None, True),  # Python closed loops (EKF, sampled feedback, LQR)
+    ("robustness", False, False),
+])
+def test_worker_layout_of_the_own_cluster(monkeypatch, tmp_path, scenario, processes, expected):
+    import ukdyn.sweep.runner as runner
+
+    seen = []
+
+    class Started(Exception):
+        pass
+
+    def backend(**kw):
+        seen.append(kw["processes"])
+        raise Started
+
+    monkeypatch.setattr(runner, "DaskBackend", backend)
+    sc = {
+        "kernels": parse_scenario(HEAVY.format(runs=600, chunk=100)),
+        "python": parse_scenario('[study]\nruns = 2\nt_final = 0.2\ndt = 0.01\n[model]\ngallery = "trailer"\n'),
+        "robustness": "robustness",
+    }[scenario]
+    with pytest.raises(Started):
+        run_sweep(sc, tmp_path / "o", backend="dask", processes=processes, progress=False, figures=False)
+    assert seen == [expected]
+
+
 @pytest.mark.slow
 def test_two_worker_cluster_by_address_equals_local(cluster, tmp_path):
     sc = parse_scenario(HEAVY.format(runs=600, chunk=100).replace("t_final = 5.0", "t_final = 0.5"))

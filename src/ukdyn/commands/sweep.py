@@ -32,6 +32,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scheduler", metavar="ADDRESS", help="run on an existing Dask cluster (tcp://host:8786)")
     parser.add_argument("--workers", type=int, default=None, help="workers of the local cluster (default: the cores)")
     parser.add_argument(
+        "--processes",
+        action="store_true",
+        default=None,
+        help="local cluster of worker processes also for compiled kernels (default: threads for those, processes "
+        "for Python rollouts)",
+    )
+    parser.add_argument(
         "--chunk-size", type=int, default=None, help="cases per chunk (default: the scenario's, else about 1/64 of the study)"
     )
     parser.add_argument("--retries", type=int, default=2, help="retries of a chunk whose task raised")
@@ -78,6 +85,7 @@ def run(args: argparse.Namespace) -> int:
             backend=args.backend,
             scheduler=args.scheduler,
             workers=args.workers,
+            processes=args.processes,
             chunk_size=args.chunk_size,
             overwrite=args.overwrite,
             progress=not args.no_progress,

@@ -12,6 +12,14 @@ another worker), keeps a bounded number of chunks in flight (memory stays
 flat in the number of rollouts), and forwards the workers' partial progress
 through Dask events.  The ``sweep`` extra installs it:
 ``pip install 'ukdyn[sweep]'``.
+
+The local cluster it starts runs its workers as threads of this process when
+the chunks are compiled batch kernels (they release the GIL: no worker
+processes to start, no study to rebuild and no result to serialize per worker)
+and as processes when they are Python rollouts (which hold the GIL); Dask's
+statistical profiler and its 20 ms event-loop checks are off or slowed on it
+(:data:`QUIET`), as they cost a few per cent of a core per process for the
+whole run.
 """
 
 from __future__ import annotations
@@ -23,7 +31,16 @@ from collections.abc import Callable, Iterator, Sequence
 
 from .engines import get_job, model_blob, run_chunk
 
-__all__ = ["DaskBackend", "LocalBackend", "dask_available", "machine_workers"]
+__all__ = ["QUIET", "DaskBackend", "LocalBackend", "dask_available", "machine_workers"]
+
+QUIET = {
+    "distributed.worker.profile.enabled": False,  # samples every thread's stack every 10 ms
+    "distributed.admin.tick.interval": "1s",  # event-loop health check, default every 20 ms
+    "distributed.worker.memory.monitor-interval": "1s",  # default 100 ms
+    "distributed.admin.system-monitor.interval": "2s",  # default 500 ms
+}
+"""Dask settings of the local cluster :class:`DaskBackend` starts (idle, the default settings cost
+about 5 % of a core per process; these about 0.6 %)."""
 
 Partial = Callable[[int, int], None] | None
 
@@ -140,9 +157,14 @@ class DaskBackend:
     scheduler : str, optional
         Address of an existing scheduler (``tcp://host:8786``); the study runs
         there unchanged.  Default: a ``LocalCluster`` sized to this machine
-        (one single-threaded worker process per core), closed at the end.
+        (one single-threaded worker per core), closed at the end.
     workers : int, optional
         Workers of the local cluster (default: the cores).
+    processes : bool
+        Workers of the local cluster as processes (True: needed for Python
+        rollouts, which hold the GIL, and to survive a worker that crashes) or
+        as threads of this process (False: for the batch kernels, which release
+        the GIL; nothing to start or serialize).
     client : distributed.Client, optional
         Use this client (tests, notebooks); it is not closed.
     retries : int
@@ -158,6 +180,7 @@ class DaskBackend:
         *,
         scheduler: str | None = None,
         workers: int | None = None,
+        processes: bool = True,
         client=None,
         retries: int = 2,
         kernel_threads: int | None = 1,
@@ -175,6 +198,7 @@ class DaskBackend:
         self._client = client
         self._error: BaseException | None = None
         self._starter: threading.Thread | None = None
+        self.processes = bool(processes) if scheduler is None and client is None else True
         if client is None:  # start (or connect) in the background while this process prepares the study
 
             def start() -> None:
@@ -182,10 +206,21 @@ class DaskBackend:
                     if scheduler is not None:
                         self._client = Client(scheduler)
                     else:
+                        import dask
+
                         n = workers or machine_workers()
-                        self.cluster = LocalCluster(
-                            n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None, silence_logs=40
-                        )
+                        # threads: one process, so Dask's per-worker memory limit would count the client's
+                        # memory too; the sweep bounds the chunks in flight instead
+                        mem = {} if self.processes else {"memory_limit": 0}
+                        with dask.config.set(QUIET):  # read when the servers start (and sent to worker processes)
+                            self.cluster = LocalCluster(
+                                n_workers=n,
+                                threads_per_worker=1,
+                                processes=self.processes,
+                                dashboard_address=None,
+                                silence_logs=40,
+                                **mem,
+                            )
                         self._client = Client(self.cluster)
                 except BaseException as exc:  # noqa: BLE001 - re-raised by the first use
                     self._error = exc
@@ -210,7 +245,11 @@ class DaskBackend:
             nt = self.client.nthreads()
         except Exception:  # noqa: BLE001 - description only
             nt = {}
-        where = "local cluster" if self.cluster is not None else f"cluster {self.client.scheduler.address}"
+        where = (
+            f"local cluster ({'processes' if self.processes else 'threads'})"
+            if self.cluster is not None
+            else f"cluster {self.client.scheduler.address}"
+        )
         return f"Dask {where}: {len(nt)} workers, {sum(nt.values())} threads"
 
     def n_threads(self) -> int:
@@ -225,8 +264,9 @@ class DaskBackend:
         from distributed import as_completed
 
         # the model derived here (while the cluster started), a few kB: workers compile from it (kernels
-        # from the disk cache) instead of each repeating the symbolic derivation
-        blob = model_blob(data, fingerprint)
+        # from the disk cache) instead of each repeating the symbolic derivation; threads of this process
+        # share the study built here
+        blob = model_blob(data, fingerprint, pickled=self.processes)
         topic = f"ukdyn-sweep-{fingerprint}-{os.getpid()}"
         if partial is not None:
 

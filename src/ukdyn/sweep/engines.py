@@ -23,6 +23,7 @@ never an exception that loses the chunk.
 from __future__ import annotations
 
 import pickle
+import threading
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any, cast
 
@@ -51,6 +52,7 @@ in ``status_name``); −1 a Python rollout that failed; −2 a run that finished
 the kernel's NaN/inf code."""
 
 _JOBS: dict[str, object] = {}
+_JOBS_LOCK = threading.RLock()  # the workers of a threaded local cluster share this process's study
 _SUB_BATCH = 1024  # rollouts per batch-kernel call (progress granularity, ~0.1 s of one core)
 
 Report = Callable[[int], None] | None
@@ -84,6 +86,7 @@ class TrackingJob:
         self.grids = grid_points(data)
         self.grid_shape = tuple(len(v) for _, _, v in self.grids) or (1,)
         self._compiled: dict[int, object] = {}
+        self._lock = threading.Lock()
         m = self.model
         self.coords = m.coordinates
         self.n = len(self.coords)
@@ -94,6 +97,13 @@ class TrackingJob:
     # -- kernels -----------------------------------------------------------
     def compiled(self, j: int):
         """The compiled closed loop of trajectory j (built once per process)."""
+        cs = self._compiled.get(j)
+        if cs is not None:
+            return cs
+        with self._lock:  # worker threads of one process compile a trajectory's kernels once
+            return self._compile(j)
+
+    def _compile(self, j: int):
         cs = self._compiled.get(j)
         if cs is None:
             from ..fast import compile_system
@@ -384,23 +394,29 @@ class RobustnessJob:
 def get_job(data: dict, fingerprint: str, model: bytes | None = None):
     """The study of ``data``, built once per process (from the pickled model of :func:`model_blob` if given)."""
     job = _JOBS.get(fingerprint)
-    if job is None:
-        if data["study"]["kind"] == "robustness":
-            job = RobustnessJob(data)
-        else:
-            job = TrackingJob(data, model=pickle.loads(model) if model is not None else None)
-        _JOBS.clear()  # one study per worker at a time: drop older ones
-        _JOBS[fingerprint] = job
-    return job
+    if job is not None:
+        return job
+    with _JOBS_LOCK:
+        job = _JOBS.get(fingerprint)
+        if job is None:
+            if data["study"]["kind"] == "robustness":
+                job = RobustnessJob(data)
+            else:
+                job = TrackingJob(data, model=pickle.loads(model) if model is not None else None)
+            _JOBS.clear()  # one study per worker at a time: drop older ones
+            _JOBS[fingerprint] = job
+        return job
 
 
-def model_blob(data: dict, fingerprint: str) -> bytes | None:
+def model_blob(data: dict, fingerprint: str, *, pickled: bool = True) -> bytes | None:
     """The derived model of a compiled tracking study, pickled, for workers to compile from.
 
     The model is derived and its kernels compiled (or loaded from the disk
     cache) here, once; a worker that gets the blob skips the symbolic
     derivation (seconds per process).  None where that does not apply (robustness
-    studies, Python controllers) or the model does not pickle (user code).
+    studies, Python controllers), the model does not pickle (user code), or
+    ``pickled`` is False (workers that are threads of this process: the study and its
+    kernels are built here and shared).
     """
     if data["study"]["kind"] != "tracking":
         return None
@@ -410,7 +426,7 @@ def model_blob(data: dict, fingerprint: str) -> bytes | None:
     try:
         for j in range(max(1, len(job.plans))):
             job.compiled(j)  # the lazy parts of the law are derived now, so the blob carries them
-        return pickle.dumps(job.model, protocol=pickle.HIGHEST_PROTOCOL)
+        return pickle.dumps(job.model, protocol=pickle.HIGHEST_PROTOCOL) if pickled else None
     except Exception:  # noqa: BLE001 - an entry point's model that does not pickle: workers derive it
         return None
 

@@ -10,7 +10,7 @@ from pathlib import Path
 
 from ..errors import UkdynError
 from .backends import DaskBackend, LocalBackend, dask_available
-from .engines import engine_notes, semantic_problems
+from .engines import engine_notes, get_job, semantic_problems
 from .layout import layout_of
 from .progress import Progress
 from .schema import Scenario, load_scenario
@@ -84,6 +84,7 @@ def run_sweep(
     backend: str = "auto",
     scheduler: str | None = None,
     workers: int | None = None,
+    processes: bool | None = None,
     client=None,
     chunk_size: int | None = None,
     overwrite: bool = False,
@@ -111,6 +112,14 @@ def run_sweep(
         Workers of the local Dask cluster (default: the cores); with the local
         backend, processes forked for a robustness study's Python rollouts
         (default 1: this process).
+    processes : bool, optional
+        Workers of the local Dask cluster as processes (True) or as threads of
+        this process (False).  Default: threads for studies of compiled batch
+        kernels (they release the GIL, so threads use every core with nothing
+        to start or serialize), processes for Python rollouts (robustness
+        studies, Python controllers), which hold the GIL.  Ask for processes
+        to keep a crashing worker from taking the sweep down with it (the
+        chunks on disk are kept either way).
     client : distributed.Client, optional
     chunk_size : int, optional
         Cases per chunk (default: the scenario's, else chosen from the study size).
@@ -144,6 +153,8 @@ def run_sweep(
         raise ValueError(f"chunk_size must be a positive integer, got {chunk_size!r}")
     if isinstance(retries, bool) or not isinstance(retries, int) or retries < 0:
         raise ValueError(f"retries must be an integer >= 0, got {retries!r}")
+    if processes is not None and not isinstance(processes, bool):
+        raise ValueError(f"processes must be True, False or None, got {processes!r}")
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario, full=False)
     require_pyarrow()
     if backend == "local" and (scheduler is not None or client is not None):
@@ -157,10 +168,23 @@ def run_sweep(
             backend == "auto" and (scheduler is not None or client is not None or (dask_available() and not small))
         )
 
-    # the cluster starts (processes, imports) in the background while the model is derived and checked here
+    def dask_backend(procs: bool) -> DaskBackend:
+        return DaskBackend(
+            scheduler=scheduler,
+            workers=workers,
+            processes=procs,
+            client=client,
+            retries=retries,
+            kernel_threads=kernel_threads or 1,
+        )
+
+    # a cluster of processes (or the connection to one) starts in the background while the model is derived
+    # and checked here; a tracking study waits for its model: compiled kernels run on worker threads, which
+    # start at once
+    procs = processes if processes is not None else (True if sc.kind != "tracking" else None)
     early = (
-        DaskBackend(scheduler=scheduler, workers=workers, client=client, retries=retries, kernel_threads=kernel_threads or 1)
-        if wants_dask(list(range(layout.n_chunks)))
+        dask_backend(bool(procs))
+        if wants_dask(list(range(layout.n_chunks))) and (scheduler is not None or client is not None or procs)
         else None
     )
     try:
@@ -181,12 +205,12 @@ def run_sweep(
     be_name = "nothing to compute"
     closer: threading.Thread | None = None
     if missing:
+        if procs is None and use_dask:  # threads for the batch kernels, processes for Python rollouts
+            procs = not getattr(get_job(sc.data, sc.fingerprint).model, "compiled", False)
         be: DaskBackend | LocalBackend = (
             early
             if early is not None
-            else DaskBackend(
-                scheduler=scheduler, workers=workers, client=client, retries=retries, kernel_threads=kernel_threads or 1
-            )
+            else dask_backend(bool(procs))
             if use_dask
             else LocalBackend(kernel_threads=kernel_threads, workers=workers)
         )
