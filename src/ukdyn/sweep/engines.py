@@ -382,10 +382,11 @@ class RobustnessJob:
         if d.torque_limit:
             what.append("torque saturation")
         return [
-            f"controller {c!r}: Python closed-loop rollout (ukdyn.control.rollout) inside the worker — "
-            f"{_WHY.get(c, 'a Python closed loop')}; not expressible in the ukdyn.fast batch kernels "
-            f"({', '.join(what) or 'closed loop'}); "
-            "issue 14 moves these to kernels"
+            f"controller {c!r}: Python closed-loop rollout (ukdyn.control.rollout) inside the worker, one case "
+            f"at a time on one core — {_WHY.get(c, 'a Python closed loop')} "
+            f"({', '.join(what) or 'closed loop'}); the ukdyn.fast batch kernels compile a symbolic plant "
+            "with its UK/UEP law and reference only, not an estimator, a sampled or saturated controller "
+            "or a plant that differs from the law's model"
             for c in self.controllers
         ]
 
