@@ -10,9 +10,10 @@ Rows (rollouts per second, all on the same inputs):
 * fork pool of today: ``ukdyn.parallel.fork_map`` over ``run_trackings`` jobs (``ukdyn.simulate``
   per rollout, what ukdyn had for many runs of the paper's job), and fork_map over chunks of the
   batch kernel (forked after compiling: the best a fork pool can do);
-* ukdyn sweep: local backend; Dask LocalCluster with 1 and 2 single-threaded workers, warm (job built
-  and kernels loaded on every worker before the clock starts) and cold (cluster start, model
-  derivation and kernel load included).
+* ukdyn sweep: local backend; Dask LocalCluster with 1 and 2 single-threaded workers (threads of this
+  process, the default for compiled kernels; 2 worker processes for comparison), warm (job built and
+  kernels loaded on every worker before the clock starts) and cold (cluster start, model derivation
+  and kernel load included).
 
 Overhead of the cluster path = warm Dask rate vs the single-process batch kernel with as many
 threads as workers (target <= 10 %).
@@ -161,9 +162,12 @@ def per_chunk_overhead(sc, reps: int = 5) -> tuple[float, float, float, int]:
     return float(np.median(tc)), float(np.median(tk)), float(np.median(tw)), lay.chunk_size
 
 
-def sweep_rate(sc, *, backend: str, workers: int | None = None, warm: bool) -> tuple[float, float]:
+def sweep_rate(sc, *, backend: str, workers: int | None = None, warm: bool, processes: bool = False) -> tuple[float, float]:
     """(rate of the chunk phase, total wall) of run_sweep; warm: cluster up and workers loaded first."""
+    import dask
+
     from ukdyn.sweep import run_sweep
+    from ukdyn.sweep.backends import QUIET
     from ukdyn.sweep.engines import get_job
 
     d = tempfile.mkdtemp(prefix="ukdyn-sweep-bench-")
@@ -175,8 +179,9 @@ def sweep_rate(sc, *, backend: str, workers: int | None = None, warm: bool) -> t
     from distributed import Client, LocalCluster
 
     w = time.perf_counter()
-    lc = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
-                      silence_logs=50)
+    with dask.config.set(QUIET):  # as DaskBackend starts its own cluster
+        lc = LocalCluster(n_workers=workers, threads_per_worker=1, processes=processes, dashboard_address=None,
+                          silence_logs=50, **({} if processes else {"memory_limit": 0}))
     client = Client(lc)
     try:
         if warm:
@@ -202,7 +207,7 @@ def _cpu_all() -> float:
     return s.ru_utime + s.ru_stime + c.ru_utime + c.ru_stime
 
 
-def whole_run(sc, *, backend: str, workers: int, figures: bool) -> tuple[float, float]:
+def whole_run(sc, *, backend: str, workers: int, figures: bool, processes: bool | None = None) -> tuple[float, float]:
     """(wall, CPU incl. the cluster's processes) of one whole ``run_sweep``: store, chunks, final table,
     summary (and figures); for Dask also the cluster's start and shutdown.  The kernels are in the disk
     cache already (one-off JIT excluded)."""
@@ -212,7 +217,8 @@ def whole_run(sc, *, backend: str, workers: int, figures: bool) -> tuple[float, 
     set_threads(workers)
     w, c = time.perf_counter(), _cpu_all()
     run_sweep(sc, Path(d) / "o", backend=backend, workers=workers if backend == "dask" else None,
-              kernel_threads=workers if backend == "local" else None, progress=False, figures=figures)
+              kernel_threads=workers if backend == "local" else None, progress=False, figures=figures,
+              processes=processes)
     return time.perf_counter() - w, _cpu_all() - c
 
 
@@ -223,11 +229,12 @@ def overhead_table(sc, n: int, workers: int = 2, figure_variants: tuple[bool, ..
     print(f"whole-run overhead, {n} rollouts, vs one rollout_batch call with {workers} threads "
           f"({kernel_wall:.2f} s wall, {kernel_cpu:.2f} s CPU); kernels from the disk cache (one-off JIT excluded); "
           f"load {os.getloadavg()[0]:.1f}")
-    for backend in ("local", "dask"):
+    variants = (("local", None, "local backend, 2 numba threads"),
+                ("dask", None, f"Dask LocalCluster {workers} worker threads (default)"),
+                ("dask", True, f"Dask LocalCluster {workers} worker processes (--processes)"))
+    for backend, processes, what in variants:
         for figures in figure_variants:
-            wall, cpu = whole_run(sc, backend=backend, workers=workers, figures=figures)
-            what = ("local backend, 2 numba threads" if backend == "local"
-                    else f"Dask LocalCluster {workers} workers (start + shutdown included)")
+            wall, cpu = whole_run(sc, backend=backend, workers=workers, figures=figures, processes=processes)
             print(f"  {what:58s} {'summary + figures' if figures else 'summary.json only':18s} "
                   f"wall {wall:7.2f} s ({100 * (wall / kernel_wall - 1):+6.1f} %)  "
                   f"CPU {cpu:7.2f} s ({100 * (cpu / kernel_cpu - 1):+6.1f} %)", flush=True)
@@ -281,11 +288,13 @@ def main() -> None:
     loc, _, lk = sweep_rate(sc, backend="local", workers=2, warm=False)
     rows.append(("ukdyn sweep, local backend (2 numba threads)", loc, lk))
     d1, _, dk1 = sweep_rate(sc, backend="dask", workers=1, warm=True)
-    rows.append(("ukdyn sweep, Dask 1 worker, warm", d1, dk1))
+    rows.append(("ukdyn sweep, Dask 1 worker thread, warm", d1, dk1))
     d2, _, dk2 = sweep_rate(sc, backend="dask", workers=2, warm=True)
-    rows.append(("ukdyn sweep, Dask 2 workers, warm", d2, dk2))
+    rows.append(("ukdyn sweep, Dask 2 worker threads, warm", d2, dk2))
+    p2, _, pk2 = sweep_rate(sc, backend="dask", workers=2, warm=True, processes=True)
+    rows.append(("ukdyn sweep, Dask 2 worker processes, warm", p2, pk2))
     c2, c2_wall, ck2 = sweep_rate(sc, backend="dask", workers=2, warm=False)
-    rows.append((f"ukdyn sweep, Dask 2 workers, cold (start + derivation + load, {c2_wall:.1f} s wall)", c2, ck2))
+    rows.append((f"ukdyn sweep, Dask 2 worker threads, cold (start + load, {c2_wall:.1f} s wall)", c2, ck2))
     print(f"{'path':72s} {'rollouts/s':>11s} {'CPU us/rollout':>15s} {'CPU vs floor':>13s}")
     for name, r, k in rows:
         print(f"{name:72s} {r:11.4g} {1e6 * k:15.1f} {k / k1:12.3f}x", flush=True)
