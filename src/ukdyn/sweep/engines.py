@@ -53,7 +53,23 @@ the kernel's NaN/inf code."""
 
 _JOBS: dict[str, object] = {}
 _JOBS_LOCK = threading.RLock()  # the workers of a threaded local cluster share this process's study
-_SUB_BATCH = 1024  # rollouts per batch-kernel call (progress granularity, ~0.1 s of one core)
+_SUB_BATCH = 1024  # rollouts per batch-kernel call, at least (progress granularity, ~0.1 s of one core)
+_LANES = 8  # rollouts on the lanes of one SIMD buffer: sub-batches are multiples of it
+
+
+def _sub_batches(n: int) -> list[slice]:
+    """Pieces of range(n) of at least ``_SUB_BATCH`` rollouts (all of it if fewer), multiples of ``_LANES``.
+
+    No short remainder: a piece of a few dozen rollouts would fall below the size at which
+    ``rollout_batch`` switches from the scalar C kernel to the SIMD one (about 2.5 times the
+    CPU per rollout); 3125 rollouts are cut 1040 + 1040 + 1045, not 1024 + 1024 + 1024 + 53.
+    """
+    pieces = max(1, n // _SUB_BATCH)
+    if pieces == 1:
+        return [slice(0, n)]
+    size = (n // pieces) // _LANES * _LANES  # >= _SUB_BATCH (a multiple of _LANES); the last piece takes the rest
+    return [slice(k * size, (k + 1) * size if k < pieces - 1 else n) for k in range(pieces)]
+
 
 Report = Callable[[int], None] | None
 
@@ -186,8 +202,7 @@ class TrackingJob:
             idx = np.flatnonzero(inp["j"] == j)
             Q0, QD0, P = self.state_and_params(int(j), inp["values"][idx])
             t0 = self.plans[j].t0 if self.plans else 0.0
-            for s0 in range(0, idx.size, _SUB_BATCH):
-                sl = slice(s0, s0 + _SUB_BATCH)
+            for sl in _sub_batches(idx.size):
                 rows = idx[sl]
                 if self.model.compiled:
                     cs = self.compiled(int(j))
