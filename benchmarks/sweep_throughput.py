@@ -222,22 +222,39 @@ def whole_run(sc, *, backend: str, workers: int, figures: bool, processes: bool 
     return time.perf_counter() - w, _cpu_all() - c
 
 
-def overhead_table(sc, n: int, workers: int = 2, figure_variants: tuple[bool, ...] = (False, True)) -> None:
-    """Whole-run overhead of both backends against the single-process batch kernel, in one run."""
-    b, k, _ = batch_baseline(sc, workers)  # wall rate with `workers` numba threads, CPU per rollout
-    kernel_wall, kernel_cpu = n / b, k * n
-    print(f"whole-run overhead, {n} rollouts, vs one rollout_batch call with {workers} threads "
-          f"({kernel_wall:.2f} s wall, {kernel_cpu:.2f} s CPU); kernels from the disk cache (one-off JIT excluded); "
-          f"load {os.getloadavg()[0]:.1f}")
-    variants = (("local", None, "local backend, 2 numba threads"),
-                ("dask", None, f"Dask LocalCluster {workers} worker threads (default)"),
-                ("dask", True, f"Dask LocalCluster {workers} worker processes (--processes)"))
-    for backend, processes, what in variants:
+def overhead_table(sc, n: int, workers: int = 2, figure_variants: tuple[bool, ...] = (False, True),
+                   processes: bool = True) -> None:
+    """Whole-run overhead of both backends against the single-process batch kernel, in one run.
+
+    The baseline is measured again after every variant and each variant is compared with the mean of
+    the baselines just before and after it: on a shared machine the kernel's own CPU time moves with
+    the load (other jobs' use of the caches and memory bus) by more than the overhead measured here."""
+    def base() -> tuple[float, float]:
+        b, k, _ = batch_baseline(sc, workers)  # wall rate with `workers` numba threads, CPU per rollout
+        return n / b, k * n
+
+    variants = [("local", None, "local backend, 2 numba threads"),
+                ("dask", None, f"Dask LocalCluster {workers} worker threads (default)")]
+    if processes:
+        variants.append(("dask", True, f"Dask LocalCluster {workers} worker processes (--processes)"))
+    print(f"whole-run overhead, {n} rollouts, vs one rollout_batch call with {workers} threads on the same rollouts "
+          f"(measured before and after each variant); kernels from the disk cache (one-off JIT excluded); "
+          f"load {os.getloadavg()[0]:.1f}", flush=True)
+    before = base()
+    bases = [before]
+    for backend, procs, what in variants:
         for figures in figure_variants:
-            wall, cpu = whole_run(sc, backend=backend, workers=workers, figures=figures, processes=processes)
+            wall, cpu = whole_run(sc, backend=backend, workers=workers, figures=figures, processes=procs)
+            after = base()
+            bases.append(after)
+            kw, kc = (before[0] + after[0]) / 2, (before[1] + after[1]) / 2
             print(f"  {what:58s} {'summary + figures' if figures else 'summary.json only':18s} "
-                  f"wall {wall:7.2f} s ({100 * (wall / kernel_wall - 1):+6.1f} %)  "
-                  f"CPU {cpu:7.2f} s ({100 * (cpu / kernel_cpu - 1):+6.1f} %)", flush=True)
+                  f"wall {wall:7.2f} s ({100 * (wall / kw - 1):+6.1f} %)  "
+                  f"CPU {cpu:7.2f} s ({100 * (cpu / kc - 1):+6.1f} %)  load {os.getloadavg()[0]:.1f}", flush=True)
+            before = after
+    print(f"  baseline kernel: wall {min(b[0] for b in bases):.2f}-{max(b[0] for b in bases):.2f} s, "
+          f"CPU {min(b[1] for b in bases):.2f}-{max(b[1] for b in bases):.2f} s over {len(bases)} measurements",
+          flush=True)
 
 
 def cli_run(n: int, out: Path) -> tuple[float, float]:
@@ -269,11 +286,13 @@ def main() -> None:
     ap.add_argument("--overhead", type=int, nargs="*", default=None, metavar="N",
                     help="only the whole-run overhead table of both backends, at these study sizes (default 40000)")
     ap.add_argument("--summary-only", action="store_true", help="overhead table without the figure variants")
+    ap.add_argument("--no-processes", action="store_true", help="overhead table without the worker-processes variant")
     a = ap.parse_args()
     print(f"load average {os.getloadavg()}; cores {os.cpu_count()}; rollouts {a.rollouts} (1000 RK4 steps each)")
     if a.overhead is not None:
         for n in a.overhead or [40000]:
-            overhead_table(scenario(n)[0], n, figure_variants=(False,) if a.summary_only else (False, True))
+            overhead_table(scenario(n)[0], n, figure_variants=(False,) if a.summary_only else (False, True),
+                           processes=not a.no_processes)
         return
     sc, _ = scenario(a.rollouts)
     rows = []

@@ -64,11 +64,12 @@ def cluster():
 
 
 def test_own_cluster_runs_kernels_on_worker_threads_bit_identical(tmp_path):
-    # the default local cluster of a compiled study: 2 workers as threads of this process
-    sc = parse_scenario(HEAVY.format(runs=600, chunk=100).replace("t_final = 5.0", "t_final = 0.5"))
-    ref = run_sweep(sc, tmp_path / "local", backend="local", progress=False, figures=False)
-    res = run_sweep(sc, tmp_path / "dask", backend="dask", workers=2, progress=False, figures=False, chunk_size=35)
+    # the default local cluster of a compiled study: 2 workers as threads of this process, which share
+    # the study; the Dask run first, so both threads load the SIMD kernels at the same time
+    sc = parse_scenario(HEAVY.format(runs=2100, chunk=1050).replace("seed = 11", "seed = 12"))
+    res = run_sweep(sc, tmp_path / "dask", backend="dask", workers=2, progress=False, figures=False)
     assert "local cluster (threads): 2 workers, 2 threads" in res.backend
+    ref = run_sweep(sc, tmp_path / "local", backend="local", progress=False, figures=False, chunk_size=700)
     assert _bytes(ref.out) == _bytes(res.out)
 
 

@@ -207,7 +207,7 @@ class TrackingJob:
                 if self.model.compiled:
                     cs = self.compiled(int(j))
                     Pk = _reorder(P[sl], self.param_names, cs.parameter_names)
-                    res = cs.rollout_batch(Q0[sl], QD0[sl], t_final=self.t_final, dt=self.dt, t0=t0, params=Pk)
+                    res = self._batch(cs, Q0[sl], QD0[sl], t_final=self.t_final, dt=self.dt, t0=t0, params=Pk)
                     status[rows] = res.status
                     fail_time[rows] = res.fail_time
                     zf[rows] = res.z_final
@@ -261,6 +261,12 @@ class TrackingJob:
         # one controller per tracking study (the model's law, or none)
         cols["controller"] = np.array([self.controllers[0]] * B, dtype=object)
         return cols
+
+    def _batch(self, cs, *args, **kwargs):
+        if getattr(cs, "_numba_loader", None) is None:  # kernels loaded: worker threads run them at once
+            return cs.rollout_batch(*args, **kwargs)
+        with self._lock:  # rollout_batch loads numba's module on first use: once, not by two threads at a time
+            return cs.rollout_batch(*args, **kwargs)
 
     def _python(self, Q0, QD0, rows, status, fail_time, zf, t0, messages) -> None:
         from ..simulate import simulate
