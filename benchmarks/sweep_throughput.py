@@ -283,6 +283,7 @@ def main() -> None:
     ap.add_argument("--today", type=int, default=40, help="rollouts of the fork pool of today (slow)")
     ap.add_argument("--scale", type=int, default=0, help="also run N and 2N rollouts through the CLI")
     ap.add_argument("--million", action="store_true")
+    ap.add_argument("--cli-only", action="store_true", help="only the --scale and --million runs through the CLI")
     ap.add_argument("--overhead", type=int, nargs="*", default=None, metavar="N",
                     help="only the whole-run overhead table of both backends, at these study sizes (default 40000)")
     ap.add_argument("--summary-only", action="store_true", help="overhead table without the figure variants")
@@ -293,6 +294,9 @@ def main() -> None:
         for n in a.overhead or [40000]:
             overhead_table(scenario(n)[0], n, figure_variants=(False,) if a.summary_only else (False, True),
                            processes=not a.no_processes)
+        return
+    if a.cli_only:
+        cli_runs(a.scale, a.million)
         return
     sc, _ = scenario(a.rollouts)
     rows = []
@@ -330,16 +334,22 @@ def main() -> None:
     print(f"10^6 rollouts on 2 idle cores from the warm 2-worker CPU cost: {1e6 * dk2 / 2 / 60:.1f} min "
           f"(+ {c2_wall - a.rollouts / d2 if d2 else 0:.0f} s start-up)")
     overhead_table(sc, a.rollouts)
-    if a.scale:
+    cli_runs(a.scale, a.million)
+
+
+def cli_runs(scale: int, million: bool) -> None:
+    if scale:
         with tempfile.TemporaryDirectory() as d:
-            for n in (a.scale, 2 * a.scale):
+            for n in (scale, 2 * scale):
                 wall, rss = cli_run(n, Path(d) / f"n{n}")
                 print(f"ukdyn sweep CLI, {n} rollouts: {wall:.1f} s wall ({n / wall:.0f}/s), peak RSS {rss:.0f} MB; "
-                      f"10^6 extrapolated: {wall / n * 1e6 / 60:.1f} min")
-    if a.million:
+                      f"10^6 extrapolated: {wall / n * 1e6 / 60:.1f} min; load {os.getloadavg()[0]:.1f}", flush=True)
+    if million:
         with tempfile.TemporaryDirectory() as d:
+            load = os.getloadavg()[0]
             wall, rss = cli_run(10**6, Path(d) / "million")
-            print(f"ukdyn sweep CLI, 10^6 rollouts: {wall:.1f} s ({wall / 60:.2f} min), peak RSS {rss:.0f} MB")
+            print(f"ukdyn sweep CLI, 10^6 rollouts: {wall:.1f} s ({wall / 60:.2f} min), peak RSS {rss:.0f} MB; "
+                  f"load {load:.1f} before, {os.getloadavg()[0]:.1f} after", flush=True)
 
 
 if __name__ == "__main__":
