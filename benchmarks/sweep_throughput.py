@@ -10,9 +10,10 @@ Rows (rollouts per second, all on the same inputs):
 * fork pool of today: ``ukdyn.parallel.fork_map`` over ``run_trackings`` jobs (``ukdyn.simulate``
   per rollout, what ukdyn had for many runs of the paper's job), and fork_map over chunks of the
   batch kernel (forked after compiling: the best a fork pool can do);
-* ukdyn sweep: local backend; Dask LocalCluster with 1 and 2 single-threaded workers, warm (job built
-  and kernels loaded on every worker before the clock starts) and cold (cluster start, model
-  derivation and kernel load included).
+* ukdyn sweep: local backend; Dask LocalCluster with 1 and 2 single-threaded workers (threads of this
+  process, the default for compiled kernels; 2 worker processes for comparison), warm (job built and
+  kernels loaded on every worker before the clock starts) and cold (cluster start, model derivation
+  and kernel load included).
 
 Overhead of the cluster path = warm Dask rate vs the single-process batch kernel with as many
 threads as workers (target <= 10 %).
@@ -161,9 +162,12 @@ def per_chunk_overhead(sc, reps: int = 5) -> tuple[float, float, float, int]:
     return float(np.median(tc)), float(np.median(tk)), float(np.median(tw)), lay.chunk_size
 
 
-def sweep_rate(sc, *, backend: str, workers: int | None = None, warm: bool) -> tuple[float, float]:
+def sweep_rate(sc, *, backend: str, workers: int | None = None, warm: bool, processes: bool = False) -> tuple[float, float]:
     """(rate of the chunk phase, total wall) of run_sweep; warm: cluster up and workers loaded first."""
+    import dask
+
     from ukdyn.sweep import run_sweep
+    from ukdyn.sweep.backends import QUIET
     from ukdyn.sweep.engines import get_job
 
     d = tempfile.mkdtemp(prefix="ukdyn-sweep-bench-")
@@ -175,8 +179,9 @@ def sweep_rate(sc, *, backend: str, workers: int | None = None, warm: bool) -> t
     from distributed import Client, LocalCluster
 
     w = time.perf_counter()
-    lc = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
-                      silence_logs=50)
+    with dask.config.set(QUIET):  # as DaskBackend starts its own cluster
+        lc = LocalCluster(n_workers=workers, threads_per_worker=1, processes=processes, dashboard_address=None,
+                          silence_logs=50, **({} if processes else {"memory_limit": 0}))
     client = Client(lc)
     try:
         if warm:
@@ -202,7 +207,7 @@ def _cpu_all() -> float:
     return s.ru_utime + s.ru_stime + c.ru_utime + c.ru_stime
 
 
-def whole_run(sc, *, backend: str, workers: int, figures: bool) -> tuple[float, float]:
+def whole_run(sc, *, backend: str, workers: int, figures: bool, processes: bool | None = None) -> tuple[float, float]:
     """(wall, CPU incl. the cluster's processes) of one whole ``run_sweep``: store, chunks, final table,
     summary (and figures); for Dask also the cluster's start and shutdown.  The kernels are in the disk
     cache already (one-off JIT excluded)."""
@@ -212,25 +217,44 @@ def whole_run(sc, *, backend: str, workers: int, figures: bool) -> tuple[float, 
     set_threads(workers)
     w, c = time.perf_counter(), _cpu_all()
     run_sweep(sc, Path(d) / "o", backend=backend, workers=workers if backend == "dask" else None,
-              kernel_threads=workers if backend == "local" else None, progress=False, figures=figures)
+              kernel_threads=workers if backend == "local" else None, progress=False, figures=figures,
+              processes=processes)
     return time.perf_counter() - w, _cpu_all() - c
 
 
-def overhead_table(sc, n: int, workers: int = 2, figure_variants: tuple[bool, ...] = (False, True)) -> None:
-    """Whole-run overhead of both backends against the single-process batch kernel, in one run."""
-    b, k, _ = batch_baseline(sc, workers)  # wall rate with `workers` numba threads, CPU per rollout
-    kernel_wall, kernel_cpu = n / b, k * n
-    print(f"whole-run overhead, {n} rollouts, vs one rollout_batch call with {workers} threads "
-          f"({kernel_wall:.2f} s wall, {kernel_cpu:.2f} s CPU); kernels from the disk cache (one-off JIT excluded); "
-          f"load {os.getloadavg()[0]:.1f}")
-    for backend in ("local", "dask"):
+def overhead_table(sc, n: int, workers: int = 2, figure_variants: tuple[bool, ...] = (False, True),
+                   processes: bool = True) -> None:
+    """Whole-run overhead of both backends against the single-process batch kernel, in one run.
+
+    The baseline is measured again after every variant and each variant is compared with the mean of
+    the baselines just before and after it: on a shared machine the kernel's own CPU time moves with
+    the load (other jobs' use of the caches and memory bus) by more than the overhead measured here."""
+    def base() -> tuple[float, float]:
+        b, k, _ = batch_baseline(sc, workers)  # wall rate with `workers` numba threads, CPU per rollout
+        return n / b, k * n
+
+    variants = [("local", None, "local backend, 2 numba threads"),
+                ("dask", None, f"Dask LocalCluster {workers} worker threads (default)")]
+    if processes:
+        variants.append(("dask", True, f"Dask LocalCluster {workers} worker processes (--processes)"))
+    print(f"whole-run overhead, {n} rollouts, vs one rollout_batch call with {workers} threads on the same rollouts "
+          f"(measured before and after each variant); kernels from the disk cache (one-off JIT excluded); "
+          f"load {os.getloadavg()[0]:.1f}", flush=True)
+    before = base()
+    bases = [before]
+    for backend, procs, what in variants:
         for figures in figure_variants:
-            wall, cpu = whole_run(sc, backend=backend, workers=workers, figures=figures)
-            what = ("local backend, 2 numba threads" if backend == "local"
-                    else f"Dask LocalCluster {workers} workers (start + shutdown included)")
+            wall, cpu = whole_run(sc, backend=backend, workers=workers, figures=figures, processes=procs)
+            after = base()
+            bases.append(after)
+            kw, kc = (before[0] + after[0]) / 2, (before[1] + after[1]) / 2
             print(f"  {what:58s} {'summary + figures' if figures else 'summary.json only':18s} "
-                  f"wall {wall:7.2f} s ({100 * (wall / kernel_wall - 1):+6.1f} %)  "
-                  f"CPU {cpu:7.2f} s ({100 * (cpu / kernel_cpu - 1):+6.1f} %)", flush=True)
+                  f"wall {wall:7.2f} s ({100 * (wall / kw - 1):+6.1f} %)  "
+                  f"CPU {cpu:7.2f} s ({100 * (cpu / kc - 1):+6.1f} %)  load {os.getloadavg()[0]:.1f}", flush=True)
+            before = after
+    print(f"  baseline kernel: wall {min(b[0] for b in bases):.2f}-{max(b[0] for b in bases):.2f} s, "
+          f"CPU {min(b[1] for b in bases):.2f}-{max(b[1] for b in bases):.2f} s over {len(bases)} measurements",
+          flush=True)
 
 
 def cli_run(n: int, out: Path) -> tuple[float, float]:
@@ -259,14 +283,20 @@ def main() -> None:
     ap.add_argument("--today", type=int, default=40, help="rollouts of the fork pool of today (slow)")
     ap.add_argument("--scale", type=int, default=0, help="also run N and 2N rollouts through the CLI")
     ap.add_argument("--million", action="store_true")
+    ap.add_argument("--cli-only", action="store_true", help="only the --scale and --million runs through the CLI")
     ap.add_argument("--overhead", type=int, nargs="*", default=None, metavar="N",
                     help="only the whole-run overhead table of both backends, at these study sizes (default 40000)")
     ap.add_argument("--summary-only", action="store_true", help="overhead table without the figure variants")
+    ap.add_argument("--no-processes", action="store_true", help="overhead table without the worker-processes variant")
     a = ap.parse_args()
     print(f"load average {os.getloadavg()}; cores {os.cpu_count()}; rollouts {a.rollouts} (1000 RK4 steps each)")
     if a.overhead is not None:
         for n in a.overhead or [40000]:
-            overhead_table(scenario(n)[0], n, figure_variants=(False,) if a.summary_only else (False, True))
+            overhead_table(scenario(n)[0], n, figure_variants=(False,) if a.summary_only else (False, True),
+                           processes=not a.no_processes)
+        return
+    if a.cli_only:
+        cli_runs(a.scale, a.million)
         return
     sc, _ = scenario(a.rollouts)
     rows = []
@@ -281,11 +311,13 @@ def main() -> None:
     loc, _, lk = sweep_rate(sc, backend="local", workers=2, warm=False)
     rows.append(("ukdyn sweep, local backend (2 numba threads)", loc, lk))
     d1, _, dk1 = sweep_rate(sc, backend="dask", workers=1, warm=True)
-    rows.append(("ukdyn sweep, Dask 1 worker, warm", d1, dk1))
+    rows.append(("ukdyn sweep, Dask 1 worker thread, warm", d1, dk1))
     d2, _, dk2 = sweep_rate(sc, backend="dask", workers=2, warm=True)
-    rows.append(("ukdyn sweep, Dask 2 workers, warm", d2, dk2))
+    rows.append(("ukdyn sweep, Dask 2 worker threads, warm", d2, dk2))
+    p2, _, pk2 = sweep_rate(sc, backend="dask", workers=2, warm=True, processes=True)
+    rows.append(("ukdyn sweep, Dask 2 worker processes, warm", p2, pk2))
     c2, c2_wall, ck2 = sweep_rate(sc, backend="dask", workers=2, warm=False)
-    rows.append((f"ukdyn sweep, Dask 2 workers, cold (start + derivation + load, {c2_wall:.1f} s wall)", c2, ck2))
+    rows.append((f"ukdyn sweep, Dask 2 worker threads, cold (start + load, {c2_wall:.1f} s wall)", c2, ck2))
     print(f"{'path':72s} {'rollouts/s':>11s} {'CPU us/rollout':>15s} {'CPU vs floor':>13s}")
     for name, r, k in rows:
         print(f"{name:72s} {r:11.4g} {1e6 * k:15.1f} {k / k1:12.3f}x", flush=True)
@@ -302,16 +334,22 @@ def main() -> None:
     print(f"10^6 rollouts on 2 idle cores from the warm 2-worker CPU cost: {1e6 * dk2 / 2 / 60:.1f} min "
           f"(+ {c2_wall - a.rollouts / d2 if d2 else 0:.0f} s start-up)")
     overhead_table(sc, a.rollouts)
-    if a.scale:
+    cli_runs(a.scale, a.million)
+
+
+def cli_runs(scale: int, million: bool) -> None:
+    if scale:
         with tempfile.TemporaryDirectory() as d:
-            for n in (a.scale, 2 * a.scale):
+            for n in (scale, 2 * scale):
                 wall, rss = cli_run(n, Path(d) / f"n{n}")
                 print(f"ukdyn sweep CLI, {n} rollouts: {wall:.1f} s wall ({n / wall:.0f}/s), peak RSS {rss:.0f} MB; "
-                      f"10^6 extrapolated: {wall / n * 1e6 / 60:.1f} min")
-    if a.million:
+                      f"10^6 extrapolated: {wall / n * 1e6 / 60:.1f} min; load {os.getloadavg()[0]:.1f}", flush=True)
+    if million:
         with tempfile.TemporaryDirectory() as d:
+            load = os.getloadavg()[0]
             wall, rss = cli_run(10**6, Path(d) / "million")
-            print(f"ukdyn sweep CLI, 10^6 rollouts: {wall:.1f} s ({wall / 60:.2f} min), peak RSS {rss:.0f} MB")
+            print(f"ukdyn sweep CLI, 10^6 rollouts: {wall:.1f} s ({wall / 60:.2f} min), peak RSS {rss:.0f} MB; "
+                  f"load {load:.1f} before, {os.getloadavg()[0]:.1f} after", flush=True)
 
 
 if __name__ == "__main__":

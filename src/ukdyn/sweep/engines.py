@@ -23,6 +23,7 @@ never an exception that loses the chunk.
 from __future__ import annotations
 
 import pickle
+import threading
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any, cast
 
@@ -51,7 +52,24 @@ in ``status_name``); −1 a Python rollout that failed; −2 a run that finished
 the kernel's NaN/inf code."""
 
 _JOBS: dict[str, object] = {}
-_SUB_BATCH = 1024  # rollouts per batch-kernel call (progress granularity, ~0.1 s of one core)
+_JOBS_LOCK = threading.RLock()  # the workers of a threaded local cluster share this process's study
+_SUB_BATCH = 1024  # rollouts per batch-kernel call, at least (progress granularity, ~0.1 s of one core)
+_LANES = 8  # rollouts on the lanes of one SIMD buffer: sub-batches are multiples of it
+
+
+def _sub_batches(n: int) -> list[slice]:
+    """Pieces of range(n) of at least ``_SUB_BATCH`` rollouts (all of it if fewer), multiples of ``_LANES``.
+
+    No short remainder: a piece of a few dozen rollouts would fall below the size at which
+    ``rollout_batch`` switches from the scalar C kernel to the SIMD one (about 2.5 times the
+    CPU per rollout); 3125 rollouts are cut 1040 + 1040 + 1045, not 1024 + 1024 + 1024 + 53.
+    """
+    pieces = max(1, n // _SUB_BATCH)
+    if pieces == 1:
+        return [slice(0, n)]
+    size = (n // pieces) // _LANES * _LANES  # >= _SUB_BATCH (a multiple of _LANES); the last piece takes the rest
+    return [slice(k * size, (k + 1) * size if k < pieces - 1 else n) for k in range(pieces)]
+
 
 Report = Callable[[int], None] | None
 
@@ -84,6 +102,7 @@ class TrackingJob:
         self.grids = grid_points(data)
         self.grid_shape = tuple(len(v) for _, _, v in self.grids) or (1,)
         self._compiled: dict[int, object] = {}
+        self._lock = threading.Lock()
         m = self.model
         self.coords = m.coordinates
         self.n = len(self.coords)
@@ -94,6 +113,13 @@ class TrackingJob:
     # -- kernels -----------------------------------------------------------
     def compiled(self, j: int):
         """The compiled closed loop of trajectory j (built once per process)."""
+        cs = self._compiled.get(j)
+        if cs is not None:
+            return cs
+        with self._lock:  # worker threads of one process compile a trajectory's kernels once
+            return self._compile(j)
+
+    def _compile(self, j: int):
         cs = self._compiled.get(j)
         if cs is None:
             from ..fast import compile_system
@@ -176,13 +202,12 @@ class TrackingJob:
             idx = np.flatnonzero(inp["j"] == j)
             Q0, QD0, P = self.state_and_params(int(j), inp["values"][idx])
             t0 = self.plans[j].t0 if self.plans else 0.0
-            for s0 in range(0, idx.size, _SUB_BATCH):
-                sl = slice(s0, s0 + _SUB_BATCH)
+            for sl in _sub_batches(idx.size):
                 rows = idx[sl]
                 if self.model.compiled:
                     cs = self.compiled(int(j))
                     Pk = _reorder(P[sl], self.param_names, cs.parameter_names)
-                    res = cs.rollout_batch(Q0[sl], QD0[sl], t_final=self.t_final, dt=self.dt, t0=t0, params=Pk)
+                    res = self._batch(cs, Q0[sl], QD0[sl], t_final=self.t_final, dt=self.dt, t0=t0, params=Pk)
                     status[rows] = res.status
                     fail_time[rows] = res.fail_time
                     zf[rows] = res.z_final
@@ -236,6 +261,12 @@ class TrackingJob:
         # one controller per tracking study (the model's law, or none)
         cols["controller"] = np.array([self.controllers[0]] * B, dtype=object)
         return cols
+
+    def _batch(self, cs, *args, **kwargs):
+        if getattr(cs, "_numba_loader", None) is None:  # kernels loaded: worker threads run them at once
+            return cs.rollout_batch(*args, **kwargs)
+        with self._lock:  # rollout_batch loads numba's module on first use: once, not by two threads at a time
+            return cs.rollout_batch(*args, **kwargs)
 
     def _python(self, Q0, QD0, rows, status, fail_time, zf, t0, messages) -> None:
         from ..simulate import simulate
@@ -372,10 +403,11 @@ class RobustnessJob:
         if d.torque_limit:
             what.append("torque saturation")
         return [
-            f"controller {c!r}: Python closed-loop rollout (ukdyn.control.rollout) inside the worker — "
-            f"{_WHY.get(c, 'a Python closed loop')}; not expressible in the ukdyn.fast batch kernels "
-            f"({', '.join(what) or 'closed loop'}); "
-            "issue 14 moves these to kernels"
+            f"controller {c!r}: Python closed-loop rollout (ukdyn.control.rollout) inside the worker, one case "
+            f"at a time on one core — {_WHY.get(c, 'a Python closed loop')} "
+            f"({', '.join(what) or 'closed loop'}); the ukdyn.fast batch kernels compile a symbolic plant "
+            "with its UK/UEP law and reference only, not an estimator, a sampled or saturated controller "
+            "or a plant that differs from the law's model"
             for c in self.controllers
         ]
 
@@ -384,23 +416,29 @@ class RobustnessJob:
 def get_job(data: dict, fingerprint: str, model: bytes | None = None):
     """The study of ``data``, built once per process (from the pickled model of :func:`model_blob` if given)."""
     job = _JOBS.get(fingerprint)
-    if job is None:
-        if data["study"]["kind"] == "robustness":
-            job = RobustnessJob(data)
-        else:
-            job = TrackingJob(data, model=pickle.loads(model) if model is not None else None)
-        _JOBS.clear()  # one study per worker at a time: drop older ones
-        _JOBS[fingerprint] = job
-    return job
+    if job is not None:
+        return job
+    with _JOBS_LOCK:
+        job = _JOBS.get(fingerprint)
+        if job is None:
+            if data["study"]["kind"] == "robustness":
+                job = RobustnessJob(data)
+            else:
+                job = TrackingJob(data, model=pickle.loads(model) if model is not None else None)
+            _JOBS.clear()  # one study per worker at a time: drop older ones
+            _JOBS[fingerprint] = job
+        return job
 
 
-def model_blob(data: dict, fingerprint: str) -> bytes | None:
+def model_blob(data: dict, fingerprint: str, *, pickled: bool = True) -> bytes | None:
     """The derived model of a compiled tracking study, pickled, for workers to compile from.
 
     The model is derived and its kernels compiled (or loaded from the disk
     cache) here, once; a worker that gets the blob skips the symbolic
     derivation (seconds per process).  None where that does not apply (robustness
-    studies, Python controllers) or the model does not pickle (user code).
+    studies, Python controllers), the model does not pickle (user code), or
+    ``pickled`` is False (workers that are threads of this process: the study and its
+    kernels are built here and shared).
     """
     if data["study"]["kind"] != "tracking":
         return None
@@ -410,7 +448,7 @@ def model_blob(data: dict, fingerprint: str) -> bytes | None:
     try:
         for j in range(max(1, len(job.plans))):
             job.compiled(j)  # the lazy parts of the law are derived now, so the blob carries them
-        return pickle.dumps(job.model, protocol=pickle.HIGHEST_PROTOCOL)
+        return pickle.dumps(job.model, protocol=pickle.HIGHEST_PROTOCOL) if pickled else None
     except Exception:  # noqa: BLE001 - an entry point's model that does not pickle: workers derive it
         return None
 
