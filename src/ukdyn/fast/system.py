@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 import os
 import sys
+import threading
 import time
 import warnings
 from dataclasses import dataclass, field
@@ -39,6 +40,7 @@ class BackendNotice(UserWarning):
 
 
 _NOTICED: set[str] = set()
+_NUMBA_LOAD_LOCK = threading.RLock()  # the lazy numba flavour of a CompiledSystem is loaded under it
 
 C_BATCH_STEPS = 1_000_000
 """After ``backend="auto"`` chose the C rollout, a batch of fewer rollout steps than this (B × N)
@@ -343,10 +345,13 @@ class CompiledSystem:
     def _numba_module(self) -> ModuleType | None:
         """The numba flavour of the generated module (loaded on first use), or None without numba."""
         if self._numba_mod is None and self._numba_loader is not None:
-            w0 = time.perf_counter()
-            self._numba_mod = self._numba_loader()
-            self._numba_loader = None
-            self.timings["load_numba"] = time.perf_counter() - w0
+            with _NUMBA_LOAD_LOCK:  # threads sharing this system (a threaded Dask worker) load it once
+                loader = self._numba_loader
+                if self._numba_mod is None and loader is not None:
+                    w0 = time.perf_counter()
+                    self._numba_mod = loader()
+                    self._numba_loader = None
+                    self.timings["load_numba"] = time.perf_counter() - w0
         return self._numba_mod
 
     def __repr__(self) -> str:
