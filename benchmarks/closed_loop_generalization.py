@@ -110,6 +110,23 @@ def main(argv: list[str] | None = None) -> int:
             best = min(rs, key=lambda x: (x["failed"], x["pos_rms"] if math.isfinite(x["pos_rms"]) else 1e300))
             wins[best["controller"]] += 1
     print("lowest position RMS (of", len(a.cases.split(",")) * len(trajs), "case x plan):", wins)
+    ours = [c for c in ("regular", "regular-bounded", "lqr-bounded") if c in ctrls]
+    base = [c for c in ("kanayama", "dfl") if c in ctrls]
+    if ours and base:
+        tally: dict[str, list[str]] = {"lower": [], "tie": [], "higher": []}
+        for case in a.cases.split(","):
+            for p in trajs:
+                rs = {x["controller"]: x for x in rows if x["case"] == case and x["trajectory"] == p.name}
+
+                def best(names: list[str]) -> float:
+                    v = [rs[c]["pos_rms"] for c in names if not rs[c]["failed"] and math.isfinite(rs[c]["pos_rms"])]
+                    return min(v) if v else math.inf
+
+                o, b = best(ours), best(base)
+                key = "tie" if o == b else ("lower" if o < b else "higher")
+                tally[key].append(f"{case}/{p.name}")
+        print(f"best of {ours} vs best of {base}: lower on {len(tally['lower'])}, tie on {len(tally['tie'])}"
+              f" {tally['tie']}, higher on {len(tally['higher'])} {tally['higher']}")
     print("diverged runs:", {c: int(sum(x["failed"] for x in rows if x["controller"] == c)) for c in ctrls})
     print(f"wrote {a.out} in {time.perf_counter() - t_start:.0f} s")
     return 0

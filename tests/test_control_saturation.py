@@ -192,3 +192,73 @@ def test_declared_noise_lowers_the_bandwidth(plant):
     assert m[True]["peak_torque"] < m[False]["peak_torque"]
     with pytest.raises(ukdyn.UkdynError, match="position_noise"):
         make_controller("regular-bounded", ukdyn.paper_ellipse(), plant=plant, position_noise=-1.0)
+
+
+def _slow_circle():
+    import sympy as sp
+
+    from ukdyn.planning import GAMMA, T, Path, Plan, TimeLaw
+
+    return Plan(Path(0.5 * sp.cos(GAMMA), 0.5 * sp.sin(GAMMA), name="circle"), TimeLaw(0.2 * T, name="0.2 rad/s"),
+                name="slow")
+
+
+def test_tangent_blend_is_checked():
+    from ukdyn.control import regular_law
+
+    for bad in (-0.1, 1.5, True, float("nan")):
+        with pytest.raises(GainDesignError, match="tangent_blend"):
+            regular_law(tangent_blend=bad)
+    with pytest.raises(ukdyn.UkdynError, match="tangent_blend"):
+        regular_law(tangent_blend="0")
+    with pytest.raises(ukdyn.UkdynError, match="slow_plan_gains"):
+        make_controller("regular-bounded", _slow_circle(), slow_plan_gains={"max_speed": 1.0})
+
+
+@pytest.mark.slow
+def test_slow_plan_start_corrects_along_the_reference_tangent(plant):
+    """0.1 m/s circle, 20 cm / 0.3 rad start, declared 2 N m limit.  With the robot's tangent (λ = 1) the
+    robot must run ahead of r by e_n tan γ (f_1 = e_s cos γ − e_n sin γ = 0) and is still > 1 cm off at
+    2 s; with SLOW_PLAN_GAINS (λ = 0) it stays abreast (e_s = 0) while it closes the offset, settles
+    below 1e-6 m within 1.5 s with at most 2 N m, and beats the DFL baseline's position RMS (same run)."""
+    from ukdyn.control.robustness import SLOW_PLAN_GAINS
+
+    plan, limit = _slow_circle(), 2.0
+    q0, qd0 = perturbed_initial_state(plan, Disturbances(lateral=0.2, heading=0.3, torque_limit=limit))
+    kw = dict(t_final=2.0, dt=5e-3, torque_limit=limit)
+    ro, m = {}, {}
+    for key, opts in (("slow", {}), ("robot", {"slow_plan_gains": None}), ("dfl", None)):
+        c = make_controller("dfl" if opts is None else "regular-bounded", plan, plant=plant, torque_limit=limit,
+                            t_final=2.0, **(opts or {}))
+        ro[key] = rollout(plant, c, q0, qd0, **kw)
+        m[key] = tracking_metrics(plan, ro[key], window=(1.0, 2.0))
+    ev = plan.evaluate(ro["slow"].t)
+    for key, lam, t_on in (("slow", SLOW_PLAN_GAINS["tangent_blend"], 0.4), ("robot", 1.0, 1.0)):
+        z = ro[key].z
+        dx, dy = z[:, 0] - ev["xi"], z[:, 1] - ev["eta"]
+        e_s = np.cos(ev["phi"]) * dx + np.sin(ev["phi"]) * dy
+        e_n = -np.sin(ev["phi"]) * dx + np.cos(ev["phi"]) * dy
+        on = (ro[key].t >= t_on) & (np.abs(e_n) > 0.01)  # after the transient onto f = 0, while still off
+        assert on.sum() > 20
+        gamma = ev["phi"][on] - z[on, 2]
+        np.testing.assert_allclose(e_s[on], e_n[on] * np.tan(lam * gamma), atol=2e-4 * 0.2)
+    assert np.abs(ro["robot"].z[-1, :2] - [ev["xi"][-1], ev["eta"][-1]]).max() > 0.01  # t = 2 s
+    assert m["slow"].final_error < 1e-6 and m["slow"].peak_torque <= limit
+    assert np.all(np.hypot(*(ro["slow"].z[300:, :2] - np.c_[ev["xi"], ev["eta"]][300:]).T) < 1e-6)
+    assert m["slow"].pos_rms < m["dfl"].pos_rms
+
+
+@pytest.mark.slow
+def test_declared_noise_lqr_weights_by_speed(plant):
+    """Under declared pose noise lqr-bounded uses NOISY_LQR_Q for the plan's speed: Q / 3e5 on slow plans,
+    the same gain as R · 3e5 (checked where both designs succeed) and designable at 0.1 m/s."""
+    from ukdyn.control.robustness import LQR_Q, LQR_R, NOISY_LQR_Q
+
+    slow = make_controller("lqr-bounded", _slow_circle(), plant=plant, position_noise=5e-3, t_final=0.3)
+    np.testing.assert_array_equal(slow.law.law.Q, NOISY_LQR_Q[0][1])
+    fast = make_controller("lqr-bounded", ukdyn.paper_eight(), plant=plant, t_final=0.3)
+    np.testing.assert_array_equal(fast.law.law.Q, LQR_Q)  # no noise declared: the defaults
+    plan = ukdyn.paper_ellipse()
+    a = make_controller("lqr-bounded", plan, plant=plant, position_noise=1e-3, t_final=0.3).law.law
+    b = make_controller("lqr-bounded", plan, plant=plant, Q=LQR_Q, R=3e5 * LQR_R, t_final=0.3).law.law
+    np.testing.assert_allclose(a.gain(0.1), b.gain(0.1), rtol=1e-6, atol=1e-9 * np.abs(b.gain(0.1)).max())

@@ -101,6 +101,7 @@ def regular_law(
     zeta: float | Sequence[float] = 1.0,
     kappa: float = 8.0,
     max_heading_correction: float | None = None,
+    tangent_blend: float = 1.0,
 ) -> TrackingLaw:
     """The regular tangential/heading formulation (module docstring), stabilized; see :func:`_regular_law`.
 
@@ -120,6 +121,10 @@ def regular_law(
         Lateral gain κ (1/m): heading correction atan(κ e_n).
     max_heading_correction : float, optional
         Bound c (rad, 0 < c < π/2) of the heading correction (default π/2).
+    tangent_blend : float
+        λ ∈ [0, 1] (dimensionless): the tangential error is measured along
+        t_ψ, ψ = φ + λ (θ − φ); 1 (default) is the robot's tangent t_θ, 0 the
+        reference tangent t_φ (see :func:`_regular_law`).
     """
     key = (
         None if parameters is None else tuple(sorted(dict(parameters).items())),
@@ -128,17 +133,30 @@ def regular_law(
         tuple(zeta) if isinstance(zeta, (list, tuple)) else zeta,
         kappa,
         max_heading_correction,
+        tangent_blend,
     )
     try:
         hash(key)
     except TypeError:
         return _regular_law(
-            parameters, direction=direction, omega=omega, zeta=zeta, kappa=kappa, max_heading_correction=max_heading_correction
+            parameters,
+            direction=direction,
+            omega=omega,
+            zeta=zeta,
+            kappa=kappa,
+            max_heading_correction=max_heading_correction,
+            tangent_blend=tangent_blend,
         )
     law = _LAWS.get(key)
     if law is None:
         law = _regular_law(
-            parameters, direction=direction, omega=omega, zeta=zeta, kappa=kappa, max_heading_correction=max_heading_correction
+            parameters,
+            direction=direction,
+            omega=omega,
+            zeta=zeta,
+            kappa=kappa,
+            max_heading_correction=max_heading_correction,
+            tangent_blend=tangent_blend,
         )
         _LAWS[key] = law
     return law
@@ -155,6 +173,7 @@ def _regular_law(
     zeta: float | Sequence[float] = 1.0,
     kappa: float = 8.0,
     max_heading_correction: float | None = None,
+    tangent_blend: float = 1.0,
 ) -> TrackingLaw:
     """The regular tangential/heading formulation (module docstring), stabilized.
 
@@ -176,6 +195,18 @@ def _regular_law(
         (2c/π) atan(π κ e_n / (2c)): the same slope κ at e_n = 0, at most c
         for large lateral offsets (limits the torque of the initial transient
         when κ is high).  Default: atan(κ e_n), bounded by π/2.
+    tangent_blend : float
+        λ ∈ [0, 1] (dimensionless) of the tangential error f_1 = t_ψᵀ (p − r),
+        ψ = φ + λ (θ − φ).  λ = 1 (default, the module docstring's t_θ): on
+        f = 0 the robot sits ahead of r by e_n tan γ (γ the heading
+        correction), and the lateral error decays at |v| κ / (1 + 2 κ² e_n²)
+        for the atan correction: a large offset is corrected at most at
+        ≈ |v|/(2√2) (m/s), whatever κ.  λ = 0 (t_φ, the along-track error):
+        f_1 = 0 keeps the robot abreast of r, it drives at |v| / cos γ and
+        e_n decays at |v| tan γ = |v| κ e_n for any offset (bounded by
+        |v| tan c).  A_t stays regular while |(1 − λ)(θ − φ)| < π/2 (the
+        first two rows' determinant is m cos((1 − λ)(θ − φ))): λ < 1 needs
+        a bounded heading error, so it suits a bounded correction c.
 
     Returns
     -------
@@ -185,7 +216,7 @@ def _regular_law(
     Raises
     ------
     GainDesignError
-        For ω, ζ, κ ≤ 0 or a direction other than ±1.
+        For ω, ζ, κ ≤ 0, a direction other than ±1 or λ outside [0, 1].
     """
     if direction not in (1, -1):
         raise GainDesignError(f"direction must be +1 or -1, got {direction!r}")
@@ -196,11 +227,18 @@ def _regular_law(
     c = max_heading_correction
     if c is not None and not (isinstance(c, (int, float)) and 0 < c < math.pi / 2):
         raise GainDesignError(f"max_heading_correction must be in (0, π/2) rad, got {c!r}")
+    lam = tangent_blend
+    if isinstance(lam, bool) or not isinstance(lam, (int, float)) or not 0.0 <= lam <= 1.0:
+        raise GainDesignError(f"tangent_blend must be in [0, 1] (1: robot's tangent, 0: reference tangent), got {lam!r}")
     s = unicycle(parameters)
     x, y, th = s.coords.q
     t = s.coords.t
     xi, eta, phi = (sp.Function(nm)(t) for nm in ("xi", "eta", "phi"))
-    e_t = sp.cos(th) * (x - xi) + sp.sin(th) * (y - eta)
+    if lam == 1.0:  # the robot's tangent t_θ (the same expression as before the option)
+        e_t = sp.cos(th) * (x - xi) + sp.sin(th) * (y - eta)
+    else:
+        psi = phi + sp.Float(lam) * (th - phi) if lam else phi
+        e_t = sp.cos(psi) * (x - xi) + sp.sin(psi) * (y - eta)
     e_n = -sp.sin(phi) * (x - xi) + sp.cos(phi) * (y - eta)
     if c is None:
         correction = sp.atan(sp.Float(kappa * direction) * e_n)

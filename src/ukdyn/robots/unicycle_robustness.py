@@ -60,6 +60,8 @@ __all__ = [
     "METRICS",
     "BOUNDED_LATERAL_RATE",
     "NOISY_REGULAR_GAINS",
+    "NOISY_LQR_Q",
+    "SLOW_PLAN_GAINS",
 ]
 
 TRAJECTORIES: dict[str, Callable[[], Plan]] = {"ellipse": paper_ellipse, "eight": paper_eight}
@@ -205,6 +207,27 @@ lateral rate (1/s) are capped at these values (the high-gain defaults follow the
 plans whose median speed is at most ``max_speed`` (m/s); faster plans keep the defaults (on an eight
 at ~18 m/s, ω = 10 rad/s tracks worse under 5 mm noise than ω = 40 rad/s)."""
 
+NOISY_LQR_Q: tuple[tuple[float, np.ndarray], ...] = (
+    (5.0, LQR_Q / 3e5),
+    (math.inf, np.diag([200.0, 200.0, 1.0, 1.0, 1.0, 0.1])),
+)
+"""State weights of ``lqr-bounded`` under declared pose noise, by speed band: pairs (v_max, Q), the
+first whose v_max (m/s) is at least the plan's median planned speed is used (R stays :data:`LQR_R`).
+Up to 5 m/s: :data:`LQR_Q` / 3·10⁵, the gain of R = 3·10⁵ · :data:`LQR_R` (the position loop's
+bandwidth scales as (Q/R)^(1/4), ≈ 23× lower) but better conditioned (with R scaled instead, the
+Schur reordering of the discrete Riccati solve fails on a 0.1 m/s plan).  Faster plans: 10³× lower
+position and heading weights and 10× higher relative velocity weights (more damping)."""
+
+SLOW_PLAN_GAINS: dict[str, float] = {"max_speed": 0.5, "tangent_blend": 0.0, "max_heading_correction": 1.3, "kappa_rate": 20.0}
+"""``regular-bounded`` on slow plans (median planned speed at most ``max_speed``, m/s): the tangential
+error is measured along the reference tangent (``tangent_blend`` λ = 0 of :func:`regular_law`), the
+heading correction is bounded by ``max_heading_correction`` c (rad, when none is given) and the lateral
+rate is at least ``kappa_rate`` (1/s).  With the robot's tangent (λ = 1) the robot must run ahead of the
+reference by e_n tan γ to correct a lateral error e_n, which caps the correction at ≈ v/(2√2) whatever
+κ (a 20 cm offset at 0.1 m/s takes > 5 s); along the reference tangent it drives at v / cos γ and
+corrects at up to v tan c (0.36 m/s for c = 1.3 rad at 0.1 m/s).  c stays below π/2 with a margin for
+the heading transient (the first two rows of A_t are singular at |θ − φ| = π/2 for λ = 0)."""
+
 _PLANT: list = []
 
 
@@ -240,6 +263,8 @@ def make_controller(
     R: np.ndarray | None = None,
     kappa_rate: float | None = BOUNDED_LATERAL_RATE,
     position_noise: float = 0.0,
+    tangent_blend: float | None = None,
+    slow_plan_gains: Mapping[str, float] | None = SLOW_PLAN_GAINS,
 ):
     """A controller of the study for any plan of the unicycle (names: :data:`ALL_CONTROLLERS`).
 
@@ -276,7 +301,17 @@ def make_controller(
         Declared standard deviation (m) of the pose measurement.  If > 0,
         ``regular-bounded`` caps ω, κ and ``kappa_rate`` at
         :data:`NOISY_REGULAR_GAINS` on plans up to its ``max_speed`` (less
-        noise passed to the wheels).
+        noise passed to the wheels), and ``lqr-bounded`` uses the state
+        weight of :data:`NOISY_LQR_Q` for the plan's speed (unless Q is given).
+    tangent_blend : float, optional
+        λ of :func:`regular_law` (1: the robot's tangent, 0: the reference
+        tangent); default 1, or :data:`SLOW_PLAN_GAINS`'s on a slow plan.
+    slow_plan_gains : mapping, optional
+        ``regular-bounded`` only: on a plan whose median planned speed is at
+        most its ``max_speed`` (m/s), its ``tangent_blend`` (unless given),
+        ``max_heading_correction`` (unless given) and at least its
+        ``kappa_rate`` (1/s, before the noise caps) are used (default
+        :data:`SLOW_PLAN_GAINS`; None disables).
 
     Returns
     -------
@@ -310,7 +345,19 @@ def make_controller(
     bounded = name.endswith("-bounded")
     if not (isinstance(position_noise, (int, float)) and math.isfinite(position_noise) and position_noise >= 0):
         raise ArgumentError(f"position_noise must be a standard deviation >= 0 (m), got {position_noise!r}")
-    if name == "regular-bounded" and position_noise > 0 and _typical_speed(plan, t_final) <= NOISY_REGULAR_GAINS["max_speed"]:
+    if slow_plan_gains is not None and not (
+        isinstance(slow_plan_gains, Mapping) and set(SLOW_PLAN_GAINS) <= set(slow_plan_gains)
+    ):
+        raise ArgumentError(
+            f"slow_plan_gains must be a mapping with the keys {sorted(SLOW_PLAN_GAINS)} (or None), got {slow_plan_gains!r:.80}"
+        )
+    speed = _typical_speed(plan, t_final)
+    if name == "regular-bounded" and slow_plan_gains is not None and speed <= slow_plan_gains["max_speed"]:
+        sg = slow_plan_gains
+        tangent_blend = sg["tangent_blend"] if tangent_blend is None else tangent_blend
+        max_heading_correction = sg["max_heading_correction"] if max_heading_correction is None else max_heading_correction
+        kappa_rate = None if kappa_rate is None else max(kappa_rate, sg["kappa_rate"])
+    if name == "regular-bounded" and position_noise > 0 and speed <= NOISY_REGULAR_GAINS["max_speed"]:
         g = NOISY_REGULAR_GAINS
         omega = (
             (min(omega[0], g["omega"]), min(omega[1], g["omega"])) if isinstance(omega, (tuple, list)) else min(omega, g["omega"])
@@ -328,7 +375,7 @@ def make_controller(
             speed_scale=CAP_SPEED,
         )
         if kappa_rate is not None:
-            kappa = max(kappa, kappa_rate / _typical_speed(plan, t_final))
+            kappa = max(kappa, kappa_rate / speed)
     elif torque_limit is not None:
         bound = CorrectionBound(torque_limit=torque_limit)
     opts: dict[str, Any] = dict(
@@ -342,16 +389,21 @@ def make_controller(
                 zeta=zeta,
                 kappa=kappa,
                 max_heading_correction=max_heading_correction,
+                tangent_blend=1.0 if tangent_blend is None else tangent_blend,
             ),
             plan.reference,
         )
         return law if name == "regular-continuous" else SampledFeedback(law, plan.state, **opts)
     ff = FastLaw(regular_law(direction=travel_direction(plan)), plan.reference)
+    if Q is None:
+        Q = LQR_Q
+        if name == "lqr-bounded" and position_noise > 0:
+            Q = next(Qb for vmax, Qb in NOISY_LQR_Q if speed <= vmax)
     lqr = LQRTracking(
         plant=plant,
         feedforward=ff,
         plan=plan,
-        Q=LQR_Q if Q is None else Q,
+        Q=Q,
         R=LQR_R if R is None else R,
         t_final=t_final,
         sample_time=dt,
