@@ -244,7 +244,7 @@ def default_plant() -> ParametricPlant:
     return _PLANT[0]
 
 
-@refuses_text(text=("name",))
+@refuses_text(text=("name",), keyed=("slow_plan_gains",))
 def make_controller(
     name: str,
     plan: Plan,
