@@ -126,6 +126,7 @@ def regular_law(
         t_ψ, ψ = φ + λ (θ − φ); 1 (default) is the robot's tangent t_θ, 0 the
         reference tangent t_φ (see :func:`_regular_law`).
     """
+    _check_tangent_blend(tangent_blend)  # before the cache: True == 1.0 would find the λ = 1 law
     key = (
         None if parameters is None else tuple(sorted(dict(parameters).items())),
         direction,
@@ -163,6 +164,13 @@ def regular_law(
 
 
 _LAWS: dict = {}
+
+
+def _check_tangent_blend(lam: object) -> float:
+    """λ of the tangential error, checked: a number in [0, 1] (not a bool)."""
+    if isinstance(lam, bool) or not isinstance(lam, (int, float)) or not 0.0 <= lam <= 1.0:
+        raise GainDesignError(f"tangent_blend must be in [0, 1] (1: robot's tangent, 0: reference tangent), got {lam!r}")
+    return float(lam)
 
 
 def _regular_law(
@@ -227,9 +235,7 @@ def _regular_law(
     c = max_heading_correction
     if c is not None and not (isinstance(c, (int, float)) and 0 < c < math.pi / 2):
         raise GainDesignError(f"max_heading_correction must be in (0, π/2) rad, got {c!r}")
-    lam = tangent_blend
-    if isinstance(lam, bool) or not isinstance(lam, (int, float)) or not 0.0 <= lam <= 1.0:
-        raise GainDesignError(f"tangent_blend must be in [0, 1] (1: robot's tangent, 0: reference tangent), got {lam!r}")
+    lam = _check_tangent_blend(tangent_blend)
     s = unicycle(parameters)
     x, y, th = s.coords.q
     t = s.coords.t

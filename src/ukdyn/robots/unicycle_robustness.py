@@ -92,7 +92,9 @@ moment capped (:data:`~ukdyn.control.saturation.UNICYCLE_CORRECTION_CAPS`) whate
 the limit: bounded torque demands for large offsets; ``lqr-bounded`` also sees its
 lateral error clipped so that the heading correction it implies stays within
 :data:`~ukdyn.control.saturation.LQR_HEADING_CORRECTION`
-(:class:`~ukdyn.control.saturation.LateralErrorBound`, no wind-up of the heading loop).  ``kanayama``, ``dfl``:
+(:class:`~ukdyn.control.saturation.LateralErrorBound`, no wind-up of the heading loop).  On slow plans
+``regular-bounded`` uses :data:`SLOW_PLAN_GAINS`; under declared pose noise ``regular-bounded`` and
+``lqr-bounded`` use :data:`NOISY_REGULAR_GAINS` and :data:`NOISY_LQR_Q`.  ``kanayama``, ``dfl``:
 :data:`BASELINES`."""
 COMBINED = Disturbances(
     parameter_scale={"m": 1.1, "I_zz": 1.1}, lateral=0.05, heading=0.05, position_noise=1e-3, heading_noise=1e-3
@@ -216,7 +218,7 @@ first whose v_max (m/s) is at least the plan's median planned speed is used (R s
 Up to 5 m/s: :data:`LQR_Q` / 3·10⁵, the gain of R = 3·10⁵ · :data:`LQR_R` (the position loop's
 bandwidth scales as (Q/R)^(1/4), ≈ 23× lower) but better conditioned (with R scaled instead, the
 Schur reordering of the discrete Riccati solve fails on a 0.1 m/s plan).  Faster plans: 10³× lower
-position and heading weights and 10× higher relative velocity weights (more damping)."""
+position and heading weights and 100× higher velocity weights relative to the position weights (more damping)."""
 
 SLOW_PLAN_GAINS: dict[str, float] = {"max_speed": 0.5, "tangent_blend": 0.0, "max_heading_correction": 1.3, "kappa_rate": 20.0}
 """``regular-bounded`` on slow plans (median planned speed at most ``max_speed``, m/s): the tangential
