@@ -1,0 +1,121 @@
+"""A tracking law bound to its plan (:class:`~ukdyn.control.FastLaw`) as the compiled ``rhs`` of
+:func:`ukdyn.fast.compile_system`, callable from numba code.
+
+The generated module's ``rhs(t, z, p, pp, s, out, u)`` evaluates the closed loop of the plant and
+the law (Eqs. (67)–(88)) and returns the law's inputs u at the state z; the study engine calls it on
+the state the controller sees, with the model's nominal parameters (the law's own).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Callable
+
+import numpy as np
+
+from ...control.plant import FastLaw, ParametricPlant
+from ...errors import ArgumentError
+from ...planning import Plan
+from ...validation import refuses_text
+
+__all__ = ["LawKernel", "compile_law", "law_plan"]
+
+
+@dataclass(frozen=True, eq=False)
+class LawKernel:
+    """The compiled ``rhs`` of a law and the arrays it is called with.
+
+    Attributes
+    ----------
+    rhs : callable ``(t, z, p, pp, s, out, u) -> int``
+        The generated module's ``rhs`` (numba dispatcher): z' into ``out`` (2n,), the law's inputs
+        into ``u`` (n_u,); returns an error code of :data:`ukdyn.fast.codegen.ERRORS` (0 = none).
+    p : ndarray, shape (n_p,)
+        Parameters of the law and the model (nominal values, the module's ``PARAM_NAMES``).
+    pp : ndarray
+        The module's precomputed values of ``p`` (``prepare``).
+    s0 : ndarray, shape (2,)
+        Initial angle-unwrapping state of the plan's heading (copied for every rollout).
+    key : str
+        Cache key of the generated module.
+    module : module
+        The generated module.
+    """
+
+    rhs: Callable[..., Any]
+    p: np.ndarray
+    pp: np.ndarray
+    s0: np.ndarray
+    key: str
+    module: Any
+
+    def __call__(self, t: float, z: np.ndarray) -> np.ndarray:
+        """u of the law at (t, z), shape (n_u,), with a fresh angle state (for tests and tables)."""
+        out = np.empty(np.size(z))
+        u = np.empty(int(self.module.NU))
+        code = self.rhs(float(t), np.ascontiguousarray(z, dtype=float), self.p, self.pp, self.s0.copy(), out, u)
+        if code:
+            raise ArgumentError(f"the compiled law failed at t = {t} with code {int(code)}")
+        return u
+
+
+def law_plan(law: FastLaw) -> Plan | None:
+    """The Plan a FastLaw is bound to (``FastLaw(law, plan)`` or ``FastLaw(law, plan.reference)``), or None.
+
+    Parameters
+    ----------
+    law : FastLaw
+        The bound law.
+    """
+    ref = getattr(law, "reference", None)
+    if isinstance(ref, Plan):
+        return ref
+    owner = getattr(ref, "__self__", None)
+    if isinstance(owner, Plan) and getattr(ref, "__func__", None) is Plan.reference:
+        return owner
+    return None
+
+
+_MEMO: dict[tuple[int, int], tuple[FastLaw, LawKernel]] = {}
+
+
+@refuses_text()
+def compile_law(law: FastLaw, plant: ParametricPlant) -> LawKernel:
+    """The compiled law of ``law`` on the plant model of ``plant`` (kept in the private kernel cache).
+
+    Parameters
+    ----------
+    law : FastLaw
+        A :class:`~ukdyn.TrackingLaw` bound to a :class:`~ukdyn.Plan` (its ``reference``).
+    plant : ParametricPlant
+        The model the law was derived for (its system is the compiled plant of the module).
+
+    Returns
+    -------
+    LawKernel
+
+    Raises
+    ------
+    ArgumentError
+        For a law that is not bound to a Plan.
+    """
+    from .. import compile_system
+
+    if not isinstance(law, FastLaw):
+        raise ArgumentError(f"law must be a FastLaw, got {type(law).__name__}")
+    plan = law_plan(law)
+    if plan is None:
+        raise ArgumentError("the compiled law needs a FastLaw bound to a ukdyn.Plan (FastLaw(law, plan.reference))")
+    memo = _MEMO.get((id(law), id(plant)))
+    if memo is not None and memo[0] is law:
+        return memo[1]
+    cs = compile_system(plant.system, law=law.law, reference=plan, backend="numba")
+    mod = cs._numba_module() or cs._m
+    p = cs.default_parameters.copy()
+    pp = np.empty(int(mod.NPP))
+    code = mod.prepare(p, pp)
+    if code:
+        raise ArgumentError(f"the compiled law's parameters fail (code {int(code)})")
+    out = LawKernel(rhs=mod.rhs, p=p, pp=pp, s0=cs._angle0.copy(), key=cs.key, module=mod)
+    _MEMO[(id(law), id(plant))] = (law, out)
+    return out
