@@ -49,6 +49,12 @@ def _jit(f):
 
 
 @_jit
+def _no_law_rhs(t, z, p, pp, s, out, u):
+    """Placeholder of ``_law_rhs`` in an engine without a compiled law."""
+    return ST_FAILED
+
+
+@_jit
 def _no_port_law(t, j, zz, TAB, PRM, u):
     """Placeholder of ``_port_law`` in an engine without ported controllers."""
     return ST_FAILED
@@ -578,6 +584,7 @@ def rollout_kernel(
 
 
 _FUNCTIONS = (
+    _no_law_rhs,
     _no_port_law,
     _no_bound_cap,
     _no_bound_scale,
