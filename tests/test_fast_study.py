@@ -84,3 +84,92 @@ def test_plant_kernels_python_flavour_same_text(kernels):
     kernels.rhs(0.2, z, u, p, np.zeros(3), a)
     py.rhs(0.2, z, u, p, np.zeros(3), b)
     assert np.max(np.abs(a - b)) <= 1e-15 * max(1.0, np.max(np.abs(a)))
+
+
+# ----------------------------------------------------------------------------- rollouts
+
+from dataclasses import replace  # noqa: E402
+
+from ukdyn.control import closed_loop  # noqa: E402
+from ukdyn.control.closed_loop import Disturbances  # noqa: E402
+from ukdyn.robots import unicycle_robustness as ur  # noqa: E402
+
+CASES = {
+    "ideal": None,
+    "mismatch+ekf": ur.COMBINED,
+    "limit+offset": Disturbances(lateral=0.2, heading=0.3, torque_limit=2.0),
+    "delay": Disturbances(lateral=0.05, heading=0.05, delay_steps=1),
+    "force": Disturbances(lateral=0.05, external_force=(1.0, 3.0), force_arm=0.1, process_noise=(0.5, 0.5, 0.05)),
+    "bias": Disturbances(
+        position_noise=1e-3, heading_noise=1e-3, position_bias=(0.01, -0.005), heading_bias=0.01, parameter_scale={"R": 1.05}
+    ),
+}
+STATE_TOL = 1e-9  # m, rad (and their rates) over the whole run
+METRIC_RTOL, METRIC_ATOL = 1e-9, 1e-11  # the error metrics are differences of O(1) positions
+
+
+def _pairs(monkeypatch, controllers, dist, *, t_final, trajectory="ellipse"):
+    """(python Rollout, fast Rollout, setup) of every controller on the case, with run_case's arguments."""
+    from ukdyn.fast.study.engine import fast_rollout
+
+    got = []
+
+    def both(*a, **k):
+        py = closed_loop.rollout(*a, **k)
+        got.append((py, fast_rollout(*a, **k)))
+        return py
+
+    monkeypatch.setattr(ur, "rollout", both)
+    ctx = ur.build_study_context(
+        trajectories=(trajectory,), controllers=controllers, disturbances=dist or ur.COMBINED, t_final=t_final, engine="python"
+    )
+    ctx = replace(ctx, rollout_fn=both)
+    ur.run_case(ctx, (0, -1 if dist is None else 0))
+    return got, ctx
+
+
+def _check(pairs, ctx, dist):
+    su = ctx.setups[0]
+    worst = 0.0
+    for py, fa in pairs:
+        assert fa.status == py.status, (py.message, fa.message)
+        assert np.array_equal(np.isnan(py.z), np.isnan(fa.z)), "the runs stop at different steps"
+        for a, b in ((py.z, fa.z), (py.zhat, fa.zhat)):
+            d = float(np.nanmax(np.abs(a - b))) if np.isfinite(a).any() else 0.0
+            worst = max(worst, d)
+            assert d <= STATE_TOL
+        np.testing.assert_array_equal(py.saturated, fa.saturated)
+        div = (dist or ur.COMBINED).divergence_error
+        m1 = ur.tracking_metrics(su.plan, py, window=su.window, divergence_error=div).as_dict()
+        m2 = ur.tracking_metrics(su.plan, fa, window=su.window, divergence_error=div).as_dict()
+        for k, v in m1.items():
+            if isinstance(v, float) and np.isfinite(v):
+                assert abs(m2[k] - v) <= METRIC_RTOL * abs(v) + METRIC_ATOL, (k, v, m2[k])
+            elif isinstance(v, float):
+                assert np.isnan(m2[k]) if np.isnan(v) else m2[k] == v, (k, v, m2[k])
+            else:
+                assert m2[k] == v, (k, v, m2[k])
+    return worst
+
+
+FAST_CONTROLLERS = ("paper", "paper-stabilized", "regular", "regular-continuous", "lqr")
+
+
+@pytest.mark.parametrize("case", ["ideal", "mismatch+ekf", "delay"])
+def test_fast_rollout_equals_python_short(monkeypatch, case):
+    """0.15 s of the study's rollouts (the regular and lqr designs): the same statuses, states to 1e-9."""
+    pairs, ctx = _pairs(monkeypatch, ("regular", "lqr"), CASES[case], t_final=0.15)
+    assert _check(pairs, ctx, CASES[case]) <= STATE_TOL
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("case", sorted(CASES))
+@pytest.mark.parametrize("trajectory", ["ellipse", "eight"])
+def test_fast_rollout_equals_python(monkeypatch, case, trajectory):
+    """1 s of every compiled controller on each perturbation: same status at the same step, the states
+    within 1e-9 (measured: <= 1e-11 on these cases), the metrics within 1e-9 relative."""
+    pairs, ctx = _pairs(monkeypatch, FAST_CONTROLLERS, CASES[case], t_final=1.0, trajectory=trajectory)
+    assert len(pairs) == len(FAST_CONTROLLERS)
+    worst = _check(pairs, ctx, CASES[case])
+    print(f"{trajectory}/{case}: largest state difference {worst:.2e}")
+    assert worst <= STATE_TOL

@@ -467,6 +467,9 @@ class StudyContext:
         :func:`ukdyn.control.rollout` or a drop-in replacement.
     options : dict
         Controller names and gains, for :func:`study_settings`.
+    engine : {"python", "fast"}
+        How the cases run: ``rollout_fn``, or the compiled loop of :mod:`ukdyn.fast.study`
+        (the same semantics, the states to rounding).
     """
 
     plant: ParametricPlant
@@ -479,6 +482,7 @@ class StudyContext:
     window: tuple[float, float]
     rollout_fn: Callable
     options: dict = field(default_factory=dict)
+    engine: str = "python"
 
 
 class CaseRun(NamedTuple):
@@ -544,11 +548,14 @@ def run_case(context: StudyContext, case: tuple[int, int]) -> list[CaseRun]:
     t0 = plan.t0
     out = []
     opts = _rollout_options(ctx, su)
+    run = ctx.rollout_fn
+    if ctx.engine == "fast":
+        from ..fast.study.engine import fast_rollout as run
     if i < 0:
         q_ref0, qd_ref0 = plan.initial_state()
         ideal = {k: v for k, v in opts.items() if k in ("reference_path", "divergence_error")}
         for c, law in su.ctrls.items():
-            ro = ctx.rollout_fn(plant, law, q_ref0, qd_ref0, t_final=T, dt=ctx.dt, **({"t0": t0} if t0 else {}), **ideal)
+            ro = run(plant, law, q_ref0, qd_ref0, t_final=T, dt=ctx.dt, **({"t0": t0} if t0 else {}), **ideal)
             out.append(
                 CaseRun(
                     c,
@@ -570,7 +577,7 @@ def run_case(context: StudyContext, case: tuple[int, int]) -> list[CaseRun]:
     if ekf is not None and (any(dist.position_bias) or dist.heading_bias):
         opts["measurement_bias"] = dist.measurement_bias
     for c, law in su.ctrls.items():
-        ro = ctx.rollout_fn(
+        ro = run(
             plant,
             law,
             su.q0,
@@ -660,7 +667,7 @@ def _resolve_trajectories(trajectories, t_final: float) -> list[tuple[str, Plan,
     return out
 
 
-@refuses_text(text=("trajectories", "controllers"))
+@refuses_text(text=("trajectories", "controllers", "engine"))
 def robustness_study(
     *,
     trajectories: Sequence = ("ellipse", "eight"),
@@ -684,6 +691,7 @@ def robustness_study(
     declare_delay: bool = True,
     correction_caps: tuple[float, float] | None = None,
     declare_noise: bool = True,
+    engine: str = "auto",
 ) -> StudyResult:
     """Run every controller on the ideal case and on ``runs`` perturbed cases per trajectory.
 
@@ -730,6 +738,14 @@ def robustness_study(
     declare_noise : bool
         Tell the designs the disturbances' pose noise (``position_noise`` of
         :func:`make_controller`); False keeps the noise-free gains.
+    engine : {"auto", "fast", "python"}
+        ``"fast"`` runs every rollout in the compiled loop of :mod:`ukdyn.fast.study`
+        (numba; the closed loop of :func:`ukdyn.control.rollout` with the same
+        statuses, the states to rounding), ``"python"`` with ``rollout_fn``;
+        ``"auto"`` is ``"fast"`` when numba is importable, ``rollout_fn`` is
+        :func:`ukdyn.control.rollout` and the engine runs every controller and
+        perturbation of the study, else ``"python"``.  The settings record
+        the engine used (``engine``) and, for a fall-back, why (``engine_note``).
 
     Returns
     -------
@@ -764,6 +780,7 @@ def robustness_study(
         correction_caps=correction_caps,
         declare_noise=declare_noise,
         progress=progress,
+        engine=engine,
     )
     setups = ctx.setups
     global _CASE_CONTEXT
@@ -817,7 +834,7 @@ def robustness_study(
     )
 
 
-@refuses_text(text=("trajectories", "controllers"))
+@refuses_text(text=("trajectories", "controllers", "engine"))
 def build_study_context(
     *,
     trajectories: Sequence = ("ellipse", "eight"),
@@ -838,6 +855,7 @@ def build_study_context(
     correction_caps: tuple[float, float] | None = None,
     declare_noise: bool = True,
     progress: bool = False,
+    engine: str = "auto",
 ) -> StudyContext:
     """Validate the options of a robustness study and build its plant, estimators and controllers.
 
@@ -875,6 +893,8 @@ def build_study_context(
         :func:`make_controller`).
     progress : bool
         Phase messages on stderr.
+    engine : {"auto", "fast", "python"}
+        As :func:`robustness_study`.
 
     Returns
     -------
@@ -883,9 +903,12 @@ def build_study_context(
     Raises
     ------
     ArgumentError
-        An unknown trajectory or controller, repeated trajectory names, or a
-        window outside the run.
+        An unknown trajectory or controller, repeated trajectory names, a
+        window outside the run, an unknown engine, or ``engine="fast"`` for a
+        study the compiled loop does not run.
     """
+    if not isinstance(engine, str) or engine not in ENGINES:
+        raise ArgumentError(f"engine must be one of {ENGINES}, got {engine!r:.60}")
     if isinstance(trajectories, str) or isinstance(controllers, str):
         raise ArgumentError("trajectories and controllers must be sequences of names, e.g. ('ellipse',), not a single string")
     trajs = _resolve_trajectories(trajectories, t_final)
@@ -952,6 +975,11 @@ def build_study_context(
         "accel_std": accel_std,
         "declared": declared,
     }
+    used, note = _resolve_engine(engine, setups, rollout_fn)
+    _say(progress, f"engine: {used}" + (f" ({note})" if note else ""))
+    options["engine"] = used
+    if note:
+        options["engine_note"] = note
     return StudyContext(
         plant=plant,
         p_true=p_true,
@@ -963,7 +991,34 @@ def build_study_context(
         window=windows[trajs[0][0]],
         rollout_fn=rollout_fn,
         options=options,
+        engine=used,
     )
+
+
+ENGINES = ("auto", "fast", "python")
+"""Engines of :func:`robustness_study`: the compiled loop of :mod:`ukdyn.fast.study` or ``rollout_fn``."""
+
+
+def _resolve_engine(engine: str, setups: list, rollout_fn: Callable) -> tuple[str, str]:
+    """The engine a study runs on and, when ``"auto"`` falls back to Python, why."""
+    if engine == "python":
+        return "python", ""
+    why: list[str] = []
+    if rollout_fn is not rollout:
+        why.append("a custom rollout_fn")
+    else:
+        from ..fast.study.engine import coverage
+
+        for su in setups:
+            for c, law in su.ctrls.items():
+                w = coverage(law)
+                if w is not None:
+                    why.append(f"{su.name}/{c}: {w}")
+    if not why:
+        return "fast", ""
+    if engine == "fast":
+        raise ArgumentError("engine='fast' cannot run this study: " + "; ".join(why) + "; use engine='auto' or 'python'")
+    return "python", "compiled loop not used: " + "; ".join(why)
 
 
 @refuses_text()
@@ -997,7 +1052,10 @@ def study_settings(context: StudyContext, runs: int) -> dict:
             for k, v in asdict(ctx.disturbances).items()
         },
         "declared": o["declared"],
+        "engine": o.get("engine", context.engine),
     }
+    if o.get("engine_note"):
+        settings["engine_note"] = o["engine_note"]
     same_window = len({su.window for su in ctx.setups}) == 1
     if not same_window or any(su.t_final != ctx.t_final for su in ctx.setups):
         settings["per_trajectory"] = {

@@ -91,12 +91,30 @@ class ControllerKernel:
 _ENGINES: dict[str, Any] = {}
 
 
+def _ports() -> Any:
+    """The module of the controller ports (:mod:`ukdyn.fast.study.controllers`), or None without it."""
+    try:
+        from . import controllers
+    except ImportError:
+        return None
+    return controllers
+
+
+def _ports_fingerprint() -> str:
+    """SHA-256 of the ports' source: the compiled loop embeds them (a change gives a new engine key)."""
+    import inspect
+
+    mod = _ports()
+    return "none" if mod is None else hashlib.sha256(inspect.getsource(mod).encode()).hexdigest()
+
+
 def _engine(plant: PlantKernels, law: LawKernel | None) -> Any:
     """The generated loop module bound to ``plant`` and ``law`` (one per pair, kept in the private cache)."""
     be = plant.backend
     src_body = S.source()
     law_key = law.key if law is not None else "none"
-    key = "study_" + hashlib.sha256("\x1f".join([ENGINE_VERSION, src_body, plant.key, law_key, be]).encode()).hexdigest()[:24]
+    parts = [ENGINE_VERSION, src_body, plant.key, law_key, be, _ports_fingerprint()]
+    key = "study_" + hashlib.sha256("\x1f".join(parts).encode()).hexdigest()[:24]
     mod = _ENGINES.get(key)
     if mod is not None:
         return mod
@@ -121,9 +139,15 @@ def _engine(plant: PlantKernels, law: LawKernel | None) -> Any:
     g["_plant_jac"] = plant.jacobian_z
     g["_plant_cforce"] = plant.constrained_force
     g["_law_rhs"] = law.rhs if law is not None else g["_no_law_rhs"]
-    g["_port_law"] = g["_no_port_law"]
-    g["_bound_cap"] = g["_no_bound_cap"]
-    g["_bound_scale"] = g["_no_bound_scale"]
+    ports = _ports()
+    if ports is not None and be == "numba":
+        g["_port_law"] = ports.port_law(plant)
+        g["_bound_cap"] = ports.bound_cap
+        g["_bound_scale"] = ports.bound_scale
+    else:
+        g["_port_law"] = g["_no_port_law"]
+        g["_bound_cap"] = g["_no_bound_cap"]
+        g["_bound_scale"] = g["_no_bound_scale"]
     _ENGINES[key] = mod
     return mod
 
@@ -178,17 +202,27 @@ def coverage(controller: object) -> str | None:
     """
     if "numba" not in available_backends():
         return "numba is not installed"
+    from ...control.baselines import DFLTracking, KanayamaTracking
+    from ...control.saturation import CorrectionBound, LateralErrorBound
+
+    ports = _ports()
     if isinstance(controller, FastLaw):
         return None if law_plan(controller) is not None else "a FastLaw not bound to a Plan"
+    if type(controller) in (KanayamaTracking, DFLTracking):
+        return None if ports is not None else f"{_describe(controller)} (no compiled port)"
     if isinstance(controller, SampledFeedback):
-        if controller.bound is not None:
+        if controller.bound is not None and (type(controller.bound) is not CorrectionBound or ports is None):
             return "a SampledFeedback with a correction bound (no compiled port)"
         law = controller.law
         ref = getattr(controller.reference_state, "__self__", None)
-        if not isinstance(ref, Plan):
+        if not isinstance(ref, Plan) or getattr(controller.reference_state, "__func__", None) is not Plan.state:
             return "a SampledFeedback whose reference_state is not Plan.state"
         if isinstance(law, FastLaw):
             return None if law_plan(law) is not None else "a FastLaw not bound to a Plan"
+        if type(law) is LateralErrorBound and type(law.law) is LQRTracking:
+            law = law.law
+            if ports is None:
+                return "a LateralErrorBound (no compiled port)"
         if type(law) is LQRTracking:
             ff = law.feedforward
             if isinstance(ff, FastLaw) and law_plan(ff) is not None:
@@ -238,10 +272,18 @@ def study_kernel(controller: object, plant: ParametricPlant, *, dt: float, N: in
     nu = plant.n_inputs
     n2 = 2 * plant.n
     tables: dict[str, np.ndarray] = {}
+    bflag = 0
     if isinstance(controller, FastLaw):
         law = compile_law(controller, plant)
         J = 2 * N + 1
         name, kind, dc, sampled, has_ff = "law", S.KIND_LAW, 0, False, False
+        tables["FF"] = np.zeros((J, nu))
+    elif not isinstance(controller, SampledFeedback):  # a ported continuous law (Kanayama, DFL)
+        ports = _ports()
+        law = None
+        J = 2 * N + 1
+        name, kind, dc, sampled, has_ff = "port", S.KIND_PORT, 0, False, False
+        tables["TAB"], tables["PRM"] = ports.port_data(controller, t0, dt, N)
         tables["FF"] = np.zeros((J, nu))
     else:
         sf = controller
@@ -256,9 +298,14 @@ def study_kernel(controller: object, plant: ParametricPlant, *, dt: float, N: in
             law = compile_law(sf.law, plant)
             name, kind = "sampled-law", S.KIND_SAMPLED_LAW
             tables["FF"] = _law_table(law, t, Zr, nu)
+        elif not isinstance(sf.law, LQRTracking):  # LateralErrorBound(LQRTracking): the ported law
+            ports = _ports()
+            law = None
+            name, kind = "sampled-port", S.KIND_SAMPLED_PORT
+            tables["TAB"], tables["PRM"] = ports.port_data(sf.law, t0, dt, N + dc)
+            tables["FF"] = ports.sampled_data(sf, t0, dt, N + dc, lead=0.0)[0][:, :nu]
         else:
             lqr = sf.law
-            assert isinstance(lqr, LQRTracking)
             law = None
             name, kind = "sampled-lqr", S.KIND_SAMPLED_LQR
             ff_law = compile_law(lqr.feedforward, plant)  # type: ignore[arg-type]
@@ -269,7 +316,10 @@ def study_kernel(controller: object, plant: ParametricPlant, *, dt: float, N: in
             tables["KT"] = np.ascontiguousarray(KT)
             tables["ZR"] = Zref
             tables["FF"] = UFL - np.einsum("jab,jb->ja", KT, Zr - Zref)
-        tables["SPD"] = np.hypot(Zr[:, plant.n], Zr[:, plant.n + 1])
+        tables["SPD"] = np.array([float(np.linalg.norm(z[plant.n : plant.n + 2])) for z in Zr])
+        if sf.bound is not None:
+            bflag = 1
+            tables["BPRM"] = _ports().bound_params(sf.bound, nu)
     for nm, shape in (("UFL", (J, nu)), ("KT", (J, nu, n2)), ("ZR", (J, n2)), ("SPD", (J,))):
         tables.setdefault(nm, np.zeros(shape))
     tables.setdefault("TAB", np.zeros((1, 1)))
@@ -289,7 +339,7 @@ def study_kernel(controller: object, plant: ParametricPlant, *, dt: float, N: in
         delay=dc,
         sampled=sampled,
         has_ff=has_ff,
-        bflag=0,
+        bflag=bflag,
     )
     _KERNELS[key] = (controller, ck)
     return ck
