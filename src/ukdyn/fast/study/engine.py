@@ -36,7 +36,7 @@ from . import _engine_src as S
 from .law_kernel import LawKernel, compile_law, law_plan
 from .plant_kernel import PlantKernels, compile_plant
 
-__all__ = ["NotCovered", "ControllerKernel", "study_kernel", "fast_rollout", "coverage"]
+__all__ = ["NotCovered", "ControllerKernel", "study_kernel", "fast_rollout", "coverage", "FALLBACKS"]
 
 ENGINE_VERSION = "1"
 
@@ -233,6 +233,9 @@ def coverage(controller: object) -> str | None:
 
 
 _KERNELS: dict[tuple, tuple[object, ControllerKernel]] = {}
+
+FALLBACKS: list[tuple[str, int, int]] = []
+"""(kind, code, step) of every rollout that the compiled law stopped and the Python rollout repeated."""
 
 
 @refuses_text()
@@ -557,6 +560,35 @@ def fast_rollout(
         sat,
         info,
     )
+    if int(code) > 0 and int(code) not in (Status.NON_FINITE, Status.BLOWUP):
+        # the compiled law refused a state (a singular configuration, ...) where the Python law applies its
+        # least-squares force and goes on: this run is repeated by the Python rollout (same semantics)
+        FALLBACKS.append((ck.name, int(code), int(k)))
+        from ...control.closed_loop import rollout
+
+        return rollout(
+            plant,
+            controller,  # type: ignore[arg-type]
+            q0,
+            qd0,
+            t_final=t_final,
+            dt=dt,
+            t0=t0,
+            true_parameters=true_parameters,
+            estimator=estimator,
+            zhat0=zhat0,
+            P0=P0,
+            sensor_noise=sensor_noise,
+            process_force=process_force,
+            torque_limit=torque_limit,
+            divergence_torque=divergence_torque,
+            external_force=external_force,
+            delay_steps=delay_steps,
+            measurement_bias=measurement_bias,
+            reference_path=reference_path,
+            divergence_error=divergence_error,
+            blowup=blowup,
+        )
     t = t0 + dt * np.arange(N + 1)
     opts = {
         "divergence_error": divergence_error,

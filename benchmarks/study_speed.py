@@ -1,0 +1,60 @@
+"""The robustness study on the compiled loop (ukdyn.fast.study) against the Python rollouts.
+
+Runs ``robustness_study`` of every controller on both paper plans with ``--runs`` Monte-Carlo runs
+(default 100, the combined perturbation) on the compiled engine, and the same study with a few runs
+(``--python-runs``, default 1) on the Python rollouts, extrapolated to ``--runs`` per rollout; prints
+both wall times, the set-up (controller design, shared by both engines) and the ratio.  Run it twice
+to see the warm start (kernels from the private cache); ``--cold`` empties that cache first.
+
+    PYTHONPATH=src python benchmarks/study_speed.py
+    PYTHONPATH=src python benchmarks/study_speed.py --runs 100 --python-runs 1 --cold
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+from ukdyn.robots.unicycle_robustness import ALL_CONTROLLERS, build_study_context, robustness_study
+
+
+def _setup_time(controllers: tuple[str, ...]) -> float:
+    w0 = time.perf_counter()
+    build_study_context(controllers=controllers, engine="python")
+    return time.perf_counter() - w0
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--runs", type=int, default=100)
+    ap.add_argument("--python-runs", type=int, default=1, help="runs of the Python study (0: skip it)")
+    ap.add_argument("--controllers", default=",".join(ALL_CONTROLLERS))
+    ap.add_argument("--workers", type=int, default=None)
+    ap.add_argument("--cold", action="store_true", help="empty the kernel cache first (cold start)")
+    a = ap.parse_args()
+    ctrls = tuple(a.controllers.split(","))
+    if a.cold:
+        from ukdyn.fast import clear_cache
+
+        print(f"cleared {clear_cache()} cached files")
+    w0 = time.perf_counter()
+    fast = robustness_study(runs=a.runs, controllers=ctrls, workers=a.workers, engine="fast")
+    t_fast = time.perf_counter() - w0
+    n_fast = len(fast.rows)
+    print(f"fast: {a.runs} runs x {len(ctrls)} controllers x 2 plans (+ ideal) = {n_fast} rollouts in {t_fast:.1f} s")
+    if a.python_runs > 0:
+        t_setup = _setup_time(ctrls)
+        w0 = time.perf_counter()
+        py = robustness_study(runs=a.python_runs, controllers=ctrls, workers=a.workers, engine="python")
+        t_py = time.perf_counter() - w0
+        per = (t_py - t_setup) / len(py.rows)
+        est = t_setup + per * n_fast
+        print(
+            f"python: {len(py.rows)} rollouts in {t_py:.1f} s (set-up {t_setup:.1f} s, {per:.2f} s per rollout "
+            f"with the workers); {a.runs} runs extrapolated: {est:.0f} s"
+        )
+        print(f"ratio python / fast: {est / t_fast:.0f}x")
+
+
+if __name__ == "__main__":
+    main()
