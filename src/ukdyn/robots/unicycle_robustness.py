@@ -966,7 +966,7 @@ def build_study_context(
                 window=windows[nm],
             )
         )
-    options = {
+    options: dict[str, Any] = {
         "controllers": list(controllers),
         "omega": omega,
         "zeta": zeta,

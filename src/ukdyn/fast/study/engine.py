@@ -93,11 +93,12 @@ _ENGINES: dict[str, Any] = {}
 
 def _ports() -> Any:
     """The module of the controller ports (:mod:`ukdyn.fast.study.controllers`), or None without it."""
+    import importlib
+
     try:
-        from . import controllers
+        return importlib.import_module(f"{__package__}.controllers")
     except ImportError:
         return None
-    return controllers
 
 
 def _ports_fingerprint() -> str:
@@ -545,10 +546,10 @@ def fast_rollout(
         has_w,
         ext if has_ext else np.zeros(3),
         has_ext,
-        float(torque_limit) if has_lim else 0.0,
+        float(torque_limit) if torque_limit is not None else 0.0,
         has_lim,
         RP,
-        float(divergence_error) if has_div else 0.0,
+        float(divergence_error) if divergence_error is not None else 0.0,
         has_div,
         float(divergence_torque),
         float(blowup) if blowup is not None else 0.0,

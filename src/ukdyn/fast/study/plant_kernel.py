@@ -247,6 +247,8 @@ def plant_source(plant: ParametricPlant, backend: str = "numba") -> tuple[str, s
     if not isinstance(plant, ParametricPlant):
         raise ArgumentError(f"plant must be a ParametricPlant, got {type(plant).__name__}")
     s = plant.system
+    if s.input_matrix is None:  # ParametricPlant refuses such a system; for the type checker
+        raise ArgumentError(f"system {s.name!r} has no input matrix B_u")
     sub = _names(plant)
     n = plant.n
     M = s.mass_matrix.xreplace(sub)
