@@ -12,6 +12,7 @@ planned state z_r(t)) tabulated on the half-step grid t0 + j Δt/2 and the compi
 from __future__ import annotations
 
 import hashlib
+import math
 import types
 from dataclasses import dataclass, field
 from typing import Any, Callable
@@ -38,7 +39,7 @@ from .plant_kernel import PlantKernels, compile_plant
 
 __all__ = ["NotCovered", "ControllerKernel", "study_kernel", "fast_rollout", "coverage", "FALLBACKS"]
 
-ENGINE_VERSION = "1"
+ENGINE_VERSION = "2"
 
 
 class NotCovered(UkdynError, ValueError):
@@ -142,7 +143,8 @@ def _engine(plant: PlantKernels, law: LawKernel | None) -> Any:
     g["_law_rhs"] = law.rhs if law is not None else g["_no_law_rhs"]
     ports = _ports()
     if ports is not None and be == "numba":
-        g["_port_law"] = ports.port_law(plant)
+        # the ported laws only in the engine without a compiled law (less for numba to compile per law)
+        g["_port_law"] = ports.port_law(plant) if law is None else g["_no_port_law"]
         g["_bound_cap"] = ports.bound_cap
         g["_bound_scale"] = ports.bound_scale
     else:
@@ -233,6 +235,25 @@ def coverage(controller: object) -> str | None:
     return f"{_describe(controller)} (no compiled port)"
 
 
+def _lateral_bound_table(
+    leb: Any, t: np.ndarray, UFL: np.ndarray, Zref: np.ndarray, KT: np.ndarray, Zr: np.ndarray, n: int, nu: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """(TAB, PRM) of the ported LQR law in a LateralErrorBound (the layout of the ports' ``lqr_data`` /
+    ``port_data``), with u_ff from the compiled feedforward instead of the Python law at every row."""
+    ports = _ports()
+    speed, zref, gain, nrm, ncol = ports._lqr_cols(n, nu)
+    tab = np.empty((t.size, ncol))
+    tab[:, ports.LQR_U_FF : speed] = UFL
+    tab[:, speed] = [float(np.linalg.norm(z[n : n + 2])) for z in Zr]
+    tab[:, zref:gain] = Zref
+    tab[:, gain:nrm] = KT.reshape(t.size, -1)
+    tab[:, nrm] = [-math.sin(float(phi)) for phi in Zref[:, 2]]
+    tab[:, nrm + 1] = [math.cos(float(phi)) for phi in Zref[:, 2]]
+    tab[:, nrm + 2] = [leb.bound(float(tt)) for tt in t]
+    prm = np.array([float(ports.PORT_LQR), 0.0, float(n), float(nu), 1.0])
+    return tab, prm
+
+
 _KERNELS: dict[tuple, tuple[object, ControllerKernel]] = {}
 
 FALLBACKS: list[tuple[str, int, int]] = []
@@ -302,24 +323,24 @@ def study_kernel(controller: object, plant: ParametricPlant, *, dt: float, N: in
             law = compile_law(sf.law, plant)
             name, kind = "sampled-law", S.KIND_SAMPLED_LAW
             tables["FF"] = _law_table(law, t, Zr, nu)
-        elif not isinstance(sf.law, LQRTracking):  # LateralErrorBound(LQRTracking): the ported law
-            ports = _ports()
-            law = None
-            name, kind = "sampled-port", S.KIND_SAMPLED_PORT
-            tables["TAB"], tables["PRM"] = ports.port_data(sf.law, t0, dt, N + dc)
-            tables["FF"] = ports.sampled_data(sf, t0, dt, N + dc, lead=0.0)[0][:, :nu]
         else:
-            lqr = sf.law
+            leb = None if isinstance(sf.law, LQRTracking) else sf.law  # LateralErrorBound(LQRTracking)
+            lqr = sf.law if leb is None else leb.law
             law = None
-            name, kind = "sampled-lqr", S.KIND_SAMPLED_LQR
-            ff_law = compile_law(lqr.feedforward, plant)  # type: ignore[arg-type]
+            ff_law = compile_law(lqr.feedforward, plant)
             Zref = np.array([lqr.reference_state(float(tt)) for tt in t])
             UFL = _law_table(ff_law, t, Zref, nu)
             KT = np.array([lqr.gain(float(tt)) for tt in t])
-            tables["UFL"] = UFL
-            tables["KT"] = np.ascontiguousarray(KT)
-            tables["ZR"] = Zref
+            # SampledFeedback.feedforward: the law on the planned state (the lateral clip is inactive there)
             tables["FF"] = UFL - np.einsum("jab,jb->ja", KT, Zr - Zref)
+            if leb is None:
+                name, kind = "sampled-lqr", S.KIND_SAMPLED_LQR
+                tables["UFL"] = UFL
+                tables["KT"] = np.ascontiguousarray(KT)
+                tables["ZR"] = Zref
+            else:
+                name, kind = "sampled-port", S.KIND_SAMPLED_PORT
+                tables["TAB"], tables["PRM"] = _lateral_bound_table(leb, t, UFL, Zref, KT, Zr, plant.n, nu)
         tables["SPD"] = np.array([float(np.linalg.norm(z[plant.n : plant.n + 2])) for z in Zr])
         if sf.bound is not None:
             bflag = 1
