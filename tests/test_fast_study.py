@@ -92,6 +92,7 @@ from dataclasses import replace  # noqa: E402
 
 from ukdyn.control import closed_loop  # noqa: E402
 from ukdyn.control.closed_loop import Disturbances  # noqa: E402
+from ukdyn.errors import ArgumentError  # noqa: E402
 from ukdyn.robots import unicycle_robustness as ur  # noqa: E402
 
 CASES = {
@@ -166,6 +167,23 @@ def _check(pairs, ctx, dist, names=None):
 FAST_CONTROLLERS = ("paper", "paper-stabilized", "regular", "regular-continuous", "lqr")
 
 
+def test_engine_option_is_checked_and_recorded():
+    """'python' is recorded; 'fast' refuses what it cannot run (a custom rollout_fn); an unknown engine is refused."""
+    ctx = ur.build_study_context(trajectories=("ellipse",), controllers=("paper",), t_final=0.1, engine="python")
+    assert ctx.engine == "python" and ur.study_settings(ctx, 1)["engine"] == "python"
+    auto = ur.build_study_context(trajectories=("ellipse",), controllers=("paper",), t_final=0.1, engine="auto",
+                                  rollout_fn=lambda *a, **k: None)
+    assert auto.engine == "python" and "custom rollout_fn" in ur.study_settings(auto, 1)["engine_note"]
+    with pytest.raises(ArgumentError, match="engine='fast' cannot run"):
+        ur.build_study_context(trajectories=("ellipse",), controllers=("paper",), t_final=0.1, engine="fast",
+                               rollout_fn=lambda *a, **k: None)
+    with pytest.raises(ArgumentError, match="engine must be one of"):
+        ur.build_study_context(trajectories=("ellipse",), controllers=("paper",), engine="gpu")
+    fast = ur.build_study_context(trajectories=("ellipse",), controllers=("paper",), t_final=0.1)
+    assert fast.engine == "fast"
+
+
+@pytest.mark.slow
 @pytest.mark.parametrize("case", ["ideal", "mismatch+ekf", "delay"])
 def test_fast_rollout_equals_python_short(monkeypatch, case):
     """0.15 s of the study's rollouts (the regular and lqr designs): the same statuses, states to 1e-9."""
