@@ -2,7 +2,8 @@
 
 Runs ``robustness_study`` of every controller on both paper plans with ``--runs`` Monte-Carlo runs
 (default 100, the combined perturbation) on the compiled engine, and the same study with a few runs
-(``--python-runs``, default 1) on the Python rollouts, extrapolated to ``--runs`` per rollout; prints
+(``--python-runs``, default 1) on the Python rollouts in one process, extrapolated to ``--runs`` on the
+workers; prints
 both wall times, the set-up (controller design, shared by both engines) and the ratio.  Run it twice
 to see the warm start (kernels from the private cache); ``--cold`` empties that cache first.
 
@@ -13,6 +14,7 @@ to see the warm start (kernels from the private cache); ``--cold`` empties that 
 from __future__ import annotations
 
 import argparse
+import os
 import time
 
 from ukdyn.robots.unicycle_robustness import ALL_CONTROLLERS, build_study_context, robustness_study
@@ -45,13 +47,14 @@ def main() -> None:
     if a.python_runs > 0:
         t_setup = _setup_time(ctrls)
         w0 = time.perf_counter()
-        py = robustness_study(runs=a.python_runs, controllers=ctrls, workers=a.workers, engine="python")
+        py = robustness_study(runs=a.python_runs, controllers=ctrls, workers=1, engine="python")
         t_py = time.perf_counter() - w0
         per = (t_py - t_setup) / len(py.rows)
-        est = t_setup + per * n_fast
+        workers = a.workers or os.cpu_count() or 1
+        est = t_setup + per * n_fast / workers
         print(
-            f"python: {len(py.rows)} rollouts in {t_py:.1f} s (set-up {t_setup:.1f} s, {per:.2f} s per rollout "
-            f"with the workers); {a.runs} runs extrapolated: {est:.0f} s"
+            f"python: {len(py.rows)} rollouts in {t_py:.1f} s on one worker (set-up {t_setup:.1f} s, {per:.2f} s per "
+            f"rollout); {a.runs} runs extrapolated to {workers} workers: {est:.0f} s"
         )
         print(f"ratio python / fast: {est / t_fast:.0f}x")
 
