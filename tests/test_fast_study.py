@@ -164,19 +164,21 @@ def _check(pairs, ctx, dist, names=None):
     return worst
 
 
-FAST_CONTROLLERS = ("paper", "paper-stabilized", "regular", "regular-continuous", "lqr")
+FAST_CONTROLLERS = ur.ALL_CONTROLLERS  # Kanayama, DFL and the bounds through the ports of fast.study.controllers
 
 
 def test_engine_option_is_checked_and_recorded():
     """'python' is recorded; 'fast' refuses what it cannot run (a custom rollout_fn); an unknown engine is refused."""
     ctx = ur.build_study_context(trajectories=("ellipse",), controllers=("paper",), t_final=0.1, engine="python")
     assert ctx.engine == "python" and ur.study_settings(ctx, 1)["engine"] == "python"
-    auto = ur.build_study_context(trajectories=("ellipse",), controllers=("paper",), t_final=0.1, engine="auto",
-                                  rollout_fn=lambda *a, **k: None)
+    auto = ur.build_study_context(
+        trajectories=("ellipse",), controllers=("paper",), t_final=0.1, engine="auto", rollout_fn=lambda *a, **k: None
+    )
     assert auto.engine == "python" and "custom rollout_fn" in ur.study_settings(auto, 1)["engine_note"]
     with pytest.raises(ArgumentError, match="engine='fast' cannot run"):
-        ur.build_study_context(trajectories=("ellipse",), controllers=("paper",), t_final=0.1, engine="fast",
-                               rollout_fn=lambda *a, **k: None)
+        ur.build_study_context(
+            trajectories=("ellipse",), controllers=("paper",), t_final=0.1, engine="fast", rollout_fn=lambda *a, **k: None
+        )
     with pytest.raises(ArgumentError, match="engine must be one of"):
         ur.build_study_context(trajectories=("ellipse",), controllers=("paper",), engine="gpu")
     fast = ur.build_study_context(trajectories=("ellipse",), controllers=("paper",), t_final=0.1)
@@ -195,8 +197,8 @@ def test_fast_rollout_equals_python_short(monkeypatch, case):
 @pytest.mark.parametrize("case", sorted(CASES))
 @pytest.mark.parametrize("trajectory", ["ellipse", "eight"])
 def test_fast_rollout_equals_python(monkeypatch, case, trajectory):
-    """1 s of every compiled controller on each perturbation: same status at the same step, the states
-    within 1e-9 (measured: <= 1e-11 on these cases), the metrics within 1e-9 relative."""
+    """1 s of every controller of the study on each perturbation: same status at the same step, the states
+    within 1e-9 (measured: <= 1e-12 on these cases), the metrics within 1e-9 relative (+ 1e-11 absolute)."""
     pairs, ctx = _pairs(monkeypatch, FAST_CONTROLLERS, CASES[case], t_final=1.0, trajectory=trajectory)
     assert len(pairs) == len(FAST_CONTROLLERS)
     worst = _check(pairs, ctx, CASES[case], FAST_CONTROLLERS)

@@ -195,6 +195,7 @@ def _describe(controller: object) -> str:
     return type(controller).__name__
 
 
+@refuses_text()
 def coverage(controller: object) -> str | None:
     """Why the compiled engine does not run ``controller`` (None when it does).
 

@@ -59,6 +59,7 @@ class LawKernel:
         return u
 
 
+@refuses_text()
 def law_plan(law: FastLaw) -> Plan | None:
     """The Plan a FastLaw is bound to (``FastLaw(law, plan)`` or ``FastLaw(law, plan.reference)``), or None.
 
