@@ -132,8 +132,9 @@ def _pairs(monkeypatch, controllers, dist, *, t_final, trajectory="ellipse"):
 # The paper's law has no feedback and passes a near-singular configuration of the eight, where its
 # least-squares torques reach 1e4-1e5 N m: the last bits of those (Python lstsq vs the compiled
 # pseudoinverse) move the perturbed runs by up to ~1e-8 m (and a diverging run by ~1e-3 m before it
-# stops); there only the statuses, the stopping step and the metrics (to 1e-5) are compared.
-ILL_CONDITIONED = {("eight", "paper")}
+# stops; its stabilized form by up to 7e-9 m with the biased pose); there only the statuses, the
+# stopping step and the metrics (to 1e-5) are compared.
+ILL_CONDITIONED = {("eight", "paper"), ("eight", "paper-stabilized")}
 
 
 def _check(pairs, ctx, dist, names=None):
