@@ -199,7 +199,7 @@ def test_fast_rollout_equals_python_short(monkeypatch, case):
 @pytest.mark.parametrize("trajectory", ["ellipse", "eight"])
 def test_fast_rollout_equals_python(monkeypatch, case, trajectory):
     """1 s of every controller of the study on each perturbation: same status at the same step, the states
-    within 1e-9 (measured: <= 1e-12 on these cases), the metrics within 1e-9 relative (+ 1e-11 absolute)."""
+    within 1e-9 (measured: <= 2.1e-11 on these cases), the metrics within 1e-9 relative (+ 1e-11 absolute)."""
     pairs, ctx = _pairs(monkeypatch, FAST_CONTROLLERS, CASES[case], t_final=1.0, trajectory=trajectory)
     assert len(pairs) == len(FAST_CONTROLLERS)
     worst = _check(pairs, ctx, CASES[case], FAST_CONTROLLERS)
