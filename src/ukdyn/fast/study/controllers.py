@@ -1,0 +1,750 @@
+"""numba ports of the study's controllers, equal bit for bit to the Python objects they port.
+
+Ported (the Python classes are unchanged; every port is tested against them):
+
+- :class:`~ukdyn.control.saturation.CorrectionBound` ``.cap`` and ``.scale`` and
+  :func:`~ukdyn.control.saturation.authority_scale` (:func:`bound_cap`, :func:`bound_scale`,
+  :func:`authority_scale`; parameters from :func:`bound_params`);
+- :class:`~ukdyn.control.LQRTracking` and :class:`~ukdyn.control.saturation.LateralErrorBound`
+  around it, and the sampled correction Δu_k = u(t_k, ẑ_k) − u_ff(t_k) of
+  :class:`~ukdyn.control.SampledFeedback` with such a law (:func:`lqr_law`, :func:`lqr_correction`,
+  :func:`lqr_sample`; table from :func:`lqr_data`);
+- :class:`~ukdyn.control.KanayamaTracking` and :class:`~ukdyn.control.DFLTracking`
+  (:func:`kanayama_law`, :func:`dfl_law`; tables from :func:`kanayama_data`, :func:`dfl_data`), with
+  the computed-torque inner loop :func:`computed_torque` (Tᵀ B_u u = Tᵀ (M q̈_d − Q)).
+
+Contract
+--------
+Every kernel is an ``@njit`` function on float64 arrays that writes ``out`` and returns a status
+int (:data:`OK` = 0).  Time-only data (reference rows, gain schedule, feedforward, the lateral
+clip, the jerk) are precomputed by a Python builder ``..._data(obj, t0, h, N) -> (tab, par)`` into
+a table ``tab`` of shape (2N + 1, ncol) on the half-step grid of :func:`grid_times`: row
+j = 2k + (0, 1, 1, 2)[s] serves stage s of RK4 step k.  Row 2k is the rollout's t_k = t0 + k h,
+row 2k + 1 its mid-stage time t_k + h/2 (both exact); stage 3 of step k reads row 2k + 2, whose
+time t_{k+1} may differ from the rollout's t_k + h by one ulp of t (a relative change of the
+time-only values of ~1e-16).  Gains and flags are in ``par``; scratch space is ``work`` (float64,
+length >= :data:`WORK_SIZE`), so the kernels allocate nothing.
+
+Plant functions: the computed-torque laws take the *outputs* of the plant kernels as arguments
+(M (n, n), Q (n,), B_u (n, n_u) of the model at the state the controller sees, nominal
+parameters; e.g. ``PlantKernels.mass/forces/input_matrix`` of :mod:`ukdyn.fast.study.plant_kernel`),
+not the kernels themselves: no kernel here is specialized per plant, so each compiles once.
+
+Bit-for-bit notes: the matrix products go through ``np.dot`` (the same OpenBLAS kernels as
+numpy's ``@``, with their FMA summation order), the 2 × 2 solve replicates LAPACK's ``dgesv``
+(partial pivoting, multiplier l = a₁₀ · (1/a₀₀)), ``math.remainder`` is CPython's algorithm, and
+the squares that the Python code writes ``x ** 2`` call libm's ``pow`` (the exponent is read from
+``par`` at run time; LLVM would turn a constant 2 into x · x, which differs in the last bit for
+~0.1 % of x).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+from numba import njit
+
+__all__ = [
+    "OK",
+    "SINGULAR",
+    "NON_FINITE_HEADING",
+    "WORK_SIZE",
+    "grid_times",
+    "bound_params",
+    "authority_scale",
+    "bound_cap",
+    "bound_scale",
+    "lqr_data",
+    "lqr_law",
+    "lqr_correction",
+    "lqr_sample",
+    "computed_torque",
+    "kanayama_data",
+    "kanayama_law",
+    "dfl_data",
+    "dfl_law",
+    "LQR_U_FF",
+    "KAN_COLUMNS",
+    "DFL_COLUMNS",
+]
+
+OK = 0
+"""Status of a kernel that wrote ``out``."""
+SINGULAR = 1
+"""The 2 × 2 system Tᵀ B_u u = Tᵀ (M q̈_d − Q) is singular (numpy raises ``LinAlgError``: the run fails)."""
+NON_FINITE_HEADING = 2
+"""Kanayama's heading error of an infinite heading (``math.remainder`` raises ``ValueError``)."""
+WORK_SIZE = 64
+"""Length of the scratch array ``work`` every kernel takes."""
+
+# ---------------------------------------------------------------------------------------------
+# time grid
+
+
+def grid_times(t0: float, h: float, N: int) -> np.ndarray:
+    """The half-step grid t_j, shape (2N + 1,): t_2k = t0 + k h (the rollout's t_k), t_2k+1 = t_2k + h/2.
+
+    Parameters
+    ----------
+    t0 : float
+        Start time (s).
+    h : float
+        Step Δt (s), > 0.
+    N : int
+        Number of steps covered (>= 0).
+    """
+    if isinstance(N, bool) or not isinstance(N, (int, np.integer)) or N < 0:
+        raise ValueError(f"the number of steps N must be an integer >= 0, got {N!r}")
+    if not (isinstance(h, (int, float)) and math.isfinite(h) and h > 0):
+        raise ValueError(f"the step h must be > 0 and finite (s), got {h!r}")
+    t0, h = float(t0), float(h)
+    tk = t0 + h * np.arange(int(N) + 1)  # as control.closed_loop.rollout
+    out = np.empty(2 * int(N) + 1)
+    out[0::2] = tk
+    out[1::2] = tk[:-1] + 0.5 * h  # integrators.rk4_step: t + 0.5 * h
+    return out
+
+
+# ---------------------------------------------------------------------------------------------
+# small exact helpers
+
+
+@njit
+def _py_min(a: float, b: float) -> float:  # pragma: no cover - compiled
+    """Python's ``min(a, b)``: a unless b < a."""
+    return b if b < a else a
+
+
+@njit
+def _py_max(a: float, b: float) -> float:  # pragma: no cover - compiled
+    """Python's ``max(a, b)``: a unless b > a."""
+    return b if b > a else a
+
+
+@njit
+def _np_clip(x: float, lo: float, hi: float) -> float:  # pragma: no cover - compiled
+    """``np.clip(x, lo, hi)`` for floats: NaN in any argument gives NaN."""
+    if x != x or lo != lo or hi != hi:
+        return math.nan
+    if x < lo:
+        x = lo
+    if x > hi:
+        x = hi
+    return x
+
+
+@njit
+def _remainder(x: float, y: float) -> float:  # pragma: no cover - compiled
+    """CPython's ``math.remainder`` for finite x, y != 0 (and NaN for NaN x); callers check inf."""
+    if x != x:
+        return x
+    absx, absy = abs(x), abs(y)
+    m = np.fmod(absx, absy)
+    c = absy - m
+    if m < c:
+        r = m
+    elif m > c:
+        r = -c
+    else:
+        r = m - 2.0 * np.fmod(0.5 * (absx - m), absy)
+    return math.copysign(1.0, x) * r
+
+
+@njit
+def _solve2(a00: float, a01: float, a10: float, a11: float, b0: float, b1: float, out: np.ndarray) -> int:  # pragma: no cover
+    """LAPACK dgesv of a 2 × 2 system (OpenBLAS getf2 + trsv, the arithmetic of ``np.linalg.solve``)."""
+    if abs(a10) > abs(a00):  # idamax: the first of equal magnitudes
+        a00, a01, a10, a11 = a10, a11, a00, a01
+        b0, b1 = b1, b0
+    if a00 == 0.0:
+        return SINGULAR
+    l10 = a10 * (1.0 / a00)
+    u11 = a11 - l10 * a01
+    if u11 == 0.0:
+        return SINGULAR
+    y1 = b1 - l10 * b0
+    x1 = y1 / u11
+    out[1] = x1
+    out[0] = (b0 - a01 * x1) / a00
+    return OK
+
+
+# ---------------------------------------------------------------------------------------------
+# CorrectionBound
+
+_B_NU, _B_CAPS, _B_CHAN, _B_LIM, _B_LIMIT, _B_MARGIN, _B_REL, _B_SPD, _B_V0, _B_TWO = range(10)
+_B_HEAD = 10
+
+
+def bound_params(bound: Any, n_u: int = 2) -> np.ndarray:
+    """``par`` of :func:`bound_cap` / :func:`bound_scale` for a :class:`~ukdyn.control.saturation.CorrectionBound`.
+
+    Layout: [n_u, has caps, has channels, has limit, limit, margin, ρ, has v_0, v_0, 2,
+    caps (n_u), V (n_u², row-major), V⁻¹ (n_u²)]; ``None`` gives a bound that does nothing
+    (the correction as the law gives it, as :class:`~ukdyn.control.SampledFeedback` without ``bound``).
+
+    Parameters
+    ----------
+    bound : CorrectionBound or None
+        The Python bound.
+    n_u : int
+        Number of inputs (used when ``bound`` has no caps or channels).
+    """
+    from ...control.saturation import CorrectionBound
+
+    if bound is not None and not isinstance(bound, CorrectionBound):
+        raise TypeError(f"bound must be a CorrectionBound or None, got {type(bound).__name__}")
+    if bound is not None and bound.channels is not None:
+        n_u = int(np.asarray(bound.channels).shape[0])
+    elif bound is not None and bound.caps is not None:
+        n_u = int(np.asarray(bound.caps).size)
+    if isinstance(n_u, bool) or not isinstance(n_u, (int, np.integer)) or not 1 <= n_u <= 4:
+        raise ValueError(f"n_u must be an integer in 1..4 (the scratch space holds four inputs), got {n_u!r}")
+    par = np.zeros(_B_HEAD + n_u + 2 * n_u * n_u)
+    par[_B_NU], par[_B_MARGIN], par[_B_TWO] = n_u, 0.98, 2.0
+    V = np.eye(n_u)
+    Vinv = np.eye(n_u)
+    caps = np.full(n_u, np.inf)
+    if bound is not None:
+        par[_B_MARGIN] = bound.margin
+        par[_B_REL] = bound.relative
+        if bound.caps is not None:
+            par[_B_CAPS] = 1.0
+            caps = np.asarray(bound.caps, float)
+        if bound.channels is not None:
+            par[_B_CHAN] = 1.0
+            V = np.asarray(bound.channels, float)
+            Vinv = np.asarray(bound._Vinv, float)
+        if bound.torque_limit is not None:
+            par[_B_LIM], par[_B_LIMIT] = 1.0, bound.torque_limit
+        if bound.speed_scale is not None:
+            par[_B_SPD], par[_B_V0] = 1.0, bound.speed_scale
+    o = _B_HEAD
+    par[o : o + n_u] = caps
+    par[o + n_u : o + n_u + n_u * n_u] = V.ravel()
+    par[o + n_u + n_u * n_u :] = Vinv.ravel()
+    return par
+
+
+@njit
+def authority_scale(u_ff: np.ndarray, du: np.ndarray, limit: float, margin: float) -> float:  # pragma: no cover
+    """Largest α ∈ [0, 1] with |u_ff + α du|_i ≤ margin · limit (0 if u_ff alone exceeds it).
+
+    Parameters
+    ----------
+    u_ff : ndarray, shape (n_u,)
+        Feedforward.
+    du : ndarray, shape (n_u,)
+        Correction.
+    limit : float
+        Torque limit (N m).
+    margin : float
+        Fraction of the limit that may be used.
+    """
+    lim = margin * limit
+    alpha = 1.0
+    for i in range(u_ff.size):
+        a, b = u_ff[i], du[i]
+        if abs(a) >= lim:
+            return 0.0
+        if b > 0:
+            alpha = _py_min(alpha, (lim - a) / b)
+        elif b < 0:
+            alpha = _py_min(alpha, (-lim - a) / b)
+    return _py_max(0.0, _py_min(1.0, alpha))
+
+
+@njit
+def bound_scale(u_ff: np.ndarray, du: np.ndarray, par: np.ndarray, out: np.ndarray) -> int:  # pragma: no cover
+    """Stage 2 of the bound, ``CorrectionBound.scale``: out = α du (du without a declared limit).
+
+    Parameters
+    ----------
+    u_ff : ndarray, shape (n_u,)
+        Feedforward at the stage.
+    du : ndarray, shape (n_u,)
+        Held correction.
+    par : ndarray
+        From :func:`bound_params`.
+    out : ndarray, shape (n_u,)
+        Written (may be ``du`` itself).
+    """
+    if par[_B_LIM] == 0.0:
+        for i in range(du.size):
+            out[i] = du[i]
+        return OK
+    a = authority_scale(u_ff, du, par[_B_LIMIT], par[_B_MARGIN])
+    for i in range(du.size):
+        out[i] = a * du[i]
+    return OK
+
+
+@njit
+def bound_cap(du: np.ndarray, u_ff: np.ndarray, speed: float, par: np.ndarray, work: np.ndarray, out: np.ndarray) -> int:  # pragma: no cover
+    """Stage 1 of the bound, ``CorrectionBound.cap(du, u_ff, speed)``: channel caps, out shape (n_u,).
+
+    ``u_ff = 0`` and ``speed = 0`` give the same bits as the Python ``None`` defaults.
+
+    Parameters
+    ----------
+    du : ndarray, shape (n_u,)
+        Correction Δu.
+    u_ff : ndarray, shape (n_u,)
+        Feedforward at the (lead) sample time.
+    speed : float
+        Planned speed ||ṙ|| (m/s) at that time.
+    par : ndarray
+        From :func:`bound_params`.
+    work : ndarray, shape (>= WORK_SIZE,)
+        Scratch.
+    out : ndarray, shape (n_u,)
+        Written (may not be ``du``).
+    """
+    nu = du.size
+    if par[_B_CAPS] == 0.0:
+        for i in range(nu):
+            out[i] = du[i]
+        return OK
+    o = _B_HEAD
+    V = par[o + nu : o + nu + nu * nu].reshape(nu, nu)
+    Vinv = par[o + nu + nu * nu : o + nu + 2 * nu * nu].reshape(nu, nu)
+    c = work[0:nu]
+    tmp = work[nu : 2 * nu]
+    tmp2 = work[2 * nu : 3 * nu]
+    for i in range(nu):
+        c[i] = par[o + i]
+    if par[_B_SPD] != 0.0:
+        s = _py_max(1.0, (speed / par[_B_V0]) ** par[_B_TWO])
+        for i in range(nu):
+            c[i] = c[i] * s
+    if par[_B_REL] != 0.0:
+        np.dot(V, u_ff, tmp)
+        for i in range(nu):
+            c[i] = c[i] + par[_B_REL] * abs(tmp[i])
+    if par[_B_CHAN] == 0.0:
+        for i in range(nu):
+            out[i] = _np_clip(du[i], -c[i], c[i])
+        return OK
+    np.dot(V, du, tmp)
+    for i in range(nu):
+        tmp2[i] = _np_clip(tmp[i], -c[i], c[i])
+    np.dot(Vinv, tmp2, out)
+    return OK
+
+
+# ---------------------------------------------------------------------------------------------
+# LQRTracking, LateralErrorBound, SampledFeedback's correction
+
+LQR_U_FF = 0
+"""First column of u_ff (n_u columns) in :func:`lqr_data`'s table; then the speed ||ṙ||, z_ref (2n),
+K (n_u · 2n, row-major), n_φ = (−sin φ, cos φ) and the lateral clip c k_θ / k_n (inf: none)."""
+_L_N, _L_NU, _L_BOUNDED = range(3)
+
+
+def _lqr_cols(n: int, nu: int) -> tuple[int, int, int, int, int]:
+    speed = LQR_U_FF + nu
+    zref = speed + 1
+    gain = zref + 2 * n
+    nrm = gain + nu * 2 * n
+    return speed, zref, gain, nrm, nrm + 3
+
+
+def lqr_data(obj: Any, t0: float, h: float, N: int, *, lead: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Table and ``par`` of :func:`lqr_law` / :func:`lqr_correction` / :func:`lqr_sample`.
+
+    Rows at t_j + lead (:func:`grid_times`): u_ff(t) (the law's feedforward on the reference,
+    equal to ``SampledFeedback.feedforward``), the speed ||ṙ(t)|| of the reference state, z_ref(t),
+    K(t) (``LQRTracking.gain``), n_φ and the clip ``LateralErrorBound.bound(t)`` (inf without the wrapper).
+    ``par`` = [n, n_u, bounded].
+
+    Parameters
+    ----------
+    obj : SampledFeedback, LateralErrorBound or LQRTracking
+        The Python controller (a SampledFeedback wrapping one of the other two).
+    t0 : float
+        Start time (s).
+    h : float
+        Step Δt (s).
+    N : int
+        Steps covered: 2N + 1 rows (a delayed design samples at t_k + dΔt: its rows are shifted by ``lead``).
+    lead : float, optional
+        Shift of the rows (s), default the sampler's dΔt (``delay_steps * sample_time``, 0 without
+        a delay or a sampler), computed as ``SampledFeedback`` does so that t_k + lead has its bits.
+    """
+    from ...control.linear import LQRTracking
+    from ...control.sampled import SampledFeedback
+    from ...control.saturation import LateralErrorBound
+
+    sampler = obj if isinstance(obj, SampledFeedback) else None
+    law = sampler.law if sampler is not None else obj
+    leb = law if isinstance(law, LateralErrorBound) else None
+    lqr = leb.law if leb is not None else law
+    if not isinstance(lqr, LQRTracking):
+        raise TypeError(
+            f"lqr_data needs an LQRTracking (optionally in LateralErrorBound and SampledFeedback), got {type(obj).__name__}"
+        )
+    if lead is None:
+        lead = sampler.delay_steps * sampler.sample_time if sampler is not None and sampler.delay_steps else 0.0
+    lead = float(lead)
+    ref = sampler.reference_state if sampler is not None else lqr.plan.state
+    n, nu = lqr.plant.n, lqr.plant.n_inputs
+    speed, zref, gain, nrm, ncol = _lqr_cols(n, nu)
+    ts = grid_times(t0, h, N)
+    tab = np.empty((ts.size, ncol))
+    for j, tj in enumerate(ts):
+        t = float(tj) + lead if lead else float(tj)
+        z = lqr.reference_state(t)
+        tab[j, LQR_U_FF:speed] = np.asarray(lqr.feedforward(t, z[:n], z[n:]), float)
+        tab[j, speed] = float(np.linalg.norm(np.asarray(ref(t)[1], float)[:2]))
+        tab[j, zref:gain] = z
+        tab[j, gain:nrm] = lqr.gain(t).ravel()
+        phi = float(z[2])
+        tab[j, nrm], tab[j, nrm + 1] = -math.sin(phi), math.cos(phi)
+        tab[j, nrm + 2] = leb.bound(t) if leb is not None else math.inf
+    par = np.array([n, nu, 1.0 if leb is not None else 0.0])
+    return tab, par
+
+
+@njit
+def lqr_law(j: int, q: np.ndarray, qd: np.ndarray, tab: np.ndarray, par: np.ndarray, work: np.ndarray, out: np.ndarray) -> int:  # pragma: no cover
+    """u = u_ff − K (z − z_ref) at row j (``LQRTracking.__call__``), with the lateral error of (x, y)
+    clipped first when the table is a ``LateralErrorBound``'s (its ``__call__``); out shape (n_u,).
+
+    Parameters
+    ----------
+    j : int
+        Row of the table.
+    q, qd : ndarray, shape (n,)
+        State the controller sees.
+    tab, par : ndarray
+        From :func:`lqr_data`.
+    work : ndarray, shape (>= WORK_SIZE,)
+        Scratch.
+    out : ndarray, shape (n_u,)
+        Written.
+    """
+    n, nu = int(par[_L_N]), int(par[_L_NU])
+    speed = LQR_U_FF + nu
+    zref = speed + 1
+    gain = zref + 2 * n
+    nrm = gain + nu * 2 * n
+    e = work[0 : 2 * n]
+    kx = work[2 * n : 2 * n + nu]
+    for i in range(n):
+        e[i] = q[i]
+        e[n + i] = qd[i]
+    if par[_L_BOUNDED] != 0.0:
+        nx, ny, b = tab[j, nrm], tab[j, nrm + 1], tab[j, nrm + 2]
+        e_n = nx * (q[0] - tab[j, zref]) + ny * (q[1] - tab[j, zref + 1])
+        if abs(e_n) > b:
+            shift = math.copysign(b, e_n) - e_n
+            e[0] += shift * nx
+            e[1] += shift * ny
+    for i in range(2 * n):
+        e[i] = e[i] - tab[j, zref + i]
+    K = tab[j, gain:nrm].reshape(nu, 2 * n)
+    np.dot(K, e, kx)
+    for i in range(nu):
+        out[i] = tab[j, LQR_U_FF + i] - kx[i]
+    return OK
+
+
+@njit
+def lqr_correction(
+    j: int, q: np.ndarray, qd: np.ndarray, tab: np.ndarray, par: np.ndarray, work: np.ndarray, out: np.ndarray
+) -> int:  # pragma: no cover
+    """Δu = u(t, q, qd) − u_ff(t) of :func:`lqr_law` (``SampledFeedback.sample`` without a bound).
+
+    Parameters
+    ----------
+    j : int
+        Row (the sample's, 2k; the table carries the lead of a delayed design).
+    q, qd : ndarray, shape (n,)
+        Sampled (estimated or predicted) state.
+    tab, par : ndarray
+        From :func:`lqr_data`.
+    work : ndarray, shape (>= WORK_SIZE,)
+        Scratch.
+    out : ndarray, shape (n_u,)
+        Written.
+    """
+    st = lqr_law(j, q, qd, tab, par, work, out)
+    nu = int(par[_L_NU])
+    for i in range(nu):
+        out[i] = out[i] - tab[j, LQR_U_FF + i]
+    return st
+
+
+@njit
+def lqr_sample(
+    j: int,
+    q: np.ndarray,
+    qd: np.ndarray,
+    tab: np.ndarray,
+    par: np.ndarray,
+    bpar: np.ndarray,
+    work: np.ndarray,
+    out: np.ndarray,
+) -> int:  # pragma: no cover
+    """``SampledFeedback.sample`` of an LQR design: :func:`lqr_correction`, then :func:`bound_cap`
+    with the table's u_ff and speed (``bpar`` from :func:`bound_params`).
+
+    Parameters
+    ----------
+    j : int
+        Row of the sample (2k).
+    q, qd : ndarray, shape (n,)
+        Sampled state.
+    tab, par : ndarray
+        From :func:`lqr_data`.
+    bpar : ndarray
+        From :func:`bound_params` (of the sampler's bound, or None).
+    work : ndarray, shape (>= WORK_SIZE,)
+        Scratch.
+    out : ndarray, shape (n_u,)
+        Written.
+    """
+    n, nu = int(par[_L_N]), int(par[_L_NU])
+    du = work[32 : 32 + nu]
+    st = lqr_correction(j, q, qd, tab, par, work, du)
+    if st != OK:
+        return st
+    return bound_cap(du, tab[j, LQR_U_FF : LQR_U_FF + nu], tab[j, LQR_U_FF + nu], bpar, work, out)
+
+
+# ---------------------------------------------------------------------------------------------
+# computed torque, Kanayama, DFL
+
+
+@njit
+def computed_torque(
+    q: np.ndarray,
+    qd: np.ndarray,
+    a_v: float,
+    a_w: float,
+    M: np.ndarray,
+    Qf: np.ndarray,
+    B: np.ndarray,
+    work: np.ndarray,
+    out: np.ndarray,
+) -> int:  # pragma: no cover
+    """Wheel torques u, shape (2,), of ``control.baselines.computed_torque``: Tᵀ B_u u = Tᵀ (M q̈_d − Q).
+
+    Parameters
+    ----------
+    q, qd : ndarray, shape (3,)
+        (x, y, θ) and velocities.
+    a_v, a_w : float
+        Demanded forward and yaw accelerations.
+    M : ndarray, shape (3, 3)
+        Mass matrix of the model at (t, q).
+    Qf : ndarray, shape (3,)
+        Forces Q of the model at (t, z).
+    B : ndarray, shape (3, 2)
+        Input matrix B_u of the model at (t, q).
+    work : ndarray, shape (>= WORK_SIZE,)
+        Scratch.
+    out : ndarray, shape (2,)
+        Written.
+    """
+    th = q[2]
+    c, s = math.cos(th), math.sin(th)
+    v = c * qd[0] + s * qd[1]
+    w = qd[2]
+    qdd = work[0:3]
+    mq = work[3:6]
+    T = work[6:12].reshape(3, 2)
+    TB = work[12:16].reshape(2, 2)
+    Tr = work[16:18]
+    qdd[0] = c * a_v - s * v * w
+    qdd[1] = s * a_v + c * v * w
+    qdd[2] = a_w
+    np.dot(M, qdd, mq)
+    for i in range(3):
+        mq[i] = mq[i] - Qf[i]
+    T[0, 0], T[0, 1] = c, 0.0
+    T[1, 0], T[1, 1] = s, 0.0
+    T[2, 0], T[2, 1] = 0.0, 1.0
+    Tt = T.T
+    np.dot(Tt, B, TB)
+    np.dot(Tt, mq, Tr)
+    return _solve2(TB[0, 0], TB[0, 1], TB[1, 0], TB[1, 1], Tr[0], Tr[1], out)
+
+
+_RV_KEYS = ("xi", "eta", "phi", "v", "v_d", "w", "w_d", "xi_d", "eta_d", "xi_dd", "eta_dd")
+KAN_COLUMNS = ("xi", "eta", "phi", "v", "v_d", "w", "w_d")
+"""Columns of :func:`kanayama_data`'s table (``control.baselines.reference_velocities``)."""
+DFL_COLUMNS = ("xi", "eta", "xi_d", "eta_d", "xi_dd", "eta_dd", "v", "jerk_x", "jerk_y")
+"""Columns of :func:`dfl_data`'s table (reference values and the jerk r⃛)."""
+
+
+def kanayama_data(obj: Any, t0: float, h: float, N: int) -> tuple[np.ndarray, np.ndarray]:
+    """Table (:data:`KAN_COLUMNS` at :func:`grid_times`) and ``par`` = [K_x, K_y, K_θ, k_v, k_ω] of :func:`kanayama_law`.
+
+    Parameters
+    ----------
+    obj : KanayamaTracking
+        The Python law.
+    t0, h : float
+        Start time and step (s).
+    N : int
+        Steps covered (2N + 1 rows).
+    """
+    from ...control.baselines import KanayamaTracking, reference_velocities
+
+    if not isinstance(obj, KanayamaTracking):
+        raise TypeError(f"kanayama_data needs a KanayamaTracking, got {type(obj).__name__}")
+    ts = grid_times(t0, h, N)
+    tab = np.empty((ts.size, len(KAN_COLUMNS)))
+    for j, t in enumerate(ts):
+        r = reference_velocities(obj.plan, float(t))
+        tab[j] = [r[k] for k in KAN_COLUMNS]
+    g, k = obj.gains, obj.inner
+    return tab, np.array([g["K_x"], g["K_y"], g["K_theta"], k["k_v"], k["k_omega"]])
+
+
+@njit
+def kanayama_law(
+    j: int,
+    q: np.ndarray,
+    qd: np.ndarray,
+    tab: np.ndarray,
+    par: np.ndarray,
+    M: np.ndarray,
+    Qf: np.ndarray,
+    B: np.ndarray,
+    work: np.ndarray,
+    out: np.ndarray,
+) -> int:  # pragma: no cover
+    """u, shape (2,), of ``KanayamaTracking.__call__`` at row j (M, Qf, B: see :func:`computed_torque`).
+
+    Parameters
+    ----------
+    j : int
+        Row of the table.
+    q, qd : ndarray, shape (3,)
+        State the controller sees.
+    tab, par : ndarray
+        From :func:`kanayama_data`.
+    M, Qf, B : ndarray
+        The model's mass matrix, forces and input matrix at this state (nominal parameters).
+    work : ndarray, shape (>= WORK_SIZE,)
+        Scratch.
+    out : ndarray, shape (2,)
+        Written.
+    """
+    Kx, Ky, Kt, kv, kw = par[0], par[1], par[2], par[3], par[4]
+    xi, eta, phi, vr, vr_d, wr, wr_d = tab[j, 0], tab[j, 1], tab[j, 2], tab[j, 3], tab[j, 4], tab[j, 5], tab[j, 6]
+    th = q[2]
+    c, s = math.cos(th), math.sin(th)
+    v = c * qd[0] + s * qd[1]
+    w = qd[2]
+    dx, dy = xi - q[0], eta - q[1]
+    ex, ey = c * dx + s * dy, -s * dx + c * dy
+    d = phi - th
+    if math.isinf(d):
+        return NON_FINITE_HEADING
+    et = _remainder(d, 2 * math.pi)
+    sg = 1.0 if vr >= 0 else -1.0
+    v_c = vr * math.cos(et) + Kx * ex
+    w_c = wr + vr * Ky * ey + abs(vr) * Kt * math.sin(et)
+    ex_d = w * ey - v + vr * math.cos(et)
+    ey_d = -w * ex + vr * math.sin(et)
+    et_d = wr - w
+    v_c_d = vr_d * math.cos(et) - vr * math.sin(et) * et_d + Kx * ex_d
+    w_c_d = wr_d + Ky * (vr_d * ey + vr * ey_d) + Kt * (sg * vr_d * math.sin(et) + abs(vr) * math.cos(et) * et_d)
+    v2 = math.cos(th) * qd[0] + math.sin(th) * qd[1]
+    return computed_torque(q, qd, v_c_d + kv * (v_c - v2), w_c_d + kw * (w_c - qd[2]), M, Qf, B, work, out)
+
+
+def dfl_data(obj: Any, t0: float, h: float, N: int) -> tuple[np.ndarray, np.ndarray]:
+    """Table (:data:`DFL_COLUMNS` at :func:`grid_times`) and ``par`` = [K_p, K_d, k_ω, v_min, 2] of :func:`dfl_law`.
+
+    Parameters
+    ----------
+    obj : DFLTracking
+        The Python law.
+    t0, h : float
+        Start time and step (s).
+    N : int
+        Steps covered (2N + 1 rows).
+    """
+    from ...control.baselines import DFLTracking, reference_velocities
+
+    if not isinstance(obj, DFLTracking):
+        raise TypeError(f"dfl_data needs a DFLTracking, got {type(obj).__name__}")
+    ts = grid_times(t0, h, N)
+    tab = np.empty((ts.size, len(DFL_COLUMNS)))
+    for j, t in enumerate(ts):
+        r = reference_velocities(obj.plan, float(t))
+        tab[j, :7] = [r[k] for k in DFL_COLUMNS[:7]]
+        tab[j, 7:] = np.asarray(obj._jerk(float(t)), float).reshape(2)
+    return tab, np.array([obj.gains["K_p"], obj.gains["K_d"], obj.inner["k_omega"], obj.min_speed, 2.0])
+
+
+@njit
+def dfl_law(
+    j: int,
+    q: np.ndarray,
+    qd: np.ndarray,
+    tab: np.ndarray,
+    par: np.ndarray,
+    M: np.ndarray,
+    Qf: np.ndarray,
+    B: np.ndarray,
+    work: np.ndarray,
+    out: np.ndarray,
+) -> int:  # pragma: no cover
+    """u, shape (2,), of ``DFLTracking.__call__`` at row j (M, Qf, B: see :func:`computed_torque`).
+
+    Parameters
+    ----------
+    j : int
+        Row of the table.
+    q, qd : ndarray, shape (3,)
+        State the controller sees.
+    tab, par : ndarray
+        From :func:`dfl_data`.
+    M, Qf, B : ndarray
+        The model's mass matrix, forces and input matrix at this state (nominal parameters).
+    work : ndarray, shape (>= WORK_SIZE,)
+        Scratch.
+    out : ndarray, shape (2,)
+        Written.
+    """
+    Kp, Kd, kw, vmin, two = par[0], par[1], par[2], par[3], par[4]
+    rx, ry, rdx, rdy, rddx, rddy, rv, jx, jy = (
+        tab[j, 0],
+        tab[j, 1],
+        tab[j, 2],
+        tab[j, 3],
+        tab[j, 4],
+        tab[j, 5],
+        tab[j, 6],
+        tab[j, 7],
+        tab[j, 8],
+    )
+    th = q[2]
+    tx, ty = math.cos(th), math.sin(th)
+    nx, ny = -ty, tx
+    v = tx * qd[0] + ty * qd[1]
+    w = qd[2]
+    wl0 = rddx + Kd * (rdx - qd[0]) + Kp * (rx - q[0])
+    wl1 = rddy + Kd * (rdy - qd[1]) + Kp * (ry - q[1])
+    if abs(v) < vmin:
+        if v != 0.0:
+            sgn = v
+        elif rv != 0.0:
+            sgn = rv
+        else:
+            sgn = 1.0
+        v = math.copysign(vmin, sgn)
+    a_v = tx * wl0 + ty * wl1
+    nw = nx * wl0 + ny * wl1
+    w_c = nw / v
+    wd0 = jx + Kd * (rddx - wl0) + Kp * (rdx - qd[0])
+    wd1 = jy + Kd * (rddy - wl1) + Kp * (rdy - qd[1])
+    w_c_d = (nx * wd0 + ny * wd1 - w * (tx * wl0 + ty * wl1)) / v - nw * a_v / v**two
+    return computed_torque(q, qd, a_v, w_c_d + kw * (w_c - w), M, Qf, B, work, out)
