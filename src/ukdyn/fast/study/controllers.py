@@ -282,7 +282,9 @@ def bound_scale(u_ff: np.ndarray, du: np.ndarray, par: np.ndarray, out: np.ndarr
 
 
 @njit
-def bound_cap(du: np.ndarray, u_ff: np.ndarray, speed: float, par: np.ndarray, work: np.ndarray, out: np.ndarray) -> int:  # pragma: no cover
+def bound_cap(
+    du: np.ndarray, u_ff: np.ndarray, speed: float, par: np.ndarray, work: np.ndarray, out: np.ndarray
+) -> int:  # pragma: no cover
     """Stage 1 of the bound, ``CorrectionBound.cap(du, u_ff, speed)``: channel caps, out shape (n_u,).
 
     ``u_ff = 0`` and ``speed = 0`` give the same bits as the Python ``None`` defaults.
@@ -408,7 +410,9 @@ def lqr_data(obj: Any, t0: float, h: float, N: int, *, lead: float | None = None
 
 
 @njit
-def lqr_law(j: int, q: np.ndarray, qd: np.ndarray, tab: np.ndarray, par: np.ndarray, work: np.ndarray, out: np.ndarray) -> int:  # pragma: no cover
+def lqr_law(
+    j: int, q: np.ndarray, qd: np.ndarray, tab: np.ndarray, par: np.ndarray, work: np.ndarray, out: np.ndarray
+) -> int:  # pragma: no cover
     """u = u_ff − K (z − z_ref) at row j (``LQRTracking.__call__``), with the lateral error of (x, y)
     clipped first when the table is a ``LateralErrorBound``'s (its ``__call__``); out shape (n_u,).
 
@@ -506,7 +510,7 @@ def lqr_sample(
     out : ndarray, shape (n_u,)
         Written.
     """
-    n, nu = int(par[_L_N]), int(par[_L_NU])
+    nu = int(par[_L_NU])
     du = work[32 : 32 + nu]
     st = lqr_correction(j, q, qd, tab, par, work, du)
     if st != OK:
