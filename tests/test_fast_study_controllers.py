@@ -314,3 +314,54 @@ def test_builders_refuse_other_laws(plant, plan, baselines):
         C.kanayama_data(dfl, plan.t0, H, N)
     with pytest.raises(TypeError, match="DFLTracking"):
         C.dfl_data(kan, plan.t0, H, N)
+
+
+# --- SampledFeedback around any law -------------------------------------------------------------
+
+
+@pytest.mark.parametrize("variant", ["kanayama, limit 2", "lqr-bounded, limit 2", "lqr-bounded, delay 1", "lqr"])
+def test_sampled_correction_and_apply_equal_sampled_feedback(lqr, plant, plan, variant):
+    delay = 1 if "delay" in variant else 0
+    limit = 2.0 if "limit" in variant else None
+    if variant.startswith("kanayama"):
+        law, bound = KanayamaTracking(plant, plan), sat.CorrectionBound(torque_limit=limit)
+    else:
+        bounded = variant.startswith("lqr-bounded")
+        law = sat.LateralErrorBound(lqr) if bounded else lqr
+        bound = _study_bound(plant, limit) if bounded else None
+    sf = SampledFeedback(
+        law, plan.state, bound=bound, delay_steps=delay, predictor=plant if delay else None, sample_time=H if delay else None
+    )
+    tab, bpar = C.sampled_data(sf, plan.t0, H, N - delay)
+    ts = C.grid_times(plan.t0, H, N)
+    lead = delay * H
+    rng = np.random.default_rng(8)
+    work, out = np.zeros(C.WORK_SIZE), np.empty(2)
+    worst = 0.0
+    for _ in range(60):
+        k = int(rng.integers(0, N - delay))
+        t = float(ts[2 * k])
+        q, qd = _state(plan, t, rng)
+        if delay:
+            pending = [rng.standard_normal(2)]
+            held = sf.sample(t, q, qd, pending=pending)
+            z = sf.predict(t, q, qd, pending)
+            u = np.asarray(law(t + lead, z[:3], z[3:]), float)
+        else:
+            held = sf.sample(t, q, qd)
+            u = np.asarray(law(t, q, qd), float)
+        assert C.sampled_correction(2 * k, u, tab, bpar, work, out) == C.OK
+        assert np.array_equal(out, held)
+        for s, (dj, tt) in enumerate(((0, t), (1, t + 0.5 * H), (1, t + 0.5 * H), (2, t + H))):
+            assert C.sampled_apply(2 * k + dj, held, tab, bpar, out) == C.OK
+            ref = sf.apply(tt, held)
+            if s < 3:
+                assert np.array_equal(out, ref)
+            else:  # row 2k + 2 is at t_{k+1}, the rollout's stage 3 at t_k + h: equal or one ulp of t apart
+                worst = max(worst, float(np.max(np.abs(out - ref) / np.maximum(np.abs(ref), 1e-300))))
+    assert worst <= 1e-12
+
+
+def test_sampled_data_refuses_a_plain_law(plant, plan):
+    with pytest.raises(TypeError, match="SampledFeedback"):
+        C.sampled_data(KanayamaTracking(plant, plan), plan.t0, H, N)

@@ -5,6 +5,9 @@ Ported (the Python classes are unchanged; every port is tested against them):
 - :class:`~ukdyn.control.saturation.CorrectionBound` ``.cap`` and ``.scale`` and
   :func:`~ukdyn.control.saturation.authority_scale` (:func:`bound_cap`, :func:`bound_scale`,
   :func:`authority_scale`; parameters from :func:`bound_params`);
+- :class:`~ukdyn.control.SampledFeedback`'s ``sample`` and ``apply`` around any law whose value
+  the caller computes (:func:`sampled_correction`, :func:`sampled_apply`; feedforward table from
+  :func:`sampled_data`);
 - :class:`~ukdyn.control.LQRTracking` and :class:`~ukdyn.control.saturation.LateralErrorBound`
   around it, and the sampled correction Δu_k = u(t_k, ẑ_k) − u_ff(t_k) of
   :class:`~ukdyn.control.SampledFeedback` with such a law (:func:`lqr_law`, :func:`lqr_correction`,
@@ -15,11 +18,13 @@ Ported (the Python classes are unchanged; every port is tested against them):
 
 Contract
 --------
-Every kernel is an ``@njit`` function on float64 arrays that writes ``out`` and returns a status
-int (:data:`OK` = 0).  Time-only data (reference rows, gain schedule, feedforward, the lateral
-clip, the jerk) are precomputed by a Python builder ``..._data(obj, t0, h, N) -> (tab, par)`` into
-a table ``tab`` of shape (2N + 1, ncol) on the half-step grid of :func:`grid_times`: row
-j = 2k + (0, 1, 1, 2)[s] serves stage s of RK4 step k.  Row 2k is the rollout's t_k = t0 + k h,
+Every kernel is an ``@njit`` function on C-contiguous float64 arrays (row slices ``Z[k]``,
+``z[:n]`` and ``buf[a:b].reshape(...)`` are; the products go through ``np.dot``, which needs
+contiguous operands) that writes ``out`` and returns a status int (:data:`OK` = 0).  Time-only
+data (reference rows, gain schedule, feedforward, the lateral clip, the jerk) are precomputed by
+a Python builder ``..._data(obj, t0, h, N) -> (tab, par)`` into a table ``tab`` of shape
+(2N + 1, ncol) on the half-step grid of :func:`grid_times`: row j = 2k + (0, 1, 1, 2)[s] serves
+stage s of RK4 step k.  Row 2k is the rollout's t_k = t0 + k h,
 row 2k + 1 its mid-stage time t_k + h/2 (both exact); stage 3 of step k reads row 2k + 2, whose
 time t_{k+1} may differ from the rollout's t_k + h by one ulp of t (a relative change of the
 time-only values of ~1e-16).  Gains and flags are in ``par``; scratch space is ``work`` (float64,
@@ -56,6 +61,9 @@ __all__ = [
     "authority_scale",
     "bound_cap",
     "bound_scale",
+    "sampled_data",
+    "sampled_correction",
+    "sampled_apply",
     "lqr_data",
     "lqr_law",
     "lqr_correction",
@@ -337,6 +345,104 @@ def bound_cap(
 
 
 # ---------------------------------------------------------------------------------------------
+# SampledFeedback around any law: feedforward table, correction and application
+
+
+def _lead_of(sampler: Any) -> float:
+    """dΔt of a SampledFeedback, as ``SampledFeedback._lead`` computes it."""
+    return sampler.delay_steps * sampler.sample_time if sampler.delay_steps else 0.0
+
+
+def sampled_data(sampler: Any, t0: float, h: float, N: int, *, lead: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Table [u_ff (n_u), ||ṙ||] at t_j + lead and ``par`` (:func:`bound_params` of its bound) of a
+    :class:`~ukdyn.control.SampledFeedback`, for :func:`sampled_correction` and :func:`sampled_apply`.
+
+    u_ff is ``sampler.feedforward`` (the law on the planned state), ||ṙ|| the speed of
+    ``sampler.reference_state`` that the channel caps scale with.  ``lead=0`` gives the table of
+    the prediction of a delayed design (``SampledFeedback.predict`` runs the feedforward unshifted).
+
+    Parameters
+    ----------
+    sampler : SampledFeedback
+        The Python controller.
+    t0 : float
+        Start time (s).
+    h : float
+        Step Δt (s).
+    N : int
+        Steps covered (2N + 1 rows).
+    lead : float, optional
+        Shift of the rows (s), default the sampler's dΔt (computed as ``SampledFeedback`` does).
+    """
+    from ...control.sampled import SampledFeedback
+
+    if not isinstance(sampler, SampledFeedback):
+        raise TypeError(f"sampled_data needs a SampledFeedback, got {type(sampler).__name__}")
+    lead = _lead_of(sampler) if lead is None else float(lead)
+    ts = grid_times(t0, h, N)
+    rows = []
+    for tj in ts:
+        t = float(tj) + lead if lead else float(tj)
+        uf = np.asarray(sampler.feedforward(t), float)
+        rows.append([*uf, float(np.linalg.norm(np.asarray(sampler.reference_state(t)[1], float)[:2]))])
+    tab = np.array(rows, dtype=float)
+    return tab, bound_params(sampler.bound, tab.shape[1] - 1)
+
+
+@njit
+def sampled_correction(
+    j: int, u: np.ndarray, tab: np.ndarray, bpar: np.ndarray, work: np.ndarray, out: np.ndarray
+) -> int:  # pragma: no cover
+    """``SampledFeedback.sample`` given the law's value u = u(t_k (+ dΔt), ẑ): Δu = u − u_ff, then the caps.
+
+    Parameters
+    ----------
+    j : int
+        Row of the sample (2k) in :func:`sampled_data`'s table (with the lead of a delayed design).
+    u : ndarray, shape (n_u,)
+        The law at the sampled (or predicted) state.
+    tab : ndarray
+        From :func:`sampled_data`.
+    bpar : ndarray
+        From :func:`sampled_data` (or :func:`bound_params`).
+    work : ndarray, shape (>= WORK_SIZE,)
+        Scratch.
+    out : ndarray, shape (n_u,)
+        Written (may not be ``u``).
+    """
+    nu = u.size
+    du = work[32 : 32 + nu]
+    for i in range(nu):
+        du[i] = u[i] - tab[j, i]
+    return bound_cap(du, tab[j, 0:nu], tab[j, nu], bpar, work, out)
+
+
+@njit
+def sampled_apply(j: int, held: np.ndarray, tab: np.ndarray, bpar: np.ndarray, out: np.ndarray) -> int:  # pragma: no cover
+    """``SampledFeedback.apply``: u = u_ff + Δu_k, Δu_k scaled to the authority left under a declared limit.
+
+    Parameters
+    ----------
+    j : int
+        Row of the stage (2k + (0, 1, 1, 2)[s]) in :func:`sampled_data`'s table.
+    held : ndarray, shape (n_u,)
+        The held correction.
+    tab : ndarray
+        From :func:`sampled_data`.
+    bpar : ndarray
+        From :func:`sampled_data` (or :func:`bound_params`).
+    out : ndarray, shape (n_u,)
+        Written (may not be ``held``).
+    """
+    nu = held.size
+    uf = tab[j, 0:nu]
+    bound_scale(uf, held, bpar, out)
+    for i in range(nu):
+        out[i] = uf[i] + out[i]
+    return OK
+
+
+# ---------------------------------------------------------------------------------------------
 # LQRTracking, LateralErrorBound, SampledFeedback's correction
 
 LQR_U_FF = 0
@@ -387,9 +493,7 @@ def lqr_data(obj: Any, t0: float, h: float, N: int, *, lead: float | None = None
         raise TypeError(
             f"lqr_data needs an LQRTracking (optionally in LateralErrorBound and SampledFeedback), got {type(obj).__name__}"
         )
-    if lead is None:
-        lead = sampler.delay_steps * sampler.sample_time if sampler is not None and sampler.delay_steps else 0.0
-    lead = float(lead)
+    lead = (_lead_of(sampler) if sampler is not None else 0.0) if lead is None else float(lead)
     ref = sampler.reference_state if sampler is not None else lqr.plan.state
     n, nu = lqr.plant.n, lqr.plant.n_inputs
     speed, zref, gain, nrm, ncol = _lqr_cols(n, nu)
