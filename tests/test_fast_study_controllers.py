@@ -120,7 +120,7 @@ def test_bound_cap_and_scale_equal_python(plant, which):
         du = rng.standard_normal(2) * 10.0 ** rng.uniform(-2, 2)
         uf = rng.standard_normal(2) * 10.0 ** rng.uniform(-1, 0.5)
         speed = abs(rng.standard_normal()) * 3.0
-        assert C.bound_cap(du, uf, speed, par, work, out) == C.OK
+        assert C.bound_cap(du, uf, speed, par, out, work) == C.OK
         ref = du if bound is None else bound.cap(du, uf, speed)
         assert np.array_equal(out, ref)
         capped += not np.array_equal(ref, du)
@@ -141,7 +141,7 @@ def test_bound_cap_defaults_are_zero_feedforward_and_speed(plant):
     bound = _study_bound(plant, None)
     par = C.bound_params(bound)
     out, du = np.empty(2), np.array([30.0, -4.0])
-    C.bound_cap(du, np.zeros(2), 0.0, par, np.zeros(C.WORK_SIZE), out)
+    C.bound_cap(du, np.zeros(2), 0.0, par, out)  # work omitted: allocated
     assert np.array_equal(out, bound.cap(du))
 
 

@@ -34,6 +34,12 @@ Plant functions: the computed-torque laws take the *outputs* of the plant kernel
 (M (n, n), Q (n,), B_u (n, n_u) of the model at the state the controller sees, nominal
 parameters; e.g. ``PlantKernels.mass/forces/input_matrix`` of :mod:`ukdyn.fast.study.plant_kernel`),
 not the kernels themselves: no kernel here is specialized per plant, so each compiles once.
+:func:`port_law` is the one place that binds plant kernels: it closes over a plant's
+``mass``/``forces``/``input_matrix`` and gives an engine a single entry point
+``law(t, j, zz, TAB, PRM, u)`` for the Kanayama, DFL and LQR laws (tables from :func:`port_data`),
+compiled once per plant.  :func:`bound_cap` and :func:`bound_scale` have the signatures
+``(raw, u_ff, speed, par, out)`` and ``(u_ff, du, par, out)``.  Status codes are the values of
+:class:`ukdyn.Status`.
 
 Bit-for-bit notes: the matrix products go through ``np.dot`` (the same OpenBLAS kernels as
 numpy's ``@``, with their FMA summation order), the 2 × 2 solve replicates LAPACK's ``dgesv``
@@ -76,14 +82,21 @@ __all__ = [
     "LQR_U_FF",
     "KAN_COLUMNS",
     "DFL_COLUMNS",
+    "PORT_KANAYAMA",
+    "PORT_DFL",
+    "PORT_LQR",
+    "port_data",
+    "port_law",
 ]
 
 OK = 0
-"""Status of a kernel that wrote ``out``."""
-SINGULAR = 1
-"""The 2 × 2 system Tᵀ B_u u = Tᵀ (M q̈_d − Q) is singular (numpy raises ``LinAlgError``: the run fails)."""
-NON_FINITE_HEADING = 2
-"""Kanayama's heading error of an infinite heading (``math.remainder`` raises ``ValueError``)."""
+"""Status of a kernel that wrote ``out`` (``Status.SUCCESS``)."""
+SINGULAR = -1
+"""``Status.FAILED``: the 2 × 2 system Tᵀ B_u u = Tᵀ (M q̈_d − Q) is singular (numpy raises
+``LinAlgError``, which ends the Python run with this status)."""
+NON_FINITE_HEADING = 6
+"""``Status.NON_FINITE``: Kanayama's heading error of an infinite heading (the Python law's
+``math.remainder`` raises ``ValueError`` there, which the Python rollout does not catch)."""
 WORK_SIZE = 64
 """Length of the scratch array ``work`` every kernel takes."""
 
@@ -291,7 +304,7 @@ def bound_scale(u_ff: np.ndarray, du: np.ndarray, par: np.ndarray, out: np.ndarr
 
 @njit
 def bound_cap(
-    du: np.ndarray, u_ff: np.ndarray, speed: float, par: np.ndarray, work: np.ndarray, out: np.ndarray
+    du: np.ndarray, u_ff: np.ndarray, speed: float, par: np.ndarray, out: np.ndarray, work: Any = None
 ) -> int:  # pragma: no cover
     """Stage 1 of the bound, ``CorrectionBound.cap(du, u_ff, speed)``: channel caps, out shape (n_u,).
 
@@ -307,11 +320,13 @@ def bound_cap(
         Planned speed ||ṙ|| (m/s) at that time.
     par : ndarray
         From :func:`bound_params`.
-    work : ndarray, shape (>= WORK_SIZE,)
-        Scratch.
     out : ndarray, shape (n_u,)
         Written (may not be ``du``).
+    work : ndarray, shape (>= 3 n_u,), optional
+        Scratch (allocated when omitted).
     """
+    if work is None:
+        work = np.empty(WORK_SIZE)
     nu = du.size
     if par[_B_CAPS] == 0.0:
         for i in range(nu):
@@ -414,7 +429,7 @@ def sampled_correction(
     du = work[32 : 32 + nu]
     for i in range(nu):
         du[i] = u[i] - tab[j, i]
-    return bound_cap(du, tab[j, 0:nu], tab[j, nu], bpar, work, out)
+    return bound_cap(du, tab[j, 0:nu], tab[j, nu], bpar, out, work)
 
 
 @njit
@@ -619,7 +634,7 @@ def lqr_sample(
     st = lqr_correction(j, q, qd, tab, par, work, du)
     if st != OK:
         return st
-    return bound_cap(du, tab[j, LQR_U_FF : LQR_U_FF + nu], tab[j, LQR_U_FF + nu], bpar, work, out)
+    return bound_cap(du, tab[j, LQR_U_FF : LQR_U_FF + nu], tab[j, LQR_U_FF + nu], bpar, out, work)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -856,3 +871,87 @@ def dfl_law(
     wd1 = jy + Kd * (rddy - wl1) + Kp * (rdy - qd[1])
     w_c_d = (nx * wd0 + ny * wd1 - w * (tx * wl0 + ty * wl1)) / v - nw * a_v / v**two
     return computed_torque(q, qd, a_v, w_c_d + kw * (w_c - w), M, Qf, B, work, out)
+
+
+# ---------------------------------------------------------------------------------------------
+# one continuous-law entry point for an engine: u = law(t, j, zz, TAB, PRM)
+
+PORT_KANAYAMA, PORT_DFL, PORT_LQR = 1, 2, 3
+"""``PRM[0]`` of :func:`port_data`: the ported law."""
+_PORT_LAWS: dict[str, Any] = {}
+
+
+def port_data(obj: Any, t0: float, h: float, N: int) -> tuple[np.ndarray, np.ndarray]:
+    """(TAB, PRM) of the law returned by :func:`port_law`, for a Kanayama, DFL or LQR law (the last
+    optionally in a LateralErrorBound).
+
+    PRM = [kind (:data:`PORT_KANAYAMA`, :data:`PORT_DFL`, :data:`PORT_LQR`), n_p, the law's
+    model parameters (n_p, nominal), the law's ``par``]; TAB is the law's table
+    (:func:`kanayama_data`, :func:`dfl_data`, :func:`lqr_data` without lead).
+
+    Parameters
+    ----------
+    obj : KanayamaTracking, DFLTracking, LQRTracking or LateralErrorBound
+        The Python law (for a SampledFeedback pass its ``law``).
+    t0, h : float
+        Start time and step (s).
+    N : int
+        Steps covered (2N + 1 rows).
+    """
+    from ...control.baselines import DFLTracking, KanayamaTracking
+
+    if isinstance(obj, KanayamaTracking):
+        kind, (tab, par), p = PORT_KANAYAMA, kanayama_data(obj, t0, h, N), obj.plant.nominal
+    elif isinstance(obj, DFLTracking):
+        kind, (tab, par), p = PORT_DFL, dfl_data(obj, t0, h, N), obj.plant.nominal
+    else:
+        kind, (tab, par), p = PORT_LQR, lqr_data(obj, t0, h, N, lead=0.0), np.zeros(0)
+    p = np.asarray(p, float)
+    return tab, np.concatenate([[float(kind), float(p.size)], p, par])
+
+
+def port_law(plant: Any) -> Any:
+    """The njit law ``law(t, j, zz, TAB, PRM, u) -> status`` of :func:`port_data`'s tables, bound to
+    the compiled model ``plant`` (its ``mass``, ``forces``, ``input_matrix`` give M, Q, B_u of the
+    computed-torque inner loop at (t, zz)); one per plant (memoized), compiled on the first call.
+
+    Parameters
+    ----------
+    plant : PlantKernels
+        From :func:`ukdyn.fast.study.plant_kernel.compile_plant` (numba backend).
+    """
+    if getattr(plant, "backend", None) != "numba":
+        raise ValueError(
+            f"port_law needs numba plant kernels (compile_plant with numba), got backend {getattr(plant, 'backend', None)!r}"
+        )
+    key = str(plant.key)
+    law = _PORT_LAWS.get(key)
+    if law is not None:
+        return law
+    n, nu = int(plant.n), int(plant.n_inputs)
+    if (n, nu) != (3, 2):
+        raise ValueError(f"the ported laws are the unicycle's (n = 3, n_u = 2), got n = {n}, n_u = {nu}")
+    mass, forces, input_matrix = plant.mass, plant.forces, plant.input_matrix
+
+    @njit
+    def law(t, j, zz, TAB, PRM, u):  # pragma: no cover - compiled
+        kind = int(PRM[0])
+        npar = int(PRM[1])
+        work = np.empty(WORK_SIZE)
+        q, qd = zz[:3], zz[3:6]
+        par = PRM[2 + npar :]
+        if kind == PORT_LQR:
+            return lqr_law(j, q, qd, TAB, par, work, u)
+        p = PRM[2 : 2 + npar]
+        M = work[20:29].reshape(3, 3)
+        Qf = work[29:32]
+        B = work[32:38].reshape(3, 2)
+        mass(t, q, p, M)
+        forces(t, zz, p, Qf)
+        input_matrix(t, q, p, B)
+        if kind == PORT_KANAYAMA:
+            return kanayama_law(j, q, qd, TAB, par, M, Qf, B, work, u)
+        return dfl_law(j, q, qd, TAB, par, M, Qf, B, work, u)
+
+    _PORT_LAWS[key] = law
+    return law
