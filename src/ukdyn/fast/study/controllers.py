@@ -925,9 +925,9 @@ def port_law(plant: Any) -> Any:
             f"port_law needs numba plant kernels (compile_plant with numba), got backend {getattr(plant, 'backend', None)!r}"
         )
     key = str(plant.key)
-    law = _PORT_LAWS.get(key)
-    if law is not None:
-        return law
+    known = _PORT_LAWS.get(key)
+    if known is not None:
+        return known
     n, nu = int(plant.n), int(plant.n_inputs)
     if (n, nu) != (3, 2):
         raise ValueError(f"the ported laws are the unicycle's (n = 3, n_u = 2), got n = {n}, n_u = {nu}")
