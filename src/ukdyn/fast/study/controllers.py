@@ -26,8 +26,10 @@ a Python builder ``..._data(obj, t0, h, N) -> (tab, par)`` into a table ``tab`` 
 (2N + 1, ncol) on the half-step grid of :func:`grid_times`: row j = 2k + (0, 1, 1, 2)[s] serves
 stage s of RK4 step k.  Row 2k is the rollout's t_k = t0 + k h,
 row 2k + 1 its mid-stage time t_k + h/2 (both exact); stage 3 of step k reads row 2k + 2, whose
-time t_{k+1} may differ from the rollout's t_k + h by one ulp of t (a relative change of the
-time-only values of ~1e-16).  Gains and flags are in ``par``; scratch space is ``work`` (float64,
+time t_{k+1} differs from the rollout's t_k + h by one ulp of t on ~1/4 of the steps (Δt = 5 ms):
+the stage-3 input then differs from the Python law's in the last bits (measured on the paper's plans:
+up to 8e-14 of max |u| for Kanayama, 5e-13 for DFL, whose gains amplify the ulp of the reference).
+Gains and flags are in ``par``; scratch space is ``work`` (float64,
 length >= :data:`WORK_SIZE`), so the kernels allocate nothing.
 
 Plant functions: the computed-torque laws take the *outputs* of the plant kernels as arguments
