@@ -225,14 +225,25 @@ def test_lqr_sample_equals_sampled_feedback(lqr, plant, plan, variant):
         assert capped > 5  # the caps bind on some samples
 
 
-def test_lqr_data_rows_and_refusal(lqr, plan):
-    tab, par = C.lqr_data(lqr, plan.t0, H, N)
-    ts = C.grid_times(plan.t0, H, N)
-    j = 17
-    t = float(ts[j])
-    assert np.array_equal(tab[j, 3:9], lqr.reference_state(t))
-    assert np.array_equal(tab[j, 9:21], lqr.gain(t).ravel())
-    assert tab[j, -1] == math.inf and par[2] == 0.0
+def test_lqr_data_rows_equal_the_python_objects(lqr, plan):
+    leb = sat.LateralErrorBound(lqr)
+    sf = SampledFeedback(leb, plan.state, delay_steps=2, predictor=lqr.plant, sample_time=H)
+    tab, par = C.lqr_data(sf, plan.t0, H, N)
+    assert par.tolist() == [3, 2, 1]
+    for j, tj in enumerate(C.grid_times(plan.t0, H, N)):
+        t = float(tj) + 2 * H  # SampledFeedback's lead d Δt
+        z = lqr.reference_state(t)
+        assert np.array_equal(tab[j, 0:2], sf.feedforward(t))
+        assert tab[j, 2] == float(np.linalg.norm(plan.state(t)[1][:2]))
+        assert np.array_equal(tab[j, 3:9], z)
+        assert np.array_equal(tab[j, 9:21], lqr.gain(t).ravel())
+        assert tab[j, 21:23].tolist() == [-math.sin(z[2]), math.cos(z[2])]
+        assert tab[j, 23] == leb.bound(t)
+    plain, par = C.lqr_data(lqr, plan.t0, H, N, feedforward=tab[:, :2] + 1.0)
+    assert par[2] == 0.0 and np.all(plain[:, 23] == math.inf)
+    assert np.array_equal(plain[:, :2], tab[:, :2] + 1.0)
+    with pytest.raises(ValueError, match="feedforward must have shape"):
+        C.lqr_data(lqr, plan.t0, H, N, feedforward=np.zeros((N, 2)))
     with pytest.raises(TypeError, match="LQRTracking"):
         C.lqr_data(object(), plan.t0, H, N)
 
@@ -365,3 +376,4 @@ def test_sampled_correction_and_apply_equal_sampled_feedback(lqr, plant, plan, v
 def test_sampled_data_refuses_a_plain_law(plant, plan):
     with pytest.raises(TypeError, match="SampledFeedback"):
         C.sampled_data(KanayamaTracking(plant, plan), plan.t0, H, N)
+

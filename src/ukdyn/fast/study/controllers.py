@@ -476,7 +476,19 @@ def _lqr_cols(n: int, nu: int) -> tuple[int, int, int, int, int]:
     return speed, zref, gain, nrm, nrm + 3
 
 
-def lqr_data(obj: Any, t0: float, h: float, N: int, *, lead: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+def _schedule(lqr: Any, t: np.ndarray) -> np.ndarray:
+    """``LQRTracking.gain`` at every t, shape (len(t), n_u, 2n): its interpolation, elementwise (the same bits)."""
+    ts, Ks = lqr.gains
+    if len(ts) == 1:
+        return np.broadcast_to(Ks[0], (t.size, *Ks[0].shape)).copy()
+    j = np.clip(np.searchsorted(ts, t) - 1, 0, len(ts) - 2)
+    w = np.clip((t - ts[j]) / (ts[j + 1] - ts[j]), 0.0, 1.0)[:, None, None]
+    return (1 - w) * Ks[j] + w * Ks[j + 1]
+
+
+def lqr_data(
+    obj: Any, t0: float, h: float, N: int, *, lead: float | None = None, feedforward: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """Table and ``par`` of :func:`lqr_law` / :func:`lqr_correction` / :func:`lqr_sample`.
 
     Rows at t_j + lead (:func:`grid_times`): u_ff(t) (the law's feedforward on the reference,
@@ -497,6 +509,9 @@ def lqr_data(obj: Any, t0: float, h: float, N: int, *, lead: float | None = None
     lead : float, optional
         Shift of the rows (s), default the sampler's dΔt (``delay_steps * sample_time``, 0 without
         a delay or a sampler), computed as ``SampledFeedback`` does so that t_k + lead has its bits.
+    feedforward : ndarray, shape (2N + 1, n_u), optional
+        u_ff at the rows, e.g. the compiled law on the planned state; default the Python law's
+        ``feedforward`` on ``reference_state`` (exact, but ~2 ms a row for a ``FastLaw``).
     """
     from ...control.linear import LQRTracking
     from ...control.sampled import SampledFeedback
@@ -512,20 +527,36 @@ def lqr_data(obj: Any, t0: float, h: float, N: int, *, lead: float | None = None
         )
     lead = (_lead_of(sampler) if sampler is not None else 0.0) if lead is None else float(lead)
     ref = sampler.reference_state if sampler is not None else lqr.plan.state
+    plan_state = ref == lqr.plan.state  # its q'_r[:2] = (ξ̇, η̇) of reference_state: no second evaluation
     n, nu = lqr.plant.n, lqr.plant.n_inputs
     speed, zref, gain, nrm, ncol = _lqr_cols(n, nu)
     ts = grid_times(t0, h, N)
+    times = ts + lead if lead else ts
+    if feedforward is not None:
+        feedforward = np.asarray(feedforward, float)
+        if feedforward.shape != (ts.size, nu):
+            raise ValueError(f"feedforward must have shape ({ts.size}, {nu}) (u_ff at the 2N + 1 rows), got {feedforward.shape}")
     tab = np.empty((ts.size, ncol))
-    for j, tj in enumerate(ts):
-        t = float(tj) + lead if lead else float(tj)
+    Ks = _schedule(lqr, times)
+    tab[:, gain:nrm] = Ks.reshape(ts.size, -1)
+    for j in range(ts.size):
+        t = float(times[j])
         z = lqr.reference_state(t)
-        tab[j, LQR_U_FF:speed] = np.asarray(lqr.feedforward(t, z[:n], z[n:]), float)
-        tab[j, speed] = float(np.linalg.norm(np.asarray(ref(t)[1], float)[:2]))
+        if feedforward is None:
+            tab[j, LQR_U_FF:speed] = np.asarray(lqr.feedforward(t, z[:n], z[n:]), float)
+        else:
+            tab[j, LQR_U_FF:speed] = feedforward[j]
+        tab[j, speed] = float(np.linalg.norm(z[n : n + 2] if plan_state else np.asarray(ref(t)[1], float)[:2]))
         tab[j, zref:gain] = z
-        tab[j, gain:nrm] = lqr.gain(t).ravel()
         phi = float(z[2])
         tab[j, nrm], tab[j, nrm + 1] = -math.sin(phi), math.cos(phi)
-        tab[j, nrm + 2] = leb.bound(t) if leb is not None else math.inf
+        if leb is None:
+            tab[j, nrm + 2] = math.inf
+        else:  # LateralErrorBound.bound(t), from the K(t) and φ(t) above
+            K = Ks[j]
+            k_n = float(np.linalg.norm(K[:, 0] * -math.sin(phi) + K[:, 1] * math.cos(phi)))
+            k_th = float(np.linalg.norm(K[:, 2]))
+            tab[j, nrm + 2] = math.inf if k_n == 0.0 else leb.max_heading_correction * k_th / k_n
     par = np.array([n, nu, 1.0 if leb is not None else 0.0])
     return tab, par
 
