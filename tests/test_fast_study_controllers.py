@@ -373,7 +373,12 @@ def test_sampled_correction_and_apply_equal_sampled_feedback(lqr, plant, plan, v
     assert worst <= 1e-12
 
 
-def test_sampled_data_refuses_a_plain_law(plant, plan):
+def test_sampled_data_refuses_a_plain_law_and_takes_a_feedforward(plant, plan):
     with pytest.raises(TypeError, match="SampledFeedback"):
         C.sampled_data(KanayamaTracking(plant, plan), plan.t0, H, N)
-
+    sf = SampledFeedback(KanayamaTracking(plant, plan), plan.state)
+    tab, _ = C.sampled_data(sf, plan.t0, H, N)
+    given, _ = C.sampled_data(sf, plan.t0, H, N, feedforward=tab[:, :2])
+    assert np.array_equal(given, tab)
+    with pytest.raises(ValueError, match="feedforward must have shape"):
+        C.sampled_data(sf, plan.t0, H, N, feedforward=tab[1:, :2])

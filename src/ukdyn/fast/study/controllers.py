@@ -370,7 +370,9 @@ def _lead_of(sampler: Any) -> float:
     return sampler.delay_steps * sampler.sample_time if sampler.delay_steps else 0.0
 
 
-def sampled_data(sampler: Any, t0: float, h: float, N: int, *, lead: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+def sampled_data(
+    sampler: Any, t0: float, h: float, N: int, *, lead: float | None = None, feedforward: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """Table [u_ff (n_u), ||ṙ||] at t_j + lead and ``par`` (:func:`bound_params` of its bound) of a
     :class:`~ukdyn.control.SampledFeedback`, for :func:`sampled_correction` and :func:`sampled_apply`.
 
@@ -390,6 +392,9 @@ def sampled_data(sampler: Any, t0: float, h: float, N: int, *, lead: float | Non
         Steps covered (2N + 1 rows).
     lead : float, optional
         Shift of the rows (s), default the sampler's dΔt (computed as ``SampledFeedback`` does).
+    feedforward : ndarray, shape (2N + 1, n_u), optional
+        u_ff at the rows, e.g. the compiled law on the planned state; default ``sampler.feedforward``
+        (exact, but ~2 ms a row for a ``FastLaw``).
     """
     from ...control.sampled import SampledFeedback
 
@@ -397,10 +402,14 @@ def sampled_data(sampler: Any, t0: float, h: float, N: int, *, lead: float | Non
         raise TypeError(f"sampled_data needs a SampledFeedback, got {type(sampler).__name__}")
     lead = _lead_of(sampler) if lead is None else float(lead)
     ts = grid_times(t0, h, N)
+    if feedforward is not None:
+        feedforward = np.asarray(feedforward, float)
+        if feedforward.ndim != 2 or feedforward.shape[0] != ts.size:
+            raise ValueError(f"feedforward must have shape ({ts.size}, n_u) (u_ff at the 2N + 1 rows), got {feedforward.shape}")
     rows = []
-    for tj in ts:
+    for j, tj in enumerate(ts):
         t = float(tj) + lead if lead else float(tj)
-        uf = np.asarray(sampler.feedforward(t), float)
+        uf = np.asarray(sampler.feedforward(t), float) if feedforward is None else feedforward[j]
         rows.append([*uf, float(np.linalg.norm(np.asarray(sampler.reference_state(t)[1], float)[:2]))])
     tab = np.array(rows, dtype=float)
     return tab, bound_params(sampler.bound, tab.shape[1] - 1)
