@@ -53,13 +53,16 @@ the squares that the Python code writes ``x ** 2`` call libm's ``pow`` (the expo
 
 from __future__ import annotations
 
+import hashlib
 import math
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 from numba import njit
 
 __all__ = [
+    "SOURCE_HASH",
     "OK",
     "SINGULAR",
     "NON_FINITE_HEADING",
@@ -90,6 +93,10 @@ __all__ = [
     "port_data",
     "port_law",
 ]
+
+SOURCE_HASH = hashlib.sha256(Path(__file__).read_bytes()).hexdigest()[:16]
+"""Hash of this module's text: part of the cache key of any disk-cached kernel that calls these
+(numba links a callee's machine code into the caller's cache entry)."""
 
 OK = 0
 """Status of a kernel that wrote ``out`` (``Status.SUCCESS``)."""
