@@ -382,3 +382,32 @@ def test_sampled_data_refuses_a_plain_law_and_takes_a_feedforward(plant, plan):
     assert np.array_equal(given, tab)
     with pytest.raises(ValueError, match="feedforward must have shape"):
         C.sampled_data(sf, plan.t0, H, N, feedforward=tab[1:, :2])
+
+
+# --- the engine's entry point, with the compiled plant -------------------------------------------
+
+
+def test_port_law_with_the_compiled_plant_equals_python(lqr, plant, plan):
+    from ukdyn.fast.study.plant_kernel import compile_plant
+
+    pk = compile_plant(plant, backend="numba")
+    law = C.port_law(pk)
+    assert C.port_law(pk) is law  # one per plant
+    laws = [KanayamaTracking(plant, plan), DFLTracking(plant, plan), sat.LateralErrorBound(lqr)]
+    data = [C.port_data(obj, plan.t0, H, N) for obj in laws]
+    ts = C.grid_times(plan.t0, H, N)
+    rng = np.random.default_rng(21)
+    out = np.empty(2)
+    worst = 0.0
+    for _ in range(100):
+        j = int(rng.integers(0, 2 * N + 1))
+        t = float(ts[j])
+        q, qd = _state(plan, t, rng)
+        zz = np.concatenate([q, qd])
+        for obj, (tab, prm) in zip(laws, data):
+            assert law(t, j, zz, tab, prm, out) == C.OK
+            ref = obj(t, q, qd)
+            worst = max(worst, float(np.max(np.abs(out - ref)) / np.max(np.abs(ref))))
+    assert worst <= 1e-13  # the compiled plant's M, Q, B_u are within 1e-13 of ParametricPlant's
+    with pytest.raises(ValueError, match="numba plant kernels"):
+        C.port_law(compile_plant(plant, backend="python"))
