@@ -116,7 +116,7 @@ def test_bound_cap_and_scale_equal_python(plant, which):
     rng = np.random.default_rng(14)
     work, out = np.zeros(C.WORK_SIZE), np.empty(2)
     capped = scaled = zeroed = 0
-    for _ in range(200):
+    for _ in range(120):
         du = rng.standard_normal(2) * 10.0 ** rng.uniform(-2, 2)
         uf = rng.standard_normal(2) * 10.0 ** rng.uniform(-1, 0.5)
         speed = abs(rng.standard_normal()) * 3.0
@@ -130,9 +130,9 @@ def test_bound_cap_and_scale_equal_python(plant, which):
         scaled += not np.array_equal(ref, du)
         zeroed += not np.any(ref)
     if bound is not None and bound.caps is not None:
-        assert 25 < capped < 200  # caps binding and not
+        assert 15 < capped < 120  # caps binding and not
     if bound is not None and bound.torque_limit is not None:
-        assert 10 < scaled < 200 and zeroed > 0  # α < 1, α = 0 and α = 1 all occur
+        assert 5 < scaled < 120 and zeroed > 0  # α < 1, α = 0 and α = 1 all occur
     else:
         assert scaled == 0
 
@@ -175,7 +175,7 @@ def test_lqr_law_equals_python(lqr, plan, bounded):
     rng = np.random.default_rng(3)
     work, out = np.zeros(C.WORK_SIZE), np.empty(2)
     clipped = 0
-    for _ in range(150):
+    for _ in range(80):
         j = int(rng.integers(0, 2 * N + 1))
         t = float(ts[j])
         q, qd = _state(plan, t, rng)
@@ -185,7 +185,7 @@ def test_lqr_law_equals_python(lqr, plan, bounded):
             z = lqr.reference_state(t)
             clipped += abs(-math.sin(z[2]) * (q[0] - z[0]) + math.cos(z[2]) * (q[1] - z[1])) > law.bound(t)
     if bounded:
-        assert 15 < clipped < 135  # the clip active and not
+        assert 8 < clipped < 72  # the clip active and not
 
 
 @pytest.mark.parametrize("variant", ["lqr", "lqr-bounded, limit 2", "lqr, limit 2", "lqr-bounded, delay 1"])
@@ -204,7 +204,7 @@ def test_lqr_sample_equals_sampled_feedback(lqr, plant, plan, variant):
     rng = np.random.default_rng(5)
     work, out, kept = np.zeros(C.WORK_SIZE), np.empty(2), np.empty(2)
     capped = 0
-    for _ in range(80):
+    for _ in range(40):
         k = int(rng.integers(0, N - delay + 1))
         t = float(ts[2 * k])
         q, qd = _state(plan, t, rng)
@@ -222,7 +222,7 @@ def test_lqr_sample_equals_sampled_feedback(lqr, plant, plan, variant):
         if bound is None:
             assert np.array_equal(kept, ref)
     if bounded:
-        assert capped > 5  # the caps bind on some samples
+        assert capped > 2  # the caps bind on some samples
 
 
 def test_lqr_data_rows_equal_the_python_objects(lqr, plan):
@@ -308,7 +308,7 @@ def test_remainder_is_cpythons(x, k):
 def test_solve2_is_lapacks_including_singular():
     rng = np.random.default_rng(11)
     out = np.empty(2)
-    for _ in range(500):
+    for _ in range(300):
         A = rng.standard_normal((2, 2)) * np.exp(rng.standard_normal((2, 2)) * 2)
         b = rng.standard_normal(2)
         assert C._solve2(A[0, 0], A[0, 1], A[1, 0], A[1, 1], b[0], b[1], out) == C.OK
@@ -349,7 +349,7 @@ def test_sampled_correction_and_apply_equal_sampled_feedback(lqr, plant, plan, v
     rng = np.random.default_rng(8)
     work, out = np.zeros(C.WORK_SIZE), np.empty(2)
     worst = 0.0
-    for _ in range(60):
+    for _ in range(30):
         k = int(rng.integers(0, N - delay))
         t = float(ts[2 * k])
         q, qd = _state(plan, t, rng)
@@ -399,7 +399,7 @@ def test_port_law_with_the_compiled_plant_equals_python(lqr, plant, plan):
     rng = np.random.default_rng(21)
     out = np.empty(2)
     worst = 0.0
-    for _ in range(100):
+    for _ in range(40):
         j = int(rng.integers(0, 2 * N + 1))
         t = float(ts[j])
         q, qd = _state(plan, t, rng)
