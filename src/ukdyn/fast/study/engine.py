@@ -325,8 +325,8 @@ def study_kernel(controller: object, plant: ParametricPlant, *, dt: float, N: in
             name, kind = "sampled-law", S.KIND_SAMPLED_LAW
             tables["FF"] = _law_table(law, t, Zr, nu)
         else:
-            leb = None if isinstance(sf.law, LQRTracking) else sf.law  # LateralErrorBound(LQRTracking)
-            lqr = sf.law if leb is None else leb.law
+            leb: Any = None if isinstance(sf.law, LQRTracking) else sf.law  # LateralErrorBound(LQRTracking)
+            lqr: Any = sf.law if leb is None else leb.law
             law = None
             ff_law = compile_law(lqr.feedforward, plant)
             Zref = np.array([lqr.reference_state(float(tt)) for tt in t])
