@@ -24,6 +24,7 @@ from ..model import MechanicalSystem
 from ..planning import Plan
 from ..signals import replace_signals
 from .cache import source_fingerprint
+from .closed_form import closed_inputs
 from .codegen import CODEGEN_VERSION
 from .reference import signal_expressions, used_signals
 from .spec import ClosedLoopSpec
@@ -207,7 +208,8 @@ def build_spec(
     """Derive (through ukdyn's symbolic layer) and rename every expression of the closed loop.
 
     With ``solve="closed"`` (and a law) the spec also holds the law's closed-form inputs u_t
-    (Eq. (87), :attr:`ukdyn.TrackingLaw.inputs`) and the factors of their denominators that
+    (Eq. (87): :attr:`ukdyn.TrackingLaw.inputs` as a function, derived by
+    :func:`ukdyn.fast.closed_form.closed_inputs`) and the factors of their denominators that
     depend on the state (:func:`singular_factors`), the guard of that closed form.
     """
     c = system.coords
@@ -269,7 +271,7 @@ def build_spec(
         law_d["singular_rtol"] = law.singular_rtol
         law_d["input_rtol"] = law.input_rtol
         if solve == "closed":
-            u = pm(law.inputs)
+            u = pm(closed_inputs(law))
             law_d["inputs"] = u
             law_d["guard"] = sp.Matrix(singular_factors(list(u)))
     angles = [(nm, raw.xreplace(ren)) for nm, raw in angle_raw.items()]
