@@ -15,6 +15,7 @@ import ukdyn
 from ukdyn import fast
 from ukdyn.errors import ArgumentError
 from ukdyn.fast.build import cache_key, singular_factors
+from ukdyn.fast.closed_form import closed_inputs, reduce_trig_fraction
 from ukdyn.fast.printers.closed_loop import CLOSED_GUARD
 
 
@@ -42,6 +43,46 @@ def test_singular_factors_are_the_state_factors_of_the_denominators():
     q, v, p = sp.symbols("_q0 _v0 _p0", real=True)
     u = sp.Matrix([(p * v + 1) / (4 * p * sp.cos(q) ** 2), v / (q * sp.cos(q)), p + v])
     assert singular_factors(list(u)) == [sp.cos(q), q]
+
+
+def test_trig_reduction_is_the_pythagorean_identity_not_trigsimp():
+    th, a = sp.symbols("theta a", real=True)
+    s, c = sp.sin(th), sp.cos(th)
+    # a (s² + c²) / (c (1 - s²)) = a / c³; tan 2θ cos 2θ - sin 2θ = 0 (multiples expanded first)
+    assert reduce_trig_fraction(a * (s**2 + c**2) / (c * (1 - s**2))) == a / c**3
+    assert reduce_trig_fraction(sp.tan(2 * th) * sp.cos(2 * th) - sp.sin(2 * th)) == 0
+    # a numerator of degree one in sin θ, the denominator factored
+    r = reduce_trig_fraction((s**3 + s * c**2 + a) / (a * c**2 + c**3))
+    assert r == (s + a) / (c**2 * (a + c))
+    # another argument (a sum of angles): not handled here, the caller simplifies
+    assert reduce_trig_fraction(sp.sin(th + a)) is None
+
+
+def _renamed(u, coords):
+    ren = {s: sp.Symbol(f"_q{i}", real=True) for i, s in enumerate(coords.q)}
+    ren.update({s: sp.Symbol(f"_v{i}", real=True) for i, s in enumerate(coords.qd)})
+    return [e.xreplace(ren) for e in u]
+
+
+def test_closed_inputs_equal_the_laws_inputs_with_the_same_guard():
+    plant, law, _ = _cart()
+    u, ref = closed_inputs(law), law.inputs
+    assert sp.simplify(u - ref) == sp.zeros(1, 1)
+    assert singular_factors(_renamed(u, plant.coords)) == singular_factors(_renamed(ref, plant.coords)) == [
+        sp.Symbol("_q0", real=True)
+    ]
+
+
+@pytest.mark.slow
+def test_paper_closed_inputs_equal_eq_87_with_the_guard_cos_theta():
+    import ukdyn.robots
+
+    law = ukdyn.robots.unicycle_tracking().law
+    c = law.system.coords
+    u, ref = closed_inputs(law), law.inputs  # ref: the simplify route the paper study prints
+    assert [sp.simplify(sp.expand_trig(a - b)) for a, b in zip(u, ref)] == [0, 0]
+    guard = singular_factors(_renamed(u, c))
+    assert guard == singular_factors(_renamed(ref, c)) == [sp.cos(sp.Symbol("_q2", real=True))]
 
 
 def test_solve_is_checked_and_only_the_closed_key_changes():
