@@ -11,6 +11,7 @@ solvers are python-control's (``ukdyn[control]`` extra).
 
 from __future__ import annotations
 
+import contextlib
 from dataclasses import dataclass
 from functools import cached_property
 from typing import TYPE_CHECKING, Callable, Sequence, cast
@@ -393,6 +394,17 @@ def constraint_sensor(system: MechanicalSystem | NumericSystem, *, sigma: float 
     return Sensor(name=name, h=h, sigma=np.full(r0.size, float(sigma)))
 
 
+def _one_blas_thread() -> contextlib.AbstractContextManager[object]:
+    """BLAS on one thread while a gain schedule is designed: its ~100 Riccati solves of 6 x 6
+    matrices gain nothing from threads, and on a busy machine OpenBLAS's spinning threads made each
+    triangular solve take milliseconds (threadpoolctl, with the control extra; else unchanged)."""
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:  # pragma: no cover - threadpoolctl comes with the control extra
+        return contextlib.nullcontext()
+    return threadpool_limits(limits=1, user_api="blas")
+
+
 @refuses_text()
 @dataclass(frozen=True, eq=False)
 class LQRTracking:
@@ -437,6 +449,10 @@ class LQRTracking:
     @cached_property
     def gains(self) -> tuple[np.ndarray, np.ndarray]:
         """Schedule times, shape (m,), and full-state gains K T Tᵀ, shape (m, n_u, 2n)."""
+        with _one_blas_thread():
+            return self._design()
+
+    def _design(self) -> tuple[np.ndarray, np.ndarray]:
         ts = np.arange(self.plan.t0, self.t_final + self.schedule_dt / 2, self.schedule_dt)
         Ks = []
         for t in ts:
