@@ -171,7 +171,8 @@ def test_builtin_robustness_scenario_equals_robustness_study(tmp_path):
         for m in ("x_rms", "y_rms", "pos_rms", "final_error", "max_heading_error", "peak_torque",
                   "saturated_fraction", "failed"):
             assert c[m][i] == r[m], (r, m)
-    assert any("Python closed-loop rollout" in n for n in res.summary["engine"])
+    said = "compiled closed loop (ukdyn.fast.study" if ref.settings["engine"] == "fast" else "Python closed-loop rollout"
+    assert any(said in n for n in res.summary["engine"]), res.summary["engine"]
 
 
 @pytest.mark.slow

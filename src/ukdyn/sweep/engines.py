@@ -10,11 +10,12 @@ the disk cache of :func:`ukdyn.fast.cache_dir` when they are there).
   :meth:`ukdyn.fast.CompiledSystem.rollout_batch` (one batch call per few
   hundred rollouts, no per-rollout task); the batch kernels equal their single
   rollouts bit for bit, so a row does not depend on its chunk.
-* Gallery systems that bring a Python controller, and every controller of the
-  robustness study (EKF in the loop, sampled feedback, plant-model mismatch,
-  LQR), run the existing Python rollouts inside the worker
-  (:func:`ukdyn.simulate`, :func:`ukdyn.control.rollout`); the report says so
-  (:func:`engine_notes`).  They are not yet batch kernels.
+* The robustness study's controllers (EKF in the loop, sampled feedback,
+  plant-model mismatch, LQR, the baselines) run case by case in the compiled
+  closed loop of :mod:`ukdyn.fast.study` when it covers the study (numba
+  present), else the Python :func:`ukdyn.control.rollout`; gallery systems that
+  bring a Python controller run :func:`ukdyn.simulate` inside the worker.  The
+  report says which (:func:`engine_notes`).
 
 A rollout that fails or diverges is a row with its status (:data:`STATUS`),
 never an exception that loses the chunk.
@@ -402,6 +403,12 @@ class RobustnessJob:
             what.append(f"plant-model mismatch {dict(d.parameter_scale)}")
         if d.torque_limit:
             what.append("torque saturation")
+        if getattr(self.ctx, "engine", "python") == "fast":
+            return [
+                f"controller {c!r}: compiled closed loop (ukdyn.fast.study, numba) inside the worker, one case at a "
+                f"time ({', '.join(what) or 'closed loop'}); the same rows as ukdyn.control.rollout's to ~1e-13"
+                for c in self.controllers
+            ]
         return [
             f"controller {c!r}: Python closed-loop rollout (ukdyn.control.rollout) inside the worker, one case "
             f"at a time on one core — {_WHY.get(c, 'a Python closed loop')} "
