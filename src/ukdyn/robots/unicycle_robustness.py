@@ -797,8 +797,9 @@ def robustness_study(
         (numba; the closed loop of :func:`ukdyn.control.rollout` with the same
         statuses, the states to rounding), ``"python"`` with ``rollout_fn``;
         ``"auto"`` is ``"fast"`` when numba is importable, ``rollout_fn`` is
-        :func:`ukdyn.control.rollout` and the engine runs every controller and
-        perturbation of the study, else ``"python"``.  The settings record
+        :func:`ukdyn.control.rollout`, the engine runs every controller and
+        perturbation of the study and the study is large enough to repay the
+        loop's first compile (:data:`AUTO_COMPILE_SECONDS`), else ``"python"``.  The settings record
         the engine used (``engine``) and, for a fall-back, why (``engine_note``).
 
     Returns
@@ -835,6 +836,7 @@ def robustness_study(
         declare_noise=declare_noise,
         progress=progress,
         engine=engine,
+        runs=runs,
     )
     setups = ctx.setups
     global _CASE_CONTEXT
@@ -910,6 +912,7 @@ def build_study_context(
     declare_noise: bool = True,
     progress: bool = False,
     engine: str = "auto",
+    runs: int | None = None,
 ) -> StudyContext:
     """Validate the options of a robustness study and build its plant, estimators and controllers.
 
@@ -949,6 +952,12 @@ def build_study_context(
         Phase messages on stderr.
     engine : {"auto", "fast", "python"}
         As :func:`robustness_study`.
+    runs : int, optional
+        Monte-Carlo runs the context will serve, for ``engine="auto"`` only: a
+        study whose Python rollouts would cost less than compiling the loop
+        (:data:`AUTO_PYTHON_STEP_SECONDS` per RK4 step against
+        :data:`AUTO_COMPILE_SECONDS` per plan and controller) runs in Python.
+        None: a large study.
 
     Returns
     -------
@@ -1029,7 +1038,9 @@ def build_study_context(
         "accel_std": accel_std,
         "declared": declared,
     }
-    used, note = _resolve_engine(engine, setups, rollout_fn)
+    if runs is not None and (isinstance(runs, bool) or not isinstance(runs, (int, np.integer)) or runs < 0):
+        raise ArgumentError(f"runs must be an integer >= 0 or None, got {runs!r:.40}")
+    used, note = _resolve_engine(engine, setups, rollout_fn, runs)
     _say(progress, f"engine: {used}" + (f" ({note})" if note else ""))
     options["engine"] = used
     if note:
@@ -1053,10 +1064,25 @@ ENGINES = ("auto", "fast", "python")
 """Engines of :func:`robustness_study`: the compiled loop of :mod:`ukdyn.fast.study` or ``rollout_fn``."""
 
 
-def _resolve_engine(engine: str, setups: list, rollout_fn: Callable) -> tuple[str, str]:
+AUTO_PYTHON_STEP_SECONDS = 4e-3
+"""Cost of one RK4 step of :func:`ukdyn.control.rollout` in a study (s; 3.9 s per 1000-step rollout
+measured with the EKF on a 2-core machine), for ``engine="auto"``."""
+AUTO_COMPILE_SECONDS = 30.0
+"""Cost of numba's first compile of the study loop for one plan and controller (s; 25-50 s measured
+from an empty cache), for ``engine="auto"``: a study whose Python rollouts cost less runs in Python."""
+
+
+def _resolve_engine(engine: str, setups: list, rollout_fn: Callable, runs: int | None = None) -> tuple[str, str]:
     """The engine a study runs on and, when ``"auto"`` falls back to Python, why."""
     if engine == "python":
         return "python", ""
+    if engine == "auto" and runs is not None and rollout_fn is rollout:
+        python = max((runs + 1) * su.N * AUTO_PYTHON_STEP_SECONDS for su in setups)
+        if python < AUTO_COMPILE_SECONDS:
+            return "python", (
+                f"compiled loop not used: a small study (about {python:.2g} s of Python rollouts per plan and "
+                f"controller, less than the loop's first compile, ~{AUTO_COMPILE_SECONDS:g} s); engine='fast' forces it"
+            )
     why: list[str] = []
     if rollout_fn is not rollout:
         why.append("a custom rollout_fn")

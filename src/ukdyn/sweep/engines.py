@@ -355,6 +355,7 @@ class RobustnessJob:
             kappa=ct["kappa"],
             accel_std=ct["accel_std"],
             max_heading_correction=ct.get("max_heading_correction"),
+            runs=int(st["runs"]),
         )
         self.metrics = list(st["metrics"])
 
