@@ -15,6 +15,7 @@ import sympy as sp
 from sympy.core.function import AppliedUndef
 from sympy.matrices.exceptions import NonInvertibleMatrixError
 
+from ..expressions import as_expr
 from ..inverse import TrackingLaw
 from ..symbolic import simplify_matrix, symbolic_udwadia_kalaba
 from ..tracking_derivation import TrackingDerivation
@@ -53,7 +54,7 @@ def reduce_trig_fraction(e: sp.Basic) -> sp.Basic | None:
         The numerator (of degree ≤ 1 in each sin θ) over the factored denominator, common factors
         cancelled; None when ``e`` has a trigonometric argument of another kind.
     """
-    e = _expand_angles(sp.sympify(e))
+    e = _expand_angles(as_expr(e, "e"))  # never sympify: text is refused, not evaluated
     subs: dict[sp.Basic, sp.Symbol] = {}
     relations: list[tuple[sp.Symbol, sp.Symbol]] = []
     if any(isinstance(x, sp.tan) or not x.args[0].is_Symbol for x in e.atoms(sp.sin, sp.cos, sp.tan)):
