@@ -371,3 +371,24 @@ def _import(path: Path, source: str) -> ModuleType:
         del sys.modules[name]
         raise
     return mod
+
+
+def memory_module(key: str, backend: str, src: str) -> ModuleType:
+    """The generated module ``src`` run in memory, for when the cache directory is refused.
+
+    Parameters
+    ----------
+    key, backend : str
+        Its cache key and flavour (they name the module).
+    src : str
+        ukdyn's own code generation from SymPy objects (never user text), the same text that
+        the cached path verifies and runs; an in-memory module gets no numba disk cache.
+
+    Returns
+    -------
+    module
+    """
+    mod = ModuleType(f"ukdyn_fast_k_{key}_{backend}_nocache")
+    exec(compile(src, f"<ukdyn.fast {key}>", "exec"), mod.__dict__)
+    mod._UKDYN_SOURCE = src  # type: ignore[attr-defined]
+    return mod

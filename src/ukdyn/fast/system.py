@@ -107,16 +107,7 @@ def _flavour(mod: ModuleType, frm: str, key: str, backend: str, cache: bool) -> 
         raise RuntimeError("ukdyn.fast: the generated module has no header of its backend")
     new_src = src.replace(old, header(backend), 1)
     out = (_cache.load_module(key, backend) or _cache.write_module(key, backend, new_src)) if cache else None
-    return out if out is not None else _memory_module(key, backend, new_src)
-
-
-def _memory_module(key: str, backend: str, src: str) -> ModuleType:
-    mod = ModuleType(f"ukdyn_fast_k_{key}_{backend}_nocache")
-    # the source is ukdyn's own code generation from SymPy objects (never user text), the
-    # same text that the cached path verifies and runs; an in-memory module gets no numba disk cache
-    exec(compile(src, f"<ukdyn.fast {key}>", "exec"), mod.__dict__)
-    mod._UKDYN_SOURCE = src  # type: ignore[attr-defined]
-    return mod
+    return out if out is not None else _cache.memory_module(key, backend, new_src)
 
 
 @dataclass(frozen=True, eq=False, kw_only=True)
@@ -787,7 +778,7 @@ def compile_system(
             # None when the cache directory is refused (a CacheWarning says why): run the source uncached
             mod = _cache.write_module(key, mod_be, src)
         if mod is None:
-            mod = _memory_module(key, mod_be, src)
+            mod = _cache.memory_module(key, mod_be, src)
     timings["load"] = time.perf_counter() - w1
     crun = None
     if c_path:

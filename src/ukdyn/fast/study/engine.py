@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import hashlib
 import math
-import types
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
@@ -131,11 +130,7 @@ def _engine(plant: PlantKernels, law: LawKernel | None) -> Any:
             "",
         ]
     )
-    mod = _cache.load_module(key, be) or _cache.write_module(key, be, text)
-    if mod is None:  # the cache directory is refused: run the text uncached
-        mod = types.ModuleType(f"ukdyn_fast_{key}_{be}_nocache")
-        # ukdyn's own text (the loop of _engine_src), never user input
-        exec(compile(text, f"<ukdyn.fast.study {key}>", "exec"), mod.__dict__)
+    mod = _cache.load_module(key, be) or _cache.write_module(key, be, text) or _cache.memory_module(key, be, text)
     g = mod.__dict__
     g["_plant_rhs"] = plant.rhs
     g["_plant_jac"] = plant.jacobian_z

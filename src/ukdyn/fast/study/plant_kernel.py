@@ -314,11 +314,7 @@ def compile_plant(plant: ParametricPlant, *, backend: str = "auto") -> PlantKern
     if memo is not None:
         return memo
     src, key = plant_source(plant, be)
-    mod = _cache.load_module(key, be) or _cache.write_module(key, be, src)
-    if mod is None:  # the cache directory is refused: run the text uncached
-        mod = ModuleType(f"ukdyn_fast_{key}_{be}_nocache")
-        # ukdyn's own code generation from SymPy objects (never user text), as ukdyn.fast.system does
-        exec(compile(src, f"<ukdyn.fast.study {key}>", "exec"), mod.__dict__)
+    mod = _cache.load_module(key, be) or _cache.write_module(key, be, src) or _cache.memory_module(key, be, src)
     m: Any = mod
     out = PlantKernels(
         rhs=m.rhs,
