@@ -93,6 +93,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="worker processes for the Monte-Carlo runs (default: one per CPU; 1 = in this process)",
     )
     parser.add_argument(
+        "--engine",
+        choices=("auto", "fast", "python"),
+        default="auto",
+        help="where each case's closed loop runs: 'fast' the compiled study loop (numba; compiles once, then "
+        "milliseconds per rollout), 'python' the Python rollouts (seconds each), 'auto' the compiled loop unless "
+        "the study is small enough that compiling would cost more",
+    )
+    parser.add_argument(
         "--scheduler",
         metavar="ADDRESS",
         default=None,
@@ -229,6 +237,7 @@ def run(args: argparse.Namespace) -> int:
         kappa=args.kappa,
         max_heading_correction=args.max_heading_correction,
         window=_window(args.window),
+        engine=args.engine,
     )
     n_cases = len(trajs) * (args.runs + 1)
     phase(

@@ -356,6 +356,7 @@ class RobustnessJob:
             accel_std=ct["accel_std"],
             max_heading_correction=ct.get("max_heading_correction"),
             runs=int(st["runs"]),
+            engine=st.get("engine", "auto"),
         )
         self.metrics = list(st["metrics"])
 

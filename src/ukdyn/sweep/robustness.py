@@ -84,6 +84,7 @@ def robustness_scenario(
     max_heading_correction: float | None = None,
     histories: bool = True,
     chunk_size: int | None = None,
+    engine: str = "auto",
 ) -> Scenario:
     """The robustness scenario of these study options (validated in full).
 
@@ -110,6 +111,11 @@ def robustness_scenario(
         the study's figures).
     chunk_size : int, optional
         Cases per chunk (default: chosen from the study size).
+    engine : {"auto", "fast", "python"}
+        Where each case's closed loop runs: the compiled study loop
+        (:mod:`ukdyn.fast.study`), the Python rollouts, or ``"auto"`` (as
+        :func:`ukdyn.control.robustness_study`).  Written to the scenario only
+        when it is not ``"auto"``.
 
     Returns
     -------
@@ -159,6 +165,8 @@ def robustness_scenario(
     }
     if chunk_size is not None:
         study["chunk_size"] = chunk_size
+    if engine != "auto":  # the default keeps the scenario (and its fingerprint) as before
+        study["engine"] = engine
     ctrl: dict = {
         "names": list(controllers),
         "omega": gain(omega),

@@ -21,6 +21,7 @@ The schema (every key optional unless marked)::
     window = [2.0, 5.0]        # robustness: window of pos_rms
     include_ideal = true       # robustness: also the unperturbed case
     histories = false          # robustness: store every rollout's error history (and run 0's path)
+    engine = "auto"            # robustness: "auto", "fast" (compiled loop) or "python" (rollouts)
 
     [model]                    # exactly one of robot / gallery / entry_point
     robot = "unicycle"         # the paper's robot (Section 3)
@@ -144,6 +145,8 @@ ROBUSTNESS_CONTROLLERS = (
 validating a scenario imports no model code (tests/test_sweep_schema.py keeps the two equal)."""
 DISTRIBUTIONS = ("normal", "uniform")
 KINDS = ("tracking", "robustness")
+STUDY_ENGINES = ("auto", "fast", "python")
+"""Engines of a robustness study (:func:`ukdyn.robots.unicycle_robustness.build_study_context`'s ``engine``)."""
 ROBOTS = ("unicycle",)
 BUILTIN_TRAJECTORIES = ("ellipse", "eight")
 
@@ -334,7 +337,7 @@ MAX_RUNS = 10**9
 """Upper bound of ``study.runs`` (per trajectory and controller): a sweep of more runs is refused
 at validation, before any work."""
 
-_STUDY = ("kind", "name", "runs", "seed", "dt", "t_final", "chunk_size", "metrics", "window", "include_ideal", "histories")
+_STUDY = ("kind", "name", "runs", "seed", "dt", "t_final", "chunk_size", "metrics", "window", "include_ideal", "histories", "engine")
 _MODEL = ("robot", "gallery", "entry_point", "parameters")
 _TRAJ = ("builtin", "name", "xi", "eta", "time_law", "heading", "t0")
 _CTRL = ("names", "omega", "zeta", "kappa", "max_heading_correction", "accel_std")
@@ -449,6 +452,11 @@ def _check(data: dict, ck: _Checker) -> None:
             ck.bad("study.window", f"{w} must overlap the run (0, {T}] s")
     if "include_ideal" in st and kind != "robustness":
         ck.bad("study.include_ideal", "include_ideal is a setting of robustness studies")
+    if "engine" in st:
+        if kind != "robustness":
+            ck.bad("study.engine", "engine is a setting of robustness studies (the tracking study runs ukdyn.fast batch kernels)")
+        else:
+            ck.string(st, "engine", "study.engine", choices=STUDY_ENGINES)
     if "histories" in st:
         if not isinstance(st["histories"], bool):
             ck.bad("study.histories", f"must be true or false, got {st['histories']!r}")
