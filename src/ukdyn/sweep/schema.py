@@ -337,7 +337,20 @@ MAX_RUNS = 10**9
 """Upper bound of ``study.runs`` (per trajectory and controller): a sweep of more runs is refused
 at validation, before any work."""
 
-_STUDY = ("kind", "name", "runs", "seed", "dt", "t_final", "chunk_size", "metrics", "window", "include_ideal", "histories", "engine")
+_STUDY = (
+    "kind",
+    "name",
+    "runs",
+    "seed",
+    "dt",
+    "t_final",
+    "chunk_size",
+    "metrics",
+    "window",
+    "include_ideal",
+    "histories",
+    "engine",
+)
 _MODEL = ("robot", "gallery", "entry_point", "parameters")
 _TRAJ = ("builtin", "name", "xi", "eta", "time_law", "heading", "t0")
 _CTRL = ("names", "omega", "zeta", "kappa", "max_heading_correction", "accel_std")
