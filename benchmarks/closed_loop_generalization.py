@@ -5,7 +5,10 @@ Six plans (a circle, a faster eight, a rounded square, a 5-turn spiral, an S, a
 wheel radius +5 % and half track −5 %; 5 mm / 5 mrad pose noise through the EKF;
 a 5 N side push at 0.1 m ahead of the axle; a 20 cm / 0.3 rad start; the same
 start with 2 N m torque limits; one step of actuation delay).  A run whose
-position error exceeds 1 m counts as diverged.  Writes a CSV with one row per
+position error exceeds 1 m counts as diverged.  A plan whose own feedforward
+needs more torque than the case's limit (``planned_torque``) is marked
+infeasible: no controller can track it, and it is left out of the comparison.
+``--seeds 0,1,2`` repeats every case with other draws of the noise.  Writes a CSV with one row per
 (case, plan, controller) and prints, per case, which controller has the lowest
 position RMS and the worst of each controller.
 
@@ -21,10 +24,12 @@ import csv
 import math
 import sys
 import time
+import warnings
 
 import sympy as sp
 
 from ukdyn.control import Disturbances, robustness_study
+from ukdyn.errors import UnrealizableTrajectoryWarning
 from ukdyn.planning import GAMMA, T, Path, Plan, TimeLaw, eight_path
 
 CONTROLLERS = ("regular", "regular-bounded", "lqr", "lqr-bounded", "kanayama", "dfl")
@@ -68,10 +73,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--trajectories", default=",".join(p.name for p in plans()),
                     help="comma-separated plan names (default all six)")
     ap.add_argument("--workers", type=int, default=1)
+    ap.add_argument("--seeds", default="0", help="comma-separated seeds of the runs (default 0)")
+    ap.add_argument("--engine", default="auto", choices=("auto", "fast", "python"))
     ap.add_argument("--out", default="closed_loop_generalization.csv")
     a = ap.parse_args(argv)
     ctrls = tuple(c for c in a.controllers.split(",") if c)
-    cols = ["case", "trajectory", "controller", "pos_rms", "final_error", "max_error", "peak_torque", "effort",
+    cols = ["case", "seed", "trajectory", "controller", "pos_rms", "final_error", "max_error", "peak_torque", "effort",
             "settling_time", "saturation_time", "diverged", "failed"]
     wanted = [x for x in a.trajectories.split(",") if x]
     known = {p.name: p for p in plans()}
@@ -79,55 +86,66 @@ def main(argv: list[str] | None = None) -> int:
     if unknown:
         ap.error(f"unknown trajectories {unknown}; choose from {sorted(known)}")
     trajs = [known[x] for x in wanted]
+    seeds = [int(x) for x in a.seeds.split(",") if x]
     rows = []
+    infeasible: set[tuple[str, str]] = set()  # (case, plan) whose feedforward exceeds the torque limit
     t_start = time.perf_counter()
     with open(a.out, "w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(cols)
         for case in a.cases.split(","):
             dist = CASES[case]
-            res = robustness_study(trajectories=[(p, a.t_final) for p in trajs], runs=1, seed=0, disturbances=dist,
-                                   controllers=ctrls, t_final=a.t_final, dt=a.dt, include_ideal=False,
-                                   workers=a.workers)
-            for r in res.rows:
-                row = {**r, "case": case}
-                rows.append(row)
-                w.writerow([row[c] for c in cols])
-            fh.flush()
-            sys.stderr.write(f"  {case}: done at {time.perf_counter() - t_start:.0f} s\n")
+            for seed in seeds:
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore", UnrealizableTrajectoryWarning)  # recorded in the settings
+                    res = robustness_study(trajectories=[(p, a.t_final) for p in trajs], runs=1, seed=seed,
+                                           disturbances=dist, controllers=ctrls, t_final=a.t_final, dt=a.dt,
+                                           include_ideal=False, workers=a.workers, engine=a.engine)
+                infeasible |= {(case, nm) for nm in res.settings.get("infeasible", [])}
+                for r in res.rows:
+                    row = {**r, "case": case, "seed": seed}
+                    rows.append(row)
+                    w.writerow([row[c] for c in cols])
+                fh.flush()
+                sys.stderr.write(f"  {case} seed {seed}: done at {time.perf_counter() - t_start:.0f} s\n")
+    for case, nm in sorted(infeasible):
+        print(f"infeasible: {case}/{nm} (its feedforward alone exceeds the torque limit; left out of the comparison)")
     print(f"{'case':20s} {'trajectory':16s} " + " ".join(f"{c:>16s}" for c in ctrls) + "   (pos_rms m / peak N m)")
-    for case in a.cases.split(","):
-        for p in trajs:
-            cells = []
-            for c in ctrls:
-                r = next(x for x in rows if x["case"] == case and x["trajectory"] == p.name and x["controller"] == c)
-                cells.append("diverged" if r["failed"] else f"{r['pos_rms']:.2e}/{r['peak_torque']:.2g}")
-            print(f"{case:20s} {p.name:16s} " + " ".join(f"{x:>16s}" for x in cells))
+    keys = [(case, p.name, seed) for case in a.cases.split(",") for p in trajs for seed in seeds]
+    for case, nm, seed in keys:
+        cells = []
+        for c in ctrls:
+            r = next(x for x in rows if (x["case"], x["trajectory"], x["seed"], x["controller"]) == (case, nm, seed, c))
+            cells.append("diverged" if r["failed"] else f"{r['pos_rms']:.2e}/{r['peak_torque']:.2g}")
+        label = nm + ("*" if (case, nm) in infeasible else "") + (f" s{seed}" if len(seeds) > 1 else "")
+        print(f"{case:20s} {label:16s} " + " ".join(f"{x:>16s}" for x in cells))
+    feasible = [k for k in keys if k[:2] not in infeasible]
     wins = {c: 0 for c in ctrls}
-    for case in a.cases.split(","):
-        for p in trajs:
-            rs = [x for x in rows if x["case"] == case and x["trajectory"] == p.name]
-            best = min(rs, key=lambda x: (x["failed"], x["pos_rms"] if math.isfinite(x["pos_rms"]) else 1e300))
-            wins[best["controller"]] += 1
-    print("lowest position RMS (of", len(a.cases.split(",")) * len(trajs), "case x plan):", wins)
+    def of(case: str, nm: str, seed: int) -> dict[str, dict]:
+        return {x["controller"]: x for x in rows if (x["case"], x["trajectory"], x["seed"]) == (case, nm, seed)}
+
+    for k in feasible:
+        best = min(of(*k).values(), key=lambda x: (x["failed"], x["pos_rms"] if math.isfinite(x["pos_rms"]) else 1e300))
+        wins[best["controller"]] += 1
+    print("lowest position RMS (of", len(feasible), "feasible case x plan x seed):", wins)
     ours = [c for c in ("regular", "regular-bounded", "lqr-bounded") if c in ctrls]
     base = [c for c in ("kanayama", "dfl") if c in ctrls]
     if ours and base:
         tally: dict[str, list[str]] = {"lower": [], "tie": [], "higher": []}
-        for case in a.cases.split(","):
-            for p in trajs:
-                rs = {x["controller"]: x for x in rows if x["case"] == case and x["trajectory"] == p.name}
+        for case, nm, seed in feasible:
+            rs = of(case, nm, seed)
 
-                def best(names: list[str]) -> float:
-                    v = [rs[c]["pos_rms"] for c in names if not rs[c]["failed"] and math.isfinite(rs[c]["pos_rms"])]
-                    return min(v) if v else math.inf
+            def best(names: list[str]) -> float:
+                v = [rs[c]["pos_rms"] for c in names if not rs[c]["failed"] and math.isfinite(rs[c]["pos_rms"])]
+                return min(v) if v else math.inf
 
-                o, b = best(ours), best(base)
-                key = "tie" if o == b else ("lower" if o < b else "higher")
-                tally[key].append(f"{case}/{p.name}")
+            o, b = best(ours), best(base)
+            key = "tie" if o == b else ("lower" if o < b else "higher")
+            tally[key].append(f"{case}/{nm}" + (f"/s{seed}" if len(seeds) > 1 else ""))
         print(f"best of {ours} vs best of {base}: lower on {len(tally['lower'])}, tie on {len(tally['tie'])}"
               f" {tally['tie']}, higher on {len(tally['higher'])} {tally['higher']}")
-    print("diverged runs:", {c: int(sum(x["failed"] for x in rows if x["controller"] == c)) for c in ctrls})
+    ok = [x for x in rows if (x["case"], x["trajectory"]) not in infeasible]
+    print("diverged runs on feasible plans:", {c: int(sum(x["failed"] for x in ok if x["controller"] == c)) for c in ctrls})
     print(f"wrote {a.out} in {time.perf_counter() - t_start:.0f} s")
     return 0
 

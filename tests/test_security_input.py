@@ -224,6 +224,7 @@ BASELINE = {
     "ukdyn.control.computed_torque": lambda F: dict(plant=F.plant, t=0.0, q=F.plan.state(0.0)[0],
                                                     qd=F.plan.state(0.0)[1], a_v=0.0, a_w=0.0),
     "ukdyn.control.make_controller": lambda F: dict(name="kanayama", plan=F.plan, plant=F.plant),
+    "ukdyn.control.planned_torque": lambda F: dict(plan=F.plan, plant=F.plant, times=np.zeros(1)),
     "ukdyn.control.unicycle_channels": lambda F: dict(R=0.1, L=0.3),
     "ukdyn.control.ExtendedKalmanFilter": lambda F: dict(step=F.ekf.step, sensors=(F.sensor,), process_cov=np.eye(6)),
     "ukdyn.control.FastLaw": lambda F: dict(law=F.law, reference=F.plan.reference),

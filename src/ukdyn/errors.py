@@ -9,6 +9,7 @@ from __future__ import annotations
 
 __all__ = [
     "UkdynError",
+    "UnrealizableTrajectoryWarning",
     "ArgumentError",
     "ShapeError",
     "NonFiniteError",
@@ -149,6 +150,11 @@ class SingularConfigurationError(UkdynError, ValueError):
 class UnrealizableTrajectoryError(UkdynError, ValueError):
     """The actuators cannot produce the generalized force a prescribed motion
     needs: B_u u = Q_t has no solution (residual given in the message)."""
+
+
+class UnrealizableTrajectoryWarning(UserWarning):
+    """A study runs a plan its actuators cannot follow (e.g. its feedforward torque exceeds the
+    torque limit): the runs go ahead, and are expected to diverge."""
 
 
 class ExpressionError(UkdynError, ValueError):

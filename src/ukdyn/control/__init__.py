@@ -68,6 +68,7 @@ if TYPE_CHECKING:  # pragma: no cover -- for type checkers only; at run time see
         REGULAR_GAINS,
         StudyResult,
         make_controller,
+        planned_torque,
         robustness_study,
         write_study,
     )
@@ -131,6 +132,7 @@ __all__ = [
     "UNICYCLE_CORRECTION_CAPS",
     "computed_torque",
     "make_controller",
+    "planned_torque",
     "unicycle_channels",
     "LateralErrorBound",
     "LQR_HEADING_CORRECTION",
@@ -150,6 +152,7 @@ _CASE_STUDY = {
             "REGULAR_GAINS",
             "StudyResult",
             "make_controller",
+            "planned_torque",
             "robustness_study",
             "write_study",
         ),

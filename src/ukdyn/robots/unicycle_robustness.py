@@ -31,7 +31,7 @@ from ..control.closed_loop import (
 from ..control.linear import LQRTracking
 from ..control.plant import FastLaw, ParametricPlant
 from ..control.sampled import SampledFeedback
-from ..errors import ArgumentError
+from ..errors import ArgumentError, UnrealizableTrajectoryWarning
 from ..validation import refuses_text
 from .unicycle import unicycle
 from .unicycle_laws import paper_law, regular_law, travel_direction
@@ -48,6 +48,7 @@ __all__ = [
     "robustness_study",
     "write_study",
     "make_controller",
+    "planned_torque",
     "default_plant",
     "TRAJECTORIES",
     "CONTROLLERS",
@@ -1040,6 +1041,21 @@ def build_study_context(
     }
     if runs is not None and (isinstance(runs, bool) or not isinstance(runs, (int, np.integer)) or runs < 0):
         raise ArgumentError(f"runs must be an integer >= 0 or None, got {runs!r:.40}")
+    if disturbances.torque_limit is not None:
+        options["planned_peak_torque"], infeasible = {}, []
+        for su in setups:
+            peak, at = planned_torque(su.plan, plant, su.plan.t0 + dt * np.arange(su.N + 1), p_true)
+            options["planned_peak_torque"][su.name] = peak
+            if not peak <= disturbances.torque_limit:
+                infeasible.append(su.name)
+                warnings.warn(
+                    f"trajectory {su.name!r} needs {peak:.3g} N m at t = {at:.3g} s on the perturbed plant (its "
+                    f"feedforward alone), above the torque limit of {disturbances.torque_limit:g} N m: no controller "
+                    "can track it; its runs are expected to diverge (slow the time law or raise the limit)",
+                    UnrealizableTrajectoryWarning,
+                    stacklevel=2,
+                )
+        options["infeasible"] = infeasible
     used, note = _resolve_engine(engine, setups, rollout_fn, runs)
     _say(progress, f"engine: {used}" + (f" ({note})" if note else ""))
     options["engine"] = used
@@ -1058,6 +1074,52 @@ def build_study_context(
         options=options,
         engine=used,
     )
+
+
+@refuses_text()
+def planned_torque(plan: Plan, plant: ParametricPlant, times: np.ndarray, parameters: np.ndarray | None = None) -> tuple[float, float]:
+    """Largest wheel torque the plan itself needs: the exact feedforward on the planned motion.
+
+    On the planned state (q_r, q'_r) the inputs that give the planned forward
+    and yaw accelerations v̇_r, ω̇_r solve Tᵀ B_u u = Tᵀ (M q̈_r − Q)
+    (Eqs. (81)–(84) with no tracking error; :func:`~ukdyn.control.baselines.computed_torque`).
+    A torque limit below this peak makes the plan unrealizable for every
+    controller: tracking it must fail, whatever the feedback.
+
+    Parameters
+    ----------
+    plan : Plan
+        The planned motion (Eqs. (52)–(57)).
+    plant : ParametricPlant
+        The unicycle model.
+    times : ndarray, shape (N,)
+        Times (s) at which the feedforward is evaluated.
+    parameters : ndarray, shape (n_p,), optional
+        Parameters of the plant in ``plant.parameter_names`` order (default nominal):
+        the true plant's for what the actuators must deliver.
+
+    Returns
+    -------
+    (float, float)
+        The peak max_i |u_i| (N m) and the time (s) where it occurs.
+    """
+    from ..control.baselines import computed_torque, reference_velocities
+
+    if not isinstance(plan, Plan):
+        raise ArgumentError(f"plan must be a ukdyn.Plan, got {type(plan).__name__}")
+    ts = np.asarray(times, dtype=float).reshape(-1)
+    if ts.size == 0 or not np.all(np.isfinite(ts)):
+        raise ArgumentError("times must be a non-empty array of finite times (s)")
+    peak, at = 0.0, float(ts[0])
+    for t in ts:
+        r = reference_velocities(plan, float(t))
+        q = np.array([r["xi"], r["eta"], r["phi"]])
+        qd = np.array([r["xi_d"], r["eta_d"], r["w"]])
+        u = computed_torque(plant, float(t), q, qd, r["v_d"], r["w_d"], parameters)
+        m = float(np.max(np.abs(u)))
+        if not m <= peak:  # also a NaN, which the caller sees
+            peak, at = m, float(t)
+    return peak, at
 
 
 ENGINES = ("auto", "fast", "python")
@@ -1136,6 +1198,9 @@ def study_settings(context: StudyContext, runs: int) -> dict:
     }
     if o.get("engine_note"):
         settings["engine_note"] = o["engine_note"]
+    if "planned_peak_torque" in o:  # with a torque limit: what each plan needs, and the plans it makes infeasible
+        settings["planned_peak_torque"] = dict(o["planned_peak_torque"])
+        settings["infeasible"] = list(o["infeasible"])
     same_window = len({su.window for su in ctx.setups}) == 1
     if not same_window or any(su.t_final != ctx.t_final for su in ctx.setups):
         settings["per_trajectory"] = {
