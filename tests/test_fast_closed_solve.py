@@ -73,6 +73,25 @@ def test_closed_inputs_equal_the_laws_inputs_with_the_same_guard():
     ]
 
 
+def test_closed_inputs_of_a_shifted_angle_take_the_simplify_route():
+    """A pendulum whose gravity acts at sin(θ - α) (α a parameter): the trigonometric argument is not a
+    plain angle, so reduce_trig_fraction declines and closed_inputs simplifies; the result is still the
+    law's u = m l² ξ'' + m g l sin(ξ - α) on the path θ = ξ(t) (the analytic inverse dynamics)."""
+    c = ukdyn.coordinates("theta")
+    th, t = c.q[0], c.t
+    m, g, l, al = sp.symbols("m g l alpha", positive=True)
+    plant = ukdyn.MechanicalSystem(coords=c, mass_matrix=sp.Matrix([[m * l**2]]),
+                                   forces=sp.Matrix([-m * g * l * sp.sin(th - al)]), input_matrix=sp.Matrix([[1]]),
+                                   parameters={"m": 1.5, "g": 9.81, "l": 0.7, "alpha": 0.3})
+    xi = sp.Function("xi")(t)
+    law = ukdyn.TrackingLaw(system=plant, trajectory=(ukdyn.HolonomicConstraint([th - xi], name="theta"),))
+    u = closed_inputs(law)
+    assert reduce_trig_fraction(sp.expand(u[0])) is None  # the fallback was needed
+    on_path = u[0].subs({th: xi, c.qd[0]: xi.diff(t)}).doit()
+    assert sp.simplify(on_path - (m * l**2 * xi.diff(t, 2) + m * g * l * sp.sin(xi - al))) == 0
+    assert sp.simplify(u - law.inputs) == sp.zeros(1, 1)
+
+
 @pytest.mark.slow
 def test_paper_closed_inputs_equal_eq_87_with_the_guard_cos_theta():
     import ukdyn.robots

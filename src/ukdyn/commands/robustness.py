@@ -46,7 +46,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default="paper,regular,lqr",
         help="comma list of paper, paper-stabilized, regular (sampled feedforward + feedback), "
         "regular-continuous, lqr (feedforward + sampled discrete LQR), regular-bounded, "
-        "lqr-bounded (capped corrections), kanayama, dfl (classic baselines)",
+        "lqr-bounded (capped corrections), kanayama, dfl (classic baselines), or all",
     )
     parser.add_argument("--mass-error", type=_relative_error, default=0.10, help="relative plant error of m")
     parser.add_argument("--inertia-error", type=_relative_error, default=0.10, help="relative plant error of I_zz")
@@ -117,9 +117,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _controller_list(text: str) -> tuple[str, ...]:
-    """'paper,regular': known, distinct controller names, at least one."""
+    """'paper,regular': known, distinct controller names, at least one ('all': every controller)."""
     from ..robots.unicycle_robustness import ALL_CONTROLLERS
 
+    if text.strip() == "all":
+        return tuple(ALL_CONTROLLERS)
     names = [c.strip() for c in text.split(",")]
     names = [c for c in names if c]
     if not names:
