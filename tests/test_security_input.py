@@ -352,6 +352,15 @@ def _call_limited(fn, kwargs, seconds=20):
 
 
 SLOW_BASELINES = {"robustness_study"}  # a whole (one-run) study: about 10 s
+CACHE_MUTATORS = {"clear_cache"}
+"""Callables that delete kernel-cache entries: they run on a temporary cache, never on the user's (the
+suite used to empty the developer's and CI's cache, so every later compile started cold)."""
+
+
+def _isolate(name: str, tmp_path, monkeypatch) -> None:
+    monkeypatch.chdir(tmp_path)
+    if _short(name) in CACHE_MUTATORS:
+        monkeypatch.setenv("UKDYN_CACHE_DIR", str(tmp_path / "kernel-cache"))
 
 
 @pytest.mark.parametrize("name", [pytest.param(k, marks=pytest.mark.slow) if _short(k) in SLOW_BASELINES else k
@@ -359,7 +368,7 @@ SLOW_BASELINES = {"robustness_study"}  # a whole (one-run) study: about 10 s
 def test_baseline_is_a_valid_call(name, tmp_path, monkeypatch):
     """The baselines are real calls: each one runs without error, so a refusal below is caused
     by the hostile parameter and not by an unrelated bad argument."""
-    monkeypatch.chdir(tmp_path)
+    _isolate(name, tmp_path, monkeypatch)
     _call_limited(CALLABLES[name], BASELINE[name](_F), seconds=60)
 
 
@@ -391,9 +400,29 @@ def attack(func: str, obj, base: dict, param: str, text_ok: bool) -> list[str]:
 
 @pytest.mark.parametrize("func, param", CASES, ids=[f"{f}-{p}" for f, p in CASES])
 def test_hostile_text_never_runs(func, param, tmp_path, monkeypatch):
-    monkeypatch.chdir(tmp_path)
+    _isolate(func, tmp_path, monkeypatch)
     problems = attack(func, CALLABLES[func], BASELINE[func](_F), param, _is_text_parameter(func, param))
     assert not problems, "\n".join(problems)
+
+
+@pytest.mark.filterwarnings("ignore::DeprecationWarning")  # SymPy: non-Expr objects in a Matrix
+def test_the_cache_mutators_leave_the_users_cache_alone(tmp_path, monkeypatch):
+    from ukdyn import fast
+
+    monkeypatch.setenv("UKDYN_CACHE_DIR", str(tmp_path / "users-cache"))
+    real = fast.cache_dir()
+    real.mkdir(mode=0o700, parents=True, exist_ok=True)
+    entry = real / "k_sentinel_python.py"
+    entry.write_text("x = 1\n")
+    entry.with_suffix(".idx").write_text("{}")
+    for name in sorted(k for k in CALLABLES if _short(k) in CACHE_MUTATORS):
+        with monkeypatch.context() as m:
+            _isolate(name, tmp_path, m)
+            _call_limited(CALLABLES[name], BASELINE[name](_F))
+    assert entry.is_file(), "a baseline call emptied the configured kernel cache"
+    assert CACHE_MUTATORS <= {_short(k) for k in CALLABLES}
+    fast.clear_cache()  # not isolated: the sentinel goes, so the check above can fail
+    assert not entry.exists()
 
 
 @pytest.mark.filterwarnings("ignore::DeprecationWarning")  # SymPy: non-Expr objects in a Matrix
