@@ -731,7 +731,8 @@ def robustness_distribution_figure(res, *, fig: "Figure | None" = None) -> "Figu
     ctrls = list(res.settings["controllers"])
     window = res.settings["window"]
     # distribution of the windowed position RMS
-    fig = _figure(fig, (6.2 * len(trajs), 4.4))
+    many = len(ctrls) > 4  # labels turned and the panels widened, so that nine controllers stay legible
+    fig = _figure(fig, (max(6.2, 0.85 * len(ctrls) + 1.5) * len(trajs), 5.0 if many else 4.4))
     axes = fig.subplots(1, len(trajs), squeeze=False)
     for ax, tr in zip(axes[0], trajs):
         data, labels, empty = [], [], []
@@ -747,15 +748,20 @@ def robustness_distribution_figure(res, *, fig: "Figure | None" = None) -> "Figu
                 empty.append((k + 1, n))
         ax.boxplot(data, tick_labels=labels)
         ax.set_yscale("log")
+        if many:
+            ax.tick_params(axis="x", labelrotation=35, labelsize=8)
+            for lab in ax.get_xticklabels():
+                lab.set_horizontalalignment("right")
+                lab.set_rotation_mode("anchor")
         for pos, n in empty:
             ax.text(
                 pos,
                 0.5,
-                f"all {n} runs\ndiverged",
+                f"all {n}\ndiverged" if many else f"all {n} runs\ndiverged",
                 transform=ax.get_xaxis_transform(),
                 ha="center",
                 va="center",
-                fontsize=9,
+                fontsize=7 if many else 9,
                 color="C3",
                 bbox={"boxstyle": "round,pad=0.3", "fc": "white", "ec": "C3"},
             )

@@ -1077,7 +1077,9 @@ def build_study_context(
 
 
 @refuses_text()
-def planned_torque(plan: Plan, plant: ParametricPlant, times: np.ndarray, parameters: np.ndarray | None = None) -> tuple[float, float]:
+def planned_torque(
+    plan: Plan, plant: ParametricPlant, times: np.ndarray, parameters: np.ndarray | None = None
+) -> tuple[float, float]:
     """Largest wheel torque the plan itself needs: the exact feedforward on the planned motion.
 
     On the planned state (q_r, q'_r) the inputs that give the planned forward
