@@ -262,3 +262,30 @@ def test_declared_noise_lqr_weights_by_speed(plant):
     a = make_controller("lqr-bounded", plan, plant=plant, position_noise=1e-3, t_final=0.3).law.law
     b = make_controller("lqr-bounded", plan, plant=plant, Q=LQR_Q, R=3e5 * LQR_R, t_final=0.3).law.law
     np.testing.assert_allclose(a.gain(0.1), b.gain(0.1), rtol=1e-6, atol=1e-9 * np.abs(b.gain(0.1)).max())
+
+
+def _lqr_of(controller):
+    law = controller.law
+    return getattr(law, "law", law)  # SampledFeedback(LateralErrorBound(LQRTracking)) or of LQRTracking
+
+
+def test_noisy_gains_only_without_a_declared_model_error(plant):
+    """Declared noise lowers the bounded designs' bandwidth only while the declared model error is at most
+    NOISY_MAX_UNCERTAINTY: their Q (lqr-bounded) and their ω, κ (regular-bounded) are the defaults above it."""
+    from ukdyn.robots import unicycle_robustness as ur
+
+    plan = ukdyn.planning.paper_ellipse()
+    noisy = ur.make_controller("lqr-bounded", plan, plant=plant, position_noise=5e-3, t_final=0.2)
+    exact = ur.make_controller("lqr-bounded", plan, plant=plant, position_noise=5e-3, t_final=0.2,
+                               model_uncertainty=ur.NOISY_MAX_UNCERTAINTY)
+    off = ur.make_controller("lqr-bounded", plan, plant=plant, position_noise=5e-3, t_final=0.2, model_uncertainty=0.1)
+    np.testing.assert_array_equal(_lqr_of(noisy).Q, ur.NOISY_LQR_Q[0][1])
+    np.testing.assert_array_equal(_lqr_of(exact).Q, ur.NOISY_LQR_Q[0][1])
+    np.testing.assert_array_equal(_lqr_of(off).Q, ur.LQR_Q)
+    with pytest.raises(ukdyn.errors.ArgumentError, match="model_uncertainty must be a relative error >= 0"):
+        ur.make_controller("lqr-bounded", plan, plant=plant, model_uncertainty=-0.1)
+    ctx = ur.build_study_context(trajectories=("ellipse",), controllers=("kanayama",), engine="python")
+    assert ctx.options["declared"]["model_uncertainty"] == pytest.approx(0.1)  # COMBINED: m, I_zz +10 %
+    blind = ur.build_study_context(trajectories=("ellipse",), controllers=("kanayama",), engine="python",
+                                   declare_mismatch=False)
+    assert blind.options["declared"]["model_uncertainty"] == 0.0

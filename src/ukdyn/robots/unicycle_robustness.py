@@ -62,6 +62,7 @@ __all__ = [
     "BOUNDED_LATERAL_RATE",
     "NOISY_REGULAR_GAINS",
     "NOISY_LQR_Q",
+    "NOISY_MAX_UNCERTAINTY",
     "SLOW_PLAN_GAINS",
 ]
 
@@ -95,7 +96,8 @@ lateral error clipped so that the heading correction it implies stays within
 :data:`~ukdyn.control.saturation.LQR_HEADING_CORRECTION`
 (:class:`~ukdyn.control.saturation.LateralErrorBound`, no wind-up of the heading loop).  On slow plans
 ``regular-bounded`` uses :data:`SLOW_PLAN_GAINS`; under declared pose noise ``regular-bounded`` and
-``lqr-bounded`` use :data:`NOISY_REGULAR_GAINS` and :data:`NOISY_LQR_Q`.  ``kanayama``, ``dfl``:
+``lqr-bounded`` use :data:`NOISY_REGULAR_GAINS` and :data:`NOISY_LQR_Q`, unless a model error above
+:data:`NOISY_MAX_UNCERTAINTY` is declared too.  ``kanayama``, ``dfl``:
 :data:`BASELINES`."""
 COMBINED = Disturbances(
     parameter_scale={"m": 1.1, "I_zz": 1.1}, lateral=0.05, heading=0.05, position_noise=1e-3, heading_noise=1e-3
@@ -221,6 +223,14 @@ bandwidth scales as (Q/R)^(1/4), ≈ 23× lower) but better conditioned (with R 
 Schur reordering of the discrete Riccati solve fails on a 0.1 m/s plan).  Faster plans: 10³× lower
 position and heading weights and 100× higher velocity weights relative to the position weights (more damping)."""
 
+NOISY_MAX_UNCERTAINTY = 0.02
+"""Largest declared relative model uncertainty (``model_uncertainty`` of :func:`make_controller`) under
+which the ``-bounded`` designs switch to their low-bandwidth noisy gains (:data:`NOISY_REGULAR_GAINS`,
+:data:`NOISY_LQR_Q`).  They have no integral action: a lower bandwidth passes less pose noise to the
+wheels but rejects a model error less.  With 5 mm noise and an exact model the noisy ``lqr-bounded``
+tracks the spiral to 1.1 mm against 3.6 mm with the default Q; with m and I_zz 10 % off and 1 mm noise
+(the combined perturbation) it tracks the ellipse to 14.7 mm against 0.81 mm (8 runs each)."""
+
 SLOW_PLAN_GAINS: dict[str, float] = {"max_speed": 0.5, "tangent_blend": 0.0, "max_heading_correction": 1.3, "kappa_rate": 20.0}
 """``regular-bounded`` on slow plans (median planned speed at most ``max_speed``, m/s): the tangential
 error is measured along the reference tangent (``tangent_blend`` λ = 0 of :func:`regular_law`), the
@@ -232,6 +242,11 @@ corrects at up to v tan c (0.36 m/s for c = 1.3 rad at 0.1 m/s).  c stays below 
 the heading transient (the first two rows of A_t are singular at |θ − φ| = π/2 for λ = 0)."""
 
 _PLANT: list = []
+
+
+def _mismatch(d: Disturbances) -> float:
+    """Largest relative error |scale - 1| of the plant's parameters (0 for an exact model)."""
+    return max((abs(float(v) - 1.0) for v in d.parameter_scale.values()), default=0.0)
 
 
 def _typical_speed(plan: Plan, t_final: float) -> float:
@@ -268,6 +283,7 @@ def make_controller(
     position_noise: float = 0.0,
     tangent_blend: float | None = None,
     slow_plan_gains: Mapping[str, float] | None = SLOW_PLAN_GAINS,
+    model_uncertainty: float = 0.0,
 ):
     """A controller of the study for any plan of the unicycle (names: :data:`ALL_CONTROLLERS`).
 
@@ -305,7 +321,13 @@ def make_controller(
         ``regular-bounded`` caps ω, κ and ``kappa_rate`` at
         :data:`NOISY_REGULAR_GAINS` on plans up to its ``max_speed`` (less
         noise passed to the wheels), and ``lqr-bounded`` uses the state
-        weight of :data:`NOISY_LQR_Q` for the plan's speed (unless Q is given).
+        weight of :data:`NOISY_LQR_Q` for the plan's speed (unless Q is given),
+        both only while ``model_uncertainty`` is at most :data:`NOISY_MAX_UNCERTAINTY`.
+    model_uncertainty : float
+        Declared relative error of the model's parameters (e.g. 0.1 for m and
+        I_zz known to ±10 %).  Above :data:`NOISY_MAX_UNCERTAINTY` the
+        ``-bounded`` designs keep their default bandwidth under noise: it
+        rejects the model error, which the low-bandwidth noisy gains do not.
     tangent_blend : float, optional
         λ of :func:`regular_law` (1: the robot's tangent, 0: the reference
         tangent); default 1, or :data:`SLOW_PLAN_GAINS`'s on a slow plan.
@@ -348,6 +370,11 @@ def make_controller(
     bounded = name.endswith("-bounded")
     if not (isinstance(position_noise, (int, float)) and math.isfinite(position_noise) and position_noise >= 0):
         raise ArgumentError(f"position_noise must be a standard deviation >= 0 (m), got {position_noise!r}")
+    if isinstance(model_uncertainty, bool) or not (
+        isinstance(model_uncertainty, (int, float)) and math.isfinite(model_uncertainty) and model_uncertainty >= 0
+    ):
+        raise ArgumentError(f"model_uncertainty must be a relative error >= 0 (0.1 = ±10 %), got {model_uncertainty!r}")
+    noisy = position_noise > 0 and model_uncertainty <= NOISY_MAX_UNCERTAINTY  # the low-bandwidth gains apply
     if slow_plan_gains is not None and not (
         isinstance(slow_plan_gains, Mapping) and set(SLOW_PLAN_GAINS) <= set(slow_plan_gains)
     ):
@@ -360,7 +387,7 @@ def make_controller(
         tangent_blend = sg["tangent_blend"] if tangent_blend is None else tangent_blend
         max_heading_correction = sg["max_heading_correction"] if max_heading_correction is None else max_heading_correction
         kappa_rate = None if kappa_rate is None else max(kappa_rate, sg["kappa_rate"])
-    if name == "regular-bounded" and position_noise > 0 and speed <= NOISY_REGULAR_GAINS["max_speed"]:
+    if name == "regular-bounded" and noisy and speed <= NOISY_REGULAR_GAINS["max_speed"]:
         g = NOISY_REGULAR_GAINS
         omega = (
             (min(omega[0], g["omega"]), min(omega[1], g["omega"])) if isinstance(omega, (tuple, list)) else min(omega, g["omega"])
@@ -400,7 +427,7 @@ def make_controller(
     ff = FastLaw(regular_law(direction=travel_direction(plan)), plan.reference)
     if Q is None:
         Q = LQR_Q
-        if name == "lqr-bounded" and position_noise > 0:
+        if name == "lqr-bounded" and noisy:
             Q = next(Qb for vmax, Qb in NOISY_LQR_Q if speed <= vmax)
     lqr = LQRTracking(
         plant=plant,
@@ -747,6 +774,7 @@ def robustness_study(
     correction_caps: tuple[float, float] | None = None,
     declare_noise: bool = True,
     engine: str = "auto",
+    declare_mismatch: bool = True,
 ) -> StudyResult:
     """Run every controller on the ideal case and on ``runs`` perturbed cases per trajectory.
 
@@ -802,6 +830,10 @@ def robustness_study(
         perturbation of the study and the study is large enough to repay the
         loop's first compile (:data:`AUTO_COMPILE_SECONDS`), else ``"python"``.  The settings record
         the engine used (``engine``) and, for a fall-back, why (``engine_note``).
+    declare_mismatch : bool
+        Tell the designs how far the plant's parameters are off (the largest
+        |scale − 1| of ``disturbances.parameter_scale``, ``model_uncertainty``
+        of :func:`make_controller`); False designs as if the model were exact.
 
     Returns
     -------
@@ -838,6 +870,7 @@ def robustness_study(
         progress=progress,
         engine=engine,
         runs=runs,
+        declare_mismatch=declare_mismatch,
     )
     setups = ctx.setups
     global _CASE_CONTEXT
@@ -914,6 +947,7 @@ def build_study_context(
     progress: bool = False,
     engine: str = "auto",
     runs: int | None = None,
+    declare_mismatch: bool = True,
 ) -> StudyContext:
     """Validate the options of a robustness study and build its plant, estimators and controllers.
 
@@ -959,6 +993,8 @@ def build_study_context(
         (:data:`AUTO_PYTHON_STEP_SECONDS` per RK4 step against
         :data:`AUTO_COMPILE_SECONDS` per plan and controller) runs in Python.
         None: a large study.
+    declare_mismatch : bool
+        As :func:`robustness_study`.
 
     Returns
     -------
@@ -994,6 +1030,7 @@ def build_study_context(
         "torque_limit": disturbances.torque_limit if declare_torque_limit else None,
         "delay_steps": disturbances.delay_steps if declare_delay else 0,
         "position_noise": disturbances.position_noise if declare_noise else 0.0,
+        "model_uncertainty": _mismatch(disturbances) if declare_mismatch else 0.0,
     }
     setups = []
     for nm, plan, T in trajs:
