@@ -70,8 +70,11 @@ def test_study_does_not_depend_on_the_number_of_workers():
 def test_write_study_atomic_and_refuses_existing(tmp_path):
     res = _small(1)
     out = write_study(res, tmp_path / "out", figures=True)
-    assert sorted(p.name for p in out.iterdir()) == [".ukdyn-output", "error_distribution.png", "error_vs_time.png",
-                                                      "paths.png", "report.html", "results.csv", "summary.json"]
+    assert sorted(p.name for p in out.iterdir()) == [".ukdyn-output", "error_distribution.png", "error_distribution.svg",
+                                                      "error_vs_time.png", "error_vs_time.svg", "paths.png", "paths.svg",
+                                                      "report.html", "results.csv", "summary.json"]
+    svg = (out / "paths.svg").read_bytes()
+    assert svg.startswith(b"<?xml") and b"<dc:date>" not in svg  # no time stamp: the same bytes on every run
     summ = json.loads((out / "summary.json").read_text())
     assert summ["summary"]["ellipse/regular"]["runs"] == 2
     with pytest.raises(FileExistsError):

@@ -110,7 +110,8 @@ def test_robustness_figures_say_when_every_run_diverged(tmp_path):
     paths = plotting.robustness_paths_figure(s)
     labels = [t.get_text() for t in paths.axes[0].get_legend().get_texts()]
     assert "paper (run 0) — leaves the frame" in labels
-    assert plotting.robustness_figures(s, tmp_path) == ["error_vs_time.png", "paths.png", "error_distribution.png"]
+    assert plotting.robustness_figures(s, tmp_path) == ["error_vs_time.png", "error_vs_time.svg", "paths.png", "paths.svg",
+                                                        "error_distribution.png", "error_distribution.svg"]
 
 
 def test_robustness_legend_counts_bounded_runs():

@@ -558,7 +558,7 @@ def _divergence_limit(res) -> float:
 
 
 def robustness_figures(res, out: Path, *, floor: float = 1e-12) -> list[str]:
-    """``error_vs_time.png``, ``paths.png``, ``error_distribution.png`` of a robustness study.
+    """``error_vs_time``, ``paths`` and ``error_distribution`` of a robustness study, each as PNG and SVG.
 
     Runs that diverged (non-finite, or position error above :data:`DIVERGED` m) are left
     out of the bands and boxes and counted in the legends; a controller whose every run
@@ -575,7 +575,7 @@ def robustness_figures(res, out: Path, *, floor: float = 1e-12) -> list[str]:
     Returns
     -------
     list of str
-        The file names written.
+        The file names written (each PNG followed by its SVG).
     """
     names = []
     for fig, name in (
@@ -583,8 +583,10 @@ def robustness_figures(res, out: Path, *, floor: float = 1e-12) -> list[str]:
         (robustness_paths_figure(res), "paths.png"),
         (robustness_distribution_figure(res), "error_distribution.png"),
     ):
+        svg = Path(name).with_suffix(".svg").name
+        fig.savefig(out / svg, bbox_inches="tight", metadata={"Date": None})  # no time stamp: same bytes per run
         save_png(fig, out / name, dpi=110)
-        names.append(name)
+        names += [name, svg]
     return names
 
 

@@ -1334,7 +1334,11 @@ def _report(res: StudyResult, out: Path, figures: list[str]) -> str:
         "error_distribution.png": "distribution of the windowed position RMS",
     }
     write_html_report(
-        out, "ukdyn robustness study", [ReportFigure(out / f, caps.get(f, f)) for f in figures], [table], res.settings
+        out,
+        "ukdyn robustness study",
+        [ReportFigure(out / f, caps.get(f, f)) for f in figures if f.endswith(".png")],
+        [table],
+        res.settings,
     )
     return "report.html"
 
