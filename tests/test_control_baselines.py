@@ -55,6 +55,19 @@ def test_baselines_are_exact_on_the_plan_and_converge(plant, cls):
     assert not m.failed and m.final_error < 0.01 * m.max_error
 
 
+@pytest.mark.parametrize("cls", [KanayamaTracking, DFLTracking])
+@pytest.mark.parametrize("bad", [(2, math.inf), (0, math.nan), (5, -math.inf)])
+def test_baselines_give_nan_on_a_non_finite_state(plant, cls, bad):
+    """math.cos(inf) raises ValueError, which would have ended a whole study; the law returns NaN and the
+    rollout stops that run with NON_FINITE (as the compiled port does)."""
+    plan = ukdyn.paper_ellipse()
+    q, qd = (np.array(x, float) for x in plan.state(0.5))
+    z = np.concatenate([q, qd])
+    z[bad[0]] = bad[1]
+    u = cls(plant, plan)(0.5, z[:3], z[3:])
+    assert u.shape == (2,) and np.all(np.isnan(u))
+
+
 def test_baseline_gains_checked(plant):
     plan = ukdyn.paper_ellipse()
     with pytest.raises(GainDesignError, match="K_y"):

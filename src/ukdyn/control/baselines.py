@@ -105,6 +105,11 @@ def _positive(name: str, gains: Mapping[str, float], keys: tuple[str, ...]) -> d
     return {k: float(gains[k]) for k in keys}
 
 
+def _finite_state(q: np.ndarray, qd: np.ndarray) -> bool:
+    """Every coordinate and velocity finite (math.cos of an infinite heading raises ValueError)."""
+    return bool(np.all(np.isfinite(q)) and np.all(np.isfinite(qd)))
+
+
 def reference_velocities(plan: Plan, t: float) -> dict[str, float]:
     """Planned pose, v_r, v̇_r, ω_r, ω̇_r and ṙ, r̈ at t (module docstring)."""
     r = plan.evaluate(float(t))
@@ -216,7 +221,9 @@ class KanayamaTracking:
         return v_c, w_c, v_c_d, w_c_d
 
     def __call__(self, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
-        """u, shape (2,)."""
+        """u, shape (2,); NaN for a non-finite state (the rollout then stops with ``NON_FINITE``)."""
+        if not _finite_state(q, qd):
+            return np.full(2, np.nan)
         v_c, w_c, v_c_d, w_c_d = self.commands(t, q, qd)
         th = q[2]
         v = math.cos(th) * qd[0] + math.sin(th) * qd[1]
@@ -272,7 +279,9 @@ class DFLTracking:
         return self._jerk_fn(float(t))
 
     def __call__(self, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
-        """u, shape (2,)."""
+        """u, shape (2,); NaN for a non-finite state (the rollout then stops with ``NON_FINITE``)."""
+        if not _finite_state(q, qd):
+            return np.full(2, np.nan)
         Kp, Kd = self.gains["K_p"], self.gains["K_d"]
         r = reference_velocities(self.plan, t)
         th = q[2]
