@@ -840,7 +840,14 @@ def robustness_study(
     StudyResult
         Its rows carry :data:`METRICS`; a run whose position error exceeds
         ``disturbances.divergence_error`` is stopped and counts as failed and
-        diverged.
+        diverged.  With a torque limit, ``settings`` also holds each plan's
+        ``planned_peak_torque`` (:func:`planned_torque` on the perturbed plant) and the
+        ``infeasible`` plans, whose feedforward alone exceeds the limit.
+
+    Warns
+    -----
+    UnrealizableTrajectoryWarning
+        For each infeasible plan (its runs still go ahead).
     """
     if isinstance(runs, bool) or not isinstance(runs, (int, np.integer)) or not 1 <= runs <= MAX_RUNS:
         raise ArgumentError(
