@@ -35,7 +35,7 @@ from ..io import _protected
 from .layout import Layout
 from .schema import Scenario
 
-__all__ = ["FORMAT", "ChunkStore", "MissingDependencyError", "read_results", "require_pyarrow"]
+__all__ = ["FORMAT", "ChunkStore", "MissingDependencyError", "ResultReader", "read_results", "require_pyarrow"]
 
 FORMAT = "ukdyn-sweep/1"
 _ROW_GROUP = 1 << 16
@@ -310,6 +310,66 @@ class ChunkStore:
             raise
 
 
+def _manifest_of(out: Path) -> dict:
+    try:
+        return json.loads((out / "manifest.json").read_text())
+    except FileNotFoundError:
+        raise FileNotFoundError(f"{out} holds no sweep (no manifest.json); run `ukdyn sweep SCENARIO --out {out}`") from None
+
+
+def _result_files(out: Path, man: dict) -> list[Path]:
+    """``results.parquet`` of a complete sweep, else the chunk files present (in chunk order)."""
+    if (out / "results.parquet").is_file() and man.get("complete"):
+        return [out / "results.parquet"]
+    files = sorted((out / "chunks").glob("chunk-*.parquet"))
+    if not files:
+        raise FileNotFoundError(f"{out} holds no chunks yet")
+    return files
+
+
+class ResultReader:
+    """The stored rows of a sweep directory, read a few columns and one row group at a time.
+
+    The same rows as :func:`read_results` (``results.parquet``, else the chunks
+    present, in order), but never the whole table: memory is one row group
+    (at most ``_ROW_GROUP`` rows) of the columns asked for.
+
+    Parameters
+    ----------
+    out : str or os.PathLike
+        The sweep's output directory.
+
+    Attributes
+    ----------
+    manifest : dict
+    schema : pyarrow.Schema
+    num_rows : int
+
+    Raises
+    ------
+    FileNotFoundError
+        ``out`` holds no sweep manifest, or no rows yet.
+    """
+
+    def __init__(self, out: str | os.PathLike) -> None:
+        _, pq = require_pyarrow()
+        self.out = Path(out)
+        self.manifest = _manifest_of(self.out)
+        self.files = _result_files(self.out, self.manifest)
+        self.schema = pq.read_schema(self.files[0])
+        self.num_rows = sum(pq.ParquetFile(f).metadata.num_rows for f in self.files)
+
+    def batches(self, columns: list[str]):
+        """Record batches of ``columns``, in row order, one row group at a time."""
+        _, pq = require_pyarrow()
+        for f in self.files:
+            pf = pq.ParquetFile(f)
+            if pf.schema_arrow != self.schema:
+                raise ValueError(f"{f} does not have the columns of {self.files[0]}; remove it and rerun the sweep")
+            for g in range(pf.num_row_groups):  # (iter_batches buffers several row groups: 4x the memory)
+                yield from pf.read_row_group(g, columns=columns, use_threads=False).to_batches()
+
+
 def read_results(out: str | os.PathLike):
     """The result table of a sweep directory: ``results.parquet``, else the chunks present (in order).
 
@@ -330,13 +390,8 @@ def read_results(out: str | os.PathLike):
     """
     pa, pq = require_pyarrow()
     out = Path(out)
-    try:
-        man = json.loads((out / "manifest.json").read_text())
-    except FileNotFoundError:
-        raise FileNotFoundError(f"{out} holds no sweep (no manifest.json); run `ukdyn sweep SCENARIO --out {out}`") from None
-    if (out / "results.parquet").is_file() and man.get("complete"):
-        return pq.read_table(out / "results.parquet"), man
-    files = sorted((out / "chunks").glob("chunk-*.parquet"))
-    if not files:
-        raise FileNotFoundError(f"{out} holds no chunks yet")
+    man = _manifest_of(out)
+    files = _result_files(out, man)
+    if files[0].name == "results.parquet":
+        return pq.read_table(files[0]), man
     return pa.concat_tables([pq.read_table(f) for f in files]).combine_chunks(), man
