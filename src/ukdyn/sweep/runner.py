@@ -226,6 +226,7 @@ def run_sweep(
         except BaseException as exc:
             bar.close()
             be.close()
+            store.abort()
             if isinstance(exc, OSError) or not isinstance(exc, Exception):  # Ctrl-C, a full disk: as they are
                 raise
             # a chunk that failed after its retries, a lost cluster

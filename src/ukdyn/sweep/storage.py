@@ -15,7 +15,9 @@ disk); after a machine crash a chunk that did not reach the disk whole has no
 readable Parquet footer or the wrong row count, and is recomputed.  Restarted with the same
 scenario, :class:`ChunkStore` finds the chunks that are there (checked against their row count) and only the missing ones are
 computed; the final table is the chunks concatenated in chunk order, so it is
-bit-identical to an uninterrupted run.
+bit-identical to an uninterrupted run.  It is written while the chunks arrive
+(each chunk appended once all before it are in, from the table just stored, not
+read back), so little of it is left for the end of the run.
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ import json
 import os
 import shutil
 import tempfile
+import time
 from pathlib import Path
 from typing import Any
 
@@ -39,6 +42,7 @@ __all__ = ["FORMAT", "ChunkStore", "MissingDependencyError", "ResultReader", "re
 
 FORMAT = "ukdyn-sweep/1"
 _ROW_GROUP = 1 << 16
+_MANIFEST_EVERY = 1.0  # seconds between rewrites of the manifest while chunks arrive
 
 
 class MissingDependencyError(UkdynError, ImportError):
@@ -69,12 +73,16 @@ def _atomic_bytes(path: Path, data: bytes) -> None:
 
 
 def _atomic_parquet(path: Path, table) -> str:
-    """Write a table atomically; returns the file's SHA-256."""
+    """Write a chunk's table atomically; returns the file's SHA-256.
+
+    Without dictionary encoding: the columns of a chunk are mostly distinct floats, for which it
+    costs half of the write's CPU and makes the file larger (``results.parquet`` keeps the default).
+    """
     _, pq = require_pyarrow()
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     os.close(fd)
     try:
-        pq.write_table(table, tmp, compression="zstd", row_group_size=_ROW_GROUP)
+        pq.write_table(table, tmp, compression="zstd", row_group_size=_ROW_GROUP, use_dictionary=False)
         return _publish(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
@@ -158,6 +166,8 @@ class ChunkStore:
         self.chunk_dir = self.out / "chunks"
         self.manifest_path = self.out / "manifest.json"
         self.resumed = False
+        self._final: _FinalTable | None = None
+        self._manifest_written = 0.0
         if self.out.is_symlink():
             raise OutputPathError(f"output path {self.out} is a symbolic link; give the directory itself or a new path")
         why = _protected(Path(os.path.abspath(self.out)).resolve())
@@ -223,6 +233,7 @@ class ChunkStore:
 
     def _write_manifest(self) -> None:
         _atomic_bytes(self.manifest_path, json.dumps(self.manifest, indent=1).encode())
+        self._manifest_written = time.monotonic()
 
     def _clear(self) -> None:
         foreign = sorted(
@@ -264,50 +275,144 @@ class ChunkStore:
             raise RuntimeError(f"chunk {c} has {table.num_rows} rows, expected {self.layout.rows_in_chunk(c)}")
         digest = _atomic_parquet(self.chunk_path(c), table)
         self.manifest["chunks"][str(c)] = {"rows": table.num_rows, "sha256": digest}
-        self._write_manifest()
+        # the manifest's chunk list is a record (a restart finds the chunks by their files): rewritten
+        # at most once a second, and by finalize
+        if time.monotonic() - self._manifest_written >= _MANIFEST_EVERY:
+            self._write_manifest()
+        if self._final is None:
+            self._final = _FinalTable(self)
+        try:
+            self._final.add(c, table)
+        except BaseException:
+            self._final = None  # (removed its temporary file); finalize starts over from the chunk files
+            raise
 
     def finalize(self, notes: list[str]) -> Path:
-        """Concatenate the chunks (in order) into ``results.parquet``; mark the manifest complete."""
+        """Complete ``results.parquet`` (the chunks in order); mark the manifest complete."""
         missing = sorted(set(range(self.layout.n_chunks)) - self.done())
         if missing:
             raise RuntimeError(f"cannot finalize {self.out}: chunks {missing[:10]} are missing")
-        digest = self._concatenate(self.out / "results.parquet")
+        final, self._final = self._final or _FinalTable(self), None
+        digest = final.finish()
+        for c in range(self.layout.n_chunks):  # chunks of a run killed before its manifest was rewritten
+            if str(c) not in self.manifest["chunks"]:
+                p = self.chunk_path(c)
+                self.manifest["chunks"][str(c)] = {
+                    "rows": self.layout.rows_in_chunk(c),
+                    "sha256": hashlib.sha256(p.read_bytes()).hexdigest(),
+                }
         self.manifest.update(complete=True, results_sha256=digest, engine=notes)
         self._write_manifest()
         return self.out / "results.parquet"
 
-    def _concatenate(self, path: Path) -> str:
-        """Stream the chunks into one file, in row groups of exactly ``_ROW_GROUP`` rows.
-
-        One chunk is in memory at a time (memory flat in the number of
-        rollouts), and the row groups do not follow the chunk boundaries, so
-        the file is byte-identical for every chunk size.  Returns its SHA-256.
-        """
-        pa, pq = require_pyarrow()
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-        os.close(fd)
+    def abort(self) -> None:
+        """Drop the partly written final table (the chunks on disk are kept)."""
+        final, self._final = self._final, None
+        if final is not None:
+            final.abort()
         try:
-            writer: Any = None  # a pyarrow ParquetWriter once the first chunk is read
-            buf: list = []
-            nbuf = 0
-            for c in range(self.layout.n_chunks):
-                t = pq.read_table(self.chunk_path(c))
-                if writer is None:
-                    writer = pq.ParquetWriter(tmp, t.schema, compression="zstd")
-                buf.append(t)
-                nbuf += t.num_rows
-                while nbuf >= _ROW_GROUP:
-                    whole = pa.concat_tables(buf).combine_chunks()
-                    writer.write_table(whole.slice(0, _ROW_GROUP), row_group_size=_ROW_GROUP)
-                    rest = whole.slice(_ROW_GROUP)
-                    buf, nbuf = [rest], rest.num_rows
-            if nbuf:
-                writer.write_table(pa.concat_tables(buf).combine_chunks(), row_group_size=_ROW_GROUP)
-            writer.close()
-            return _publish(tmp, path)
+            self._write_manifest()  # the chunks written since its last rewrite
+        except OSError:  # a full disk: the chunks are found by their files anyway
+            pass
+
+
+class _FinalTable:
+    """``results.parquet`` written while the chunks arrive: the chunks in order, in row groups of
+    exactly ``_ROW_GROUP`` rows, to a temporary file renamed into place by :meth:`finish`.
+
+    A chunk is appended as soon as every chunk before it is in: computed ones from the table just
+    written (not read back), ones of an earlier run from their file.  Chunks that finish out of
+    order (Dask) wait in memory, at most those in flight.  The row groups do not follow the chunk
+    boundaries, so the file is byte-identical for every chunk size, backend and restart.
+    """
+
+    def __init__(self, store: ChunkStore) -> None:
+        self.store = store
+        self.path = store.out / "results.parquet"
+        fd, self.tmp = tempfile.mkstemp(prefix=f".{self.path.name}.", suffix=".tmp", dir=store.out)
+        os.close(fd)
+        self.next = 0
+        self.pending: dict[int, Any] = {}
+        self.writer: Any = None  # a pyarrow ParquetWriter once the first chunk is in
+        self.schema: Any = None
+        self.buf: list = []
+        self.nbuf = 0
+
+    def _on_disk(self, c: int):
+        """Chunk c from its file, if it is there whole (else None: it is still to be computed)."""
+        _, pq = require_pyarrow()
+        p = self.store.chunk_path(c)
+        try:
+            if pq.ParquetFile(p).metadata.num_rows != self.store.layout.rows_in_chunk(c):
+                return None
+        except Exception:  # noqa: BLE001 - missing or unreadable: recomputed, it arrives later
+            return None
+        return pq.read_table(p)
+
+    def add(self, c: int | None = None, table=None) -> None:
+        """Chunk ``c`` is stored (``table``: its rows); append every chunk that is now next in order."""
+        if c is not None:
+            self.pending[c] = table
+        try:
+            while self.next < self.store.layout.n_chunks:
+                t = self.pending.pop(self.next, None)
+                if t is None:
+                    t = self._on_disk(self.next)
+                    if t is None:
+                        return
+                self._append(t)
+                self.next += 1
         except BaseException:
-            Path(tmp).unlink(missing_ok=True)
+            self.abort()
             raise
+
+    def _append(self, t) -> None:
+        _, pq = require_pyarrow()
+        if self.writer is None:
+            # the schema as the chunk files store it (as read back), whatever the first table's origin
+            self.schema = pq.read_schema(self.store.chunk_path(0))
+            self.writer = pq.ParquetWriter(self.tmp, self.schema, compression="zstd")
+        if not t.schema.equals(self.schema):
+            t = t.cast(self.schema)
+        self.buf.append(t)
+        self.nbuf += t.num_rows
+        while self.nbuf >= _ROW_GROUP:
+            whole = _concat(self.buf)
+            self.writer.write_table(whole.slice(0, _ROW_GROUP), row_group_size=_ROW_GROUP)
+            rest = whole.slice(_ROW_GROUP)
+            self.buf, self.nbuf = [rest], rest.num_rows
+
+    def finish(self) -> str:
+        """Append the rest (from the chunk files), close, rename into place; returns the file's SHA-256."""
+        self.add()
+        try:
+            if self.next != self.store.layout.n_chunks:
+                raise RuntimeError(f"cannot finalize {self.store.out}: chunk {self.next} is missing or unreadable")
+            if self.nbuf:
+                self.writer.write_table(_concat(self.buf), row_group_size=_ROW_GROUP)
+            self.writer.close()
+            self.writer = None
+            return _publish(self.tmp, self.path)
+        except BaseException:
+            self.abort()
+            raise
+
+    def abort(self) -> None:
+        if self.writer is not None:
+            try:
+                self.writer.close()
+            except Exception:  # noqa: BLE001 - removing it anyway
+                pass
+            self.writer = None
+        self.pending.clear()
+        self.buf = []
+        Path(self.tmp).unlink(missing_ok=True)
+
+
+def _concat(tables: list):
+    """One contiguous table of ``tables``."""
+    pa, _ = require_pyarrow()
+    return pa.concat_tables(tables).combine_chunks()
 
 
 def _manifest_of(out: Path) -> dict:
