@@ -30,6 +30,11 @@ The kernels come from the disk cache: the one-off JIT is excluded.
 
     PYTHONPATH=src python benchmarks/sweep_throughput.py [--rollouts 20000] [--scale 100000] [--million]
     PYTHONPATH=src python benchmarks/sweep_throughput.py --overhead 40000 400000
+    PYTHONPATH=src python benchmarks/sweep_throughput.py --storage 40000 1000000
+
+``--storage N`` times the serial storage path alone (chunk files, final table, summary.json) on
+rollouts computed beforehand, in CPU: the part of the whole-run overhead that does not move with
+the kernel's load-dependent CPU time.
 """
 
 from __future__ import annotations
@@ -162,6 +167,39 @@ def per_chunk_overhead(sc, reps: int = 5) -> tuple[float, float, float, int]:
     return float(np.median(tc)), float(np.median(tk)), float(np.median(tw)), lay.chunk_size
 
 
+def storage_cost(n: int, reps: int = 3) -> None:
+    """CPU of the sweep's serial storage path alone, on n rollouts computed beforehand (not timed):
+    every chunk stored (Parquet + manifest, and the final table as the chunks arrive), finalize
+    (the rest of results.parquet), write_report without figures; medians over ``reps``.  No kernel
+    in the timed part, so it hardly moves with the load of the machine."""
+    from ukdyn.sweep.engines import run_chunk
+    from ukdyn.sweep.layout import layout_of
+    from ukdyn.sweep.report import write_report
+    from ukdyn.sweep.storage import ChunkStore
+
+    sc, _ = scenario(n)
+    lay = layout_of(sc.data)
+    chunks = [run_chunk(sc.data, sc.fingerprint, c, lay.chunk_size) for c in range(lay.n_chunks)]
+    tw, tf, tr = [], [], []
+    for _ in range(reps):
+        store = ChunkStore(Path(tempfile.mkdtemp(prefix="ukdyn-sweep-bench-")) / "o", sc, lay)
+        c0 = time.process_time()
+        for c, cols in enumerate(chunks):
+            store.write_chunk(c, cols)
+        c1 = time.process_time()
+        store.finalize([])
+        c2 = time.process_time()
+        write_report(store.out, figures=False)
+        c3 = time.process_time()
+        tw.append(c1 - c0)
+        tf.append(c2 - c1)
+        tr.append(c3 - c2)
+    w, f, r = (float(np.median(x)) for x in (tw, tf, tr))
+    print(f"storage path, {n} rollouts in {lay.n_chunks} chunks (CPU, median of {reps}): chunks stored {w:.3f} s, "
+          f"finalize {f:.3f} s, summary.json {r:.3f} s, total {w + f + r:.3f} s; load {os.getloadavg()[0]:.1f}",
+          flush=True)
+
+
 def sweep_rate(sc, *, backend: str, workers: int | None = None, warm: bool, processes: bool = False) -> tuple[float, float]:
     """(rate of the chunk phase, total wall) of run_sweep; warm: cluster up and workers loaded first."""
     import dask
@@ -288,8 +326,14 @@ def main() -> None:
                     help="only the whole-run overhead table of both backends, at these study sizes (default 40000)")
     ap.add_argument("--summary-only", action="store_true", help="overhead table without the figure variants")
     ap.add_argument("--no-processes", action="store_true", help="overhead table without the worker-processes variant")
+    ap.add_argument("--storage", type=int, nargs="*", default=None, metavar="N",
+                    help="only the CPU of the storage path (chunk files, final table, summary) at these sizes")
     a = ap.parse_args()
     print(f"load average {os.getloadavg()}; cores {os.cpu_count()}; rollouts {a.rollouts} (1000 RK4 steps each)")
+    if a.storage is not None:
+        for n in a.storage or [40000]:
+            storage_cost(n)
+        return
     if a.overhead is not None:
         for n in a.overhead or [40000]:
             overhead_table(scenario(n)[0], n, figure_variants=(False,) if a.summary_only else (False, True),
