@@ -237,27 +237,60 @@ def sweep_rate(sc, *, backend: str, workers: int | None = None, warm: bool, proc
         lc.close()
 
 
-def _cpu_all() -> float:
-    """CPU seconds of this process and of its finished children (cluster processes, once closed)."""
-    import resource
+class _Descendants:
+    """CPU seconds of every process below this one, sampled every 0.1 s while a run lasts: the
+    local cluster's worker processes are children of a fork server that outlives the run, so
+    RUSAGE_CHILDREN does not see them (the last < 0.1 s of each process's life is not counted)."""
 
-    s, c = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
-    return s.ru_utime + s.ru_stime + c.ru_utime + c.ru_stime
+    def __enter__(self):
+        import threading
+
+        import psutil
+
+        self.seen: dict = {}
+        self.base = {p.pid: sum(p.cpu_times()[:2]) for p in psutil.Process().children(recursive=True)}
+        self.stop = threading.Event()
+
+        def sample() -> None:
+            while not self.stop.is_set():
+                for p in psutil.Process().children(recursive=True):
+                    try:
+                        self.seen[(p.pid, p.create_time())] = (p.pid, sum(p.cpu_times()[:2]))
+                    except psutil.Error:
+                        pass
+                time.sleep(0.1)
+
+        self.thread = threading.Thread(target=sample, daemon=True)
+        self.thread.start()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.stop.set()
+        self.thread.join()
+
+    def cpu(self) -> float:
+        return sum(c - self.base.get(pid, 0.0) for pid, c in self.seen.values())
 
 
 def whole_run(sc, *, backend: str, workers: int, figures: bool, processes: bool | None = None) -> tuple[float, float]:
     """(wall, CPU incl. the cluster's processes) of one whole ``run_sweep``: store, chunks, final table,
     summary (and figures); for Dask also the cluster's start and shutdown.  The kernels are in the disk
     cache already (one-off JIT excluded)."""
+    import resource
+
     from ukdyn.sweep import run_sweep
 
     d = tempfile.mkdtemp(prefix="ukdyn-sweep-bench-")
     set_threads(workers)
-    w, c = time.perf_counter(), _cpu_all()
-    run_sweep(sc, Path(d) / "o", backend=backend, workers=workers if backend == "dask" else None,
-              kernel_threads=workers if backend == "local" else None, progress=False, figures=figures,
-              processes=processes)
-    return time.perf_counter() - w, _cpu_all() - c
+    s0 = resource.getrusage(resource.RUSAGE_SELF)
+    with _Descendants() as kids:
+        w = time.perf_counter()
+        run_sweep(sc, Path(d) / "o", backend=backend, workers=workers if backend == "dask" else None,
+                  kernel_threads=workers if backend == "local" else None, progress=False, figures=figures,
+                  processes=processes)
+        wall = time.perf_counter() - w
+    s1 = resource.getrusage(resource.RUSAGE_SELF)
+    return wall, (s1.ru_utime + s1.ru_stime) - (s0.ru_utime + s0.ru_stime) + kids.cpu()
 
 
 def overhead_table(sc, n: int, workers: int = 2, figure_variants: tuple[bool, ...] = (False, True),

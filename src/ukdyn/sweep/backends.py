@@ -44,6 +44,27 @@ about 5 % of a core per process; these about 0.6 %)."""
 
 Partial = Callable[[int, int], None] | None
 
+_PRELOAD = ("distributed", "numpy", "scipy.special", "numba", "ukdyn.sweep.engines")
+"""Modules the worker processes of the local cluster inherit from a fork server instead of each
+importing them (about 2.5 s of CPU per worker process)."""
+
+
+def _process_settings() -> dict:
+    """Dask settings for the local cluster's worker processes: forked from a fork server that has
+    imported :data:`_PRELOAD` once (POSIX), instead of spawned fresh interpreters that each import
+    them; ``{}`` where there is no fork server."""
+    import multiprocessing
+
+    if "forkserver" not in multiprocessing.get_all_start_methods():  # pragma: no cover - Windows
+        return {}
+    import dask
+    from distributed.utils import get_mp_context
+
+    with dask.config.set({"distributed.worker.multiprocessing-method": "forkserver"}):
+        ctx = get_mp_context()  # distributed's own preload list is set on the first call; ours replaces it
+    ctx.set_forkserver_preload(list(_PRELOAD))  # (no effect once the fork server runs: it keeps its modules)
+    return {"distributed.worker.multiprocessing-method": "forkserver"}
+
 
 def dask_available() -> bool:
     try:
@@ -212,7 +233,8 @@ class DaskBackend:
                         # threads: one process, so Dask's per-worker memory limit would count the client's
                         # memory too; the sweep bounds the chunks in flight instead
                         mem = {} if self.processes else {"memory_limit": 0}
-                        with dask.config.set(QUIET):  # read when the servers start (and sent to worker processes)
+                        settings = {**QUIET, **(_process_settings() if self.processes else {})}
+                        with dask.config.set(settings):  # read when the servers start (and sent to worker processes)
                             self.cluster = LocalCluster(
                                 n_workers=n,
                                 threads_per_worker=1,

@@ -91,10 +91,12 @@ def _atomic_parquet(path: Path, table) -> str:
 
 def _publish(tmp: str, path: Path) -> str:
     """SHA-256 of the finished temporary file, then renamed into place (atomic)."""
+    h = hashlib.sha256()
     with open(tmp, "rb") as f:
-        digest = hashlib.sha256(f.read()).hexdigest()
+        for block in iter(lambda: f.read(1 << 20), b""):  # 1 MB at a time, not the whole file in memory
+            h.update(block)
     os.replace(tmp, path)
-    return digest
+    return h.hexdigest()
 
 
 class ListColumn:
