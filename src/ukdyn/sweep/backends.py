@@ -16,7 +16,9 @@ through Dask events.  The ``sweep`` extra installs it:
 The local cluster it starts runs its workers as threads of this process when
 the chunks are compiled batch kernels (they release the GIL: no worker
 processes to start, no study to rebuild and no result to serialize per worker)
-and as processes when they are Python rollouts (which hold the GIL); Dask's
+and as processes when they are Python rollouts (which hold the GIL), forked from a
+fork server that imported ukdyn, numba and dask.distributed once (POSIX; a
+spawned worker imports them itself, about 2.5 s of CPU each); Dask's
 statistical profiler and its 20 ms event-loop checks are off or slowed on it
 (:data:`QUIET`), as they cost a few per cent of a core per process for the
 whole run.
