@@ -30,6 +30,11 @@ The kernels come from the disk cache: the one-off JIT is excluded.
 
     PYTHONPATH=src python benchmarks/sweep_throughput.py [--rollouts 20000] [--scale 100000] [--million]
     PYTHONPATH=src python benchmarks/sweep_throughput.py --overhead 40000 400000
+    PYTHONPATH=src python benchmarks/sweep_throughput.py --storage 40000 1000000
+
+``--storage N`` times the serial storage path alone (chunk files, final table, summary.json) on
+rollouts computed beforehand, in CPU: the part of the whole-run overhead that does not move with
+the kernel's load-dependent CPU time.
 """
 
 from __future__ import annotations
@@ -162,6 +167,39 @@ def per_chunk_overhead(sc, reps: int = 5) -> tuple[float, float, float, int]:
     return float(np.median(tc)), float(np.median(tk)), float(np.median(tw)), lay.chunk_size
 
 
+def storage_cost(n: int, reps: int = 3) -> None:
+    """CPU of the sweep's serial storage path alone, on n rollouts computed beforehand (not timed):
+    every chunk stored (Parquet + manifest, and the final table as the chunks arrive), finalize
+    (the rest of results.parquet), write_report without figures; medians over ``reps``.  No kernel
+    in the timed part, so it hardly moves with the load of the machine."""
+    from ukdyn.sweep.engines import run_chunk
+    from ukdyn.sweep.layout import layout_of
+    from ukdyn.sweep.report import write_report
+    from ukdyn.sweep.storage import ChunkStore
+
+    sc, _ = scenario(n)
+    lay = layout_of(sc.data)
+    chunks = [run_chunk(sc.data, sc.fingerprint, c, lay.chunk_size) for c in range(lay.n_chunks)]
+    tw, tf, tr = [], [], []
+    for _ in range(reps):
+        store = ChunkStore(Path(tempfile.mkdtemp(prefix="ukdyn-sweep-bench-")) / "o", sc, lay)
+        c0 = time.process_time()
+        for c, cols in enumerate(chunks):
+            store.write_chunk(c, cols)
+        c1 = time.process_time()
+        store.finalize([])
+        c2 = time.process_time()
+        write_report(store.out, figures=False)
+        c3 = time.process_time()
+        tw.append(c1 - c0)
+        tf.append(c2 - c1)
+        tr.append(c3 - c2)
+    w, f, r = (float(np.median(x)) for x in (tw, tf, tr))
+    print(f"storage path, {n} rollouts in {lay.n_chunks} chunks (CPU, median of {reps}): chunks stored {w:.3f} s, "
+          f"finalize {f:.3f} s, summary.json {r:.3f} s, total {w + f + r:.3f} s; load {os.getloadavg()[0]:.1f}",
+          flush=True)
+
+
 def sweep_rate(sc, *, backend: str, workers: int | None = None, warm: bool, processes: bool = False) -> tuple[float, float]:
     """(rate of the chunk phase, total wall) of run_sweep; warm: cluster up and workers loaded first."""
     import dask
@@ -199,27 +237,60 @@ def sweep_rate(sc, *, backend: str, workers: int | None = None, warm: bool, proc
         lc.close()
 
 
-def _cpu_all() -> float:
-    """CPU seconds of this process and of its finished children (cluster processes, once closed)."""
-    import resource
+class _Descendants:
+    """CPU seconds of every process below this one, sampled every 0.1 s while a run lasts: the
+    local cluster's worker processes are children of a fork server that outlives the run, so
+    RUSAGE_CHILDREN does not see them (the last < 0.1 s of each process's life is not counted)."""
 
-    s, c = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
-    return s.ru_utime + s.ru_stime + c.ru_utime + c.ru_stime
+    def __enter__(self):
+        import threading
+
+        import psutil
+
+        self.seen: dict = {}
+        self.base = {p.pid: sum(p.cpu_times()[:2]) for p in psutil.Process().children(recursive=True)}
+        self.stop = threading.Event()
+
+        def sample() -> None:
+            while not self.stop.is_set():
+                for p in psutil.Process().children(recursive=True):
+                    try:
+                        self.seen[(p.pid, p.create_time())] = (p.pid, sum(p.cpu_times()[:2]))
+                    except psutil.Error:
+                        pass
+                time.sleep(0.1)
+
+        self.thread = threading.Thread(target=sample, daemon=True)
+        self.thread.start()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.stop.set()
+        self.thread.join()
+
+    def cpu(self) -> float:
+        return sum(c - self.base.get(pid, 0.0) for pid, c in self.seen.values())
 
 
 def whole_run(sc, *, backend: str, workers: int, figures: bool, processes: bool | None = None) -> tuple[float, float]:
     """(wall, CPU incl. the cluster's processes) of one whole ``run_sweep``: store, chunks, final table,
     summary (and figures); for Dask also the cluster's start and shutdown.  The kernels are in the disk
     cache already (one-off JIT excluded)."""
+    import resource
+
     from ukdyn.sweep import run_sweep
 
     d = tempfile.mkdtemp(prefix="ukdyn-sweep-bench-")
     set_threads(workers)
-    w, c = time.perf_counter(), _cpu_all()
-    run_sweep(sc, Path(d) / "o", backend=backend, workers=workers if backend == "dask" else None,
-              kernel_threads=workers if backend == "local" else None, progress=False, figures=figures,
-              processes=processes)
-    return time.perf_counter() - w, _cpu_all() - c
+    s0 = resource.getrusage(resource.RUSAGE_SELF)
+    with _Descendants() as kids:
+        w = time.perf_counter()
+        run_sweep(sc, Path(d) / "o", backend=backend, workers=workers if backend == "dask" else None,
+                  kernel_threads=workers if backend == "local" else None, progress=False, figures=figures,
+                  processes=processes)
+        wall = time.perf_counter() - w
+    s1 = resource.getrusage(resource.RUSAGE_SELF)
+    return wall, (s1.ru_utime + s1.ru_stime) - (s0.ru_utime + s0.ru_stime) + kids.cpu()
 
 
 def overhead_table(sc, n: int, workers: int = 2, figure_variants: tuple[bool, ...] = (False, True),
@@ -288,8 +359,14 @@ def main() -> None:
                     help="only the whole-run overhead table of both backends, at these study sizes (default 40000)")
     ap.add_argument("--summary-only", action="store_true", help="overhead table without the figure variants")
     ap.add_argument("--no-processes", action="store_true", help="overhead table without the worker-processes variant")
+    ap.add_argument("--storage", type=int, nargs="*", default=None, metavar="N",
+                    help="only the CPU of the storage path (chunk files, final table, summary) at these sizes")
     a = ap.parse_args()
     print(f"load average {os.getloadavg()}; cores {os.cpu_count()}; rollouts {a.rollouts} (1000 RK4 steps each)")
+    if a.storage is not None:
+        for n in a.storage or [40000]:
+            storage_cost(n)
+        return
     if a.overhead is not None:
         for n in a.overhead or [40000]:
             overhead_table(scenario(n)[0], n, figure_variants=(False,) if a.summary_only else (False, True),
