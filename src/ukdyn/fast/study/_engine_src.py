@@ -5,7 +5,11 @@ Written here as ordinary Python (``_jit`` is the identity), so that it is linted
 next to :mod:`ukdyn.control.closed_loop` and :mod:`ukdyn.control.sampled`, whose semantics it
 follows statement by statement; :func:`source` gives the text that :mod:`ukdyn.fast.study.engine`
 puts into a module of the private kernel cache, where ``_jit`` is numba's and the names below that
-are None here are bound to the compiled plant, law and controller kernels before the first call.
+are None here are bound to the compiled plant and controller kernels before the first call.
+
+The compiled law is not bound: it is the argument ``law_rhs`` of :func:`rollout_kernel`, a numba
+first-class function of the signature ``LAW_SIGNATURE`` of :mod:`ukdyn.fast.study.engine` (called
+through its address), so that one compiled loop per plant serves every law.
 
 Time-only values are read from tables on the half-step grid t0 + j Δt/2: stage s of step k is
 row j = 2k + (0, 1, 1, 2)[s].
@@ -34,11 +38,10 @@ ST_FAILED = -1
 ST_NON_FINITE = 6
 ST_BLOWUP = 7
 
-# bound in the generated module before the first call (plant, law and controller kernels)
+# bound in the generated module before the first call (plant and controller kernels)
 _plant_rhs = None
 _plant_jac = None
 _plant_cforce = None
-_law_rhs = None
 _port_law = None
 _bound_cap = None
 _bound_scale = None
@@ -50,8 +53,9 @@ def _jit(f):
 
 @_jit
 def _no_law_rhs(t, z, p, pp, s, out, u):
-    """Placeholder of ``_law_rhs`` in an engine without a compiled law."""
-    return ST_FAILED
+    """The ``law_rhs`` of a controller without a compiled law (never called by its kinds); returns int64,
+    as a law's ``rhs`` (not numba's literal type of a constant), to share the loop's argument type."""
+    return np.int64(ST_FAILED)
 
 
 @_jit
@@ -94,11 +98,11 @@ def _stage_time(tk, h, s):
 
 
 @_jit
-def _continuous(kind, t, j, zz, lp, lpp, ls, TAB, PRM, u):
+def _continuous(kind, law_rhs, t, j, zz, lp, lpp, ls, TAB, PRM, u):
     """u(t, q, q') of a continuous law at state zz (row j of the tables); returns an error code."""
     if kind == KIND_LAW or kind == KIND_SAMPLED_LAW:
         out = np.empty(zz.size)
-        return _law_rhs(t, zz, lp, lpp, ls, out, u)
+        return law_rhs(t, zz, lp, lpp, ls, out, u)
     return _port_law(t, j, zz, TAB, PRM, u)
 
 
@@ -120,7 +124,9 @@ def _apply(j, held, FF, bflag, BPRM, u):
 
 
 @_jit
-def _sample(kind, k, t0, dt, zh, dc, pend, npend, p_mod, lp, lpp, ls, FF, UFL, KT, ZR, TAB, PRM, bflag, BPRM, SPD, du):
+def _sample(
+    kind, law_rhs, k, t0, dt, zh, dc, pend, npend, p_mod, lp, lpp, ls, FF, UFL, KT, ZR, TAB, PRM, bflag, BPRM, SPD, du
+):
     """SampledFeedback.sample at step k on the estimate zh, with the declared delay dc (prediction by
     the nominal plant with the pending corrections ``pend[:npend]``, oldest first); returns a code."""
     n2 = zh.size
@@ -181,7 +187,7 @@ def _sample(kind, k, t0, dt, zh, dc, pend, npend, p_mod, lp, lpp, ls, FF, UFL, K
                 s_ += KT[jl, a, i] * (z[i] - ZR[jl, i])
             ul[a] = UFL[jl, a] - s_
     else:
-        code = _continuous(kind, tl, jl, z, lp, lpp, ls, TAB, PRM, ul)
+        code = _continuous(kind, law_rhs, tl, jl, z, lp, lpp, ls, TAB, PRM, ul)
         if code != 0:
             return code
     if bflag == 0:
@@ -364,6 +370,7 @@ def _ekf(tk, dt, zh0, u, p_mod, P, Qd, zhp, z, y_on, sidx, sigma, noise_row, bia
 @_jit
 def rollout_kernel(
     kind,
+    law_rhs,
     N,
     t0,
     dt,
@@ -464,7 +471,29 @@ def rollout_kernel(
                     for i in range(nu):
                         pend[g, i] = helds[src % L, i]
             code = _sample(
-                kind, k, t0, dt, zh, dc, pend, npend, p_mod, lp, lpp, ls, FF, UFL, KT, ZR, TAB, PRM, bflag, BPRM, SPD, held
+                kind,
+                law_rhs,
+                k,
+                t0,
+                dt,
+                zh,
+                dc,
+                pend,
+                npend,
+                p_mod,
+                lp,
+                lpp,
+                ls,
+                FF,
+                UFL,
+                KT,
+                ZR,
+                TAB,
+                PRM,
+                bflag,
+                BPRM,
+                SPD,
+                held,
             )
             if code != 0:
                 return code, k
@@ -473,7 +502,7 @@ def rollout_kernel(
             nh += 1
             _apply(2 * k + 2 * dc, held, FF, bflag, BPRM, ud)
         else:
-            code = _continuous(kind, tk, 2 * k, zh, lp, lpp, ls, TAB, PRM, ud)
+            code = _continuous(kind, law_rhs, tk, 2 * k, zh, lp, lpp, ls, TAB, PRM, ud)
             if code != 0:
                 return code, k
         if d and k == 0:
@@ -542,7 +571,7 @@ def rollout_kernel(
             if sampled:
                 _apply(j + 2 * dc, held, FF, bflag, BPRM, udem)
             else:
-                code = _continuous(kind, tt, j, zc, lp, lpp, ls, TAB, PRM, udem)
+                code = _continuous(kind, law_rhs, tt, j, zc, lp, lpp, ls, TAB, PRM, udem)
                 if code != 0:
                     return code, k
             if d:

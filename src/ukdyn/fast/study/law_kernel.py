@@ -3,7 +3,9 @@
 
 The generated module's ``rhs(t, z, p, pp, s, out, u)`` evaluates the closed loop of the plant and
 the law (Eqs. (67)–(88)) and returns the law's inputs u at the state z; the study engine calls it on
-the state the controller sees, with the model's nominal parameters (the law's own).
+the state the controller sees, with the model's nominal parameters (the law's own), through the
+address of ``rhs`` compiled for :func:`law_signature` (:func:`first_class`): the engine's loop is
+compiled once per plant and takes any law of that signature as an argument.
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ from ...errors import ArgumentError
 from ...planning import Plan
 from ...validation import refuses_text
 
-__all__ = ["LawKernel", "compile_law", "law_plan"]
+__all__ = ["LawKernel", "compile_law", "law_plan", "law_signature", "first_class"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -40,6 +42,9 @@ class LawKernel:
         Cache key of the generated module.
     module : module
         The generated module.
+    entry : object
+        ``rhs`` as a numba first-class function of :func:`law_signature` (:func:`first_class`), the
+        study loop's argument ``law_rhs``.
     """
 
     rhs: Callable[..., Any]
@@ -48,6 +53,7 @@ class LawKernel:
     s0: np.ndarray
     key: str
     module: Any
+    entry: Any = None
 
     def __call__(self, t: float, z: np.ndarray) -> np.ndarray:
         """u of the law at (t, z), shape (n_u,), with a fresh angle state (for tests and tables)."""
@@ -75,6 +81,54 @@ def law_plan(law: FastLaw) -> Plan | None:
     if isinstance(owner, Plan) and getattr(ref, "__func__", None) is Plan.reference:
         return owner
     return None
+
+
+def law_signature() -> Any:
+    """numba's signature ``int64(float64, float64[::1] × 6)`` of a law's ``rhs(t, z, p, pp, s, out, u)``:
+    t, then C-contiguous float arrays z (2n,), p, pp, s (2,), out (2n,) and u (n_u,), as the study
+    loop and the Python callers (:meth:`LawKernel.__call__`, the feedforward tables) pass them."""
+    from numba import types
+
+    a = types.float64[::1]
+    return types.int64(types.float64, a, a, a, a, a, a)
+
+
+@refuses_text()
+def first_class(rhs: Any) -> Any:
+    """``rhs`` compiled for :func:`law_signature` as a numba first-class function (called by its address).
+
+    The argument types alone select the compiled version (as a call from Python does), so that a
+    version in numba's disk cache is loaded, not compiled again, and the Python calls use the same
+    machine code as the loop.
+
+    Parameters
+    ----------
+    rhs : numba dispatcher
+        A generated module's ``rhs`` (numba backend).
+
+    Returns
+    -------
+    numba.core.types.function_type.CompileResultWAP
+        Typed by numba as ``FunctionType(law_signature())``: every law of the plant gives the loop
+        the same argument type, so the loop is compiled once.
+
+    Raises
+    ------
+    ArgumentError
+        For a function that is not a numba dispatcher, or whose ``rhs`` does not return int64.
+    """
+    from numba.core.dispatcher import Dispatcher
+    from numba.core.types.function_type import CompileResultWAP
+
+    if not isinstance(rhs, Dispatcher):
+        raise ArgumentError(f"first_class needs a numba dispatcher (the generated rhs), got {type(rhs).__name__}")
+    sig = law_signature()
+    args = tuple(sig.args)
+    rhs.compile(args)
+    cres = rhs.overloads[args]
+    if cres.signature.return_type != sig.return_type:
+        raise ArgumentError(f"the compiled law's rhs returns {cres.signature.return_type}, the study loop needs int64")
+    return CompileResultWAP(cres)
 
 
 _MEMO: dict[tuple[int, int], tuple[FastLaw, LawKernel]] = {}
@@ -111,12 +165,14 @@ def compile_law(law: FastLaw, plant: ParametricPlant) -> LawKernel:
     if memo is not None and memo[0] is law:
         return memo[1]
     cs = compile_system(plant.system, law=law.law, reference=plan, backend="numba")
-    mod = cs._numba_module() or cs._m
+    nb = cs._numba_module()
+    mod = nb or cs._m
     p = cs.default_parameters.copy()
     pp = np.empty(int(mod.NPP))
     code = mod.prepare(p, pp)
     if code:
         raise ArgumentError(f"the compiled law's parameters fail (code {int(code)})")
-    out = LawKernel(rhs=mod.rhs, p=p, pp=pp, s0=cs._angle0.copy(), key=cs.key, module=mod)
+    entry = first_class(mod.rhs) if nb is not None else mod.rhs
+    out = LawKernel(rhs=mod.rhs, p=p, pp=pp, s0=cs._angle0.copy(), key=cs.key, module=mod, entry=entry)
     _MEMO[(id(law), id(plant))] = (law, out)
     return out
