@@ -5,7 +5,10 @@ Runs ``robustness_study`` of every controller on both paper plans with ``--runs`
 (``--python-runs``, default 1) on the Python rollouts in one process, extrapolated to ``--runs`` on the
 workers; prints
 both wall times, the set-up (controller design, shared by both engines) and the ratio.  Run it twice
-to see the warm start (kernels from the private cache); ``--cold`` empties that cache first.
+to see the warm start (kernels from the private cache); ``--cold`` empties that cache first and prints
+where the compile went: the study's kernels (one loop per plant, with the plant kernels and the
+controller ports, and one ``rhs`` per compiled law) compile in parallel in forked workers
+(:func:`ukdyn.fast.study.warm.precompile`) before the first rollout, each job timed there.
 
     PYTHONPATH=src python benchmarks/study_speed.py
     PYTHONPATH=src python benchmarks/study_speed.py --runs 100 --python-runs 1 --cold
@@ -44,6 +47,15 @@ def main() -> None:
     t_fast = time.perf_counter() - w0
     n_fast = len(fast.rows)
     print(f"fast: {a.runs} runs x {len(ctrls)} controllers x 2 plans (+ ideal) = {n_fast} rollouts in {t_fast:.1f} s")
+    if a.cold:
+        from ukdyn.fast.study.warm import LAST_TIMINGS
+
+        jobs = {k: v for k, v in LAST_TIMINGS.items() if k != "wall"}
+        if jobs:
+            print(f"  compile in parallel: {LAST_TIMINGS['wall']:.1f} s wall, {sum(jobs.values()):.1f} s in {len(jobs)} jobs:")
+            for k, v in jobs.items():
+                print(f"    {v:6.1f} s  {k}")
+        print(f"  load average {os.getloadavg()[0]:.2f}")
     if a.python_runs > 0:
         t_setup = _setup_time(ctrls)
         w0 = time.perf_counter()

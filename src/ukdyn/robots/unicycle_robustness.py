@@ -850,6 +850,11 @@ def robustness_study(
     times: dict = {}
     t_grid = None
     try:
+        if ctx.engine == "fast":  # from a cold kernel cache: the loop and the laws compile in parallel first
+            from ..fast.study.warm import precompile
+
+            items = [(ctx.plant, c, *su.plan.initial_state(), su.plan.t0) for su in setups for c in su.ctrls.values()]
+            precompile(items, dt=ctx.dt, workers=workers)
         # The first case of each trajectory runs here: the laws finish their lazy symbolic derivation in it,
         # and the forked workers inherit that instead of each repeating it (cases are independent and
         # deterministic, so where a case runs does not change its result).

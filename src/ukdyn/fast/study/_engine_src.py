@@ -124,9 +124,7 @@ def _apply(j, held, FF, bflag, BPRM, u):
 
 
 @_jit
-def _sample(
-    kind, law_rhs, k, t0, dt, zh, dc, pend, npend, p_mod, lp, lpp, ls, FF, UFL, KT, ZR, TAB, PRM, bflag, BPRM, SPD, du
-):
+def _sample(kind, law_rhs, k, t0, dt, zh, dc, pend, npend, p_mod, lp, lpp, ls, FF, UFL, KT, ZR, TAB, PRM, bflag, BPRM, SPD, du):
     """SampledFeedback.sample at step k on the estimate zh, with the declared delay dc (prediction by
     the nominal plant with the pending corrections ``pend[:npend]``, oldest first); returns a code."""
     n2 = zh.size

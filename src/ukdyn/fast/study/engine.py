@@ -116,15 +116,16 @@ def _ports_fingerprint() -> str:
     return "none" if mod is None else hashlib.sha256(inspect.getsource(mod).encode()).hexdigest()
 
 
-def _engine(plant: PlantKernels) -> Any:
+def _engine(plant: PlantKernels, salt: str = "") -> Any:
     """The generated loop module bound to ``plant`` (one per plant and backend, kept in the private cache).
 
     The law is not part of the module: :func:`rollout_kernel` takes it as its argument ``law_rhs``
     (:func:`_law_argument`), so the module's numba cache holds one loop for every law of the plant.
+    A non-empty ``salt`` gives another module of the same text (a separately compiled loop, for tests).
     """
     be = plant.backend
     src_body = S.source()
-    parts = [ENGINE_VERSION, src_body, plant.key, be, _ports_fingerprint()]
+    parts = [ENGINE_VERSION, src_body, plant.key, be, _ports_fingerprint()] + ([salt] if salt else [])
     key = "study_" + hashlib.sha256("\x1f".join(parts).encode()).hexdigest()[:24]
     mod = _ENGINES.get(key)
     if mod is not None:
