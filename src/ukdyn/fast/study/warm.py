@@ -91,7 +91,7 @@ def _label(job: tuple) -> str:
 
 @refuses_text()
 def precompile(
-    items: Sequence[tuple[ParametricPlant, object, np.ndarray, np.ndarray, float]],
+    items: Sequence[tuple[Any, ...]],
     *,
     dt: float,
     workers: int | None = None,
