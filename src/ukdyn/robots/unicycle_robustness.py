@@ -1181,8 +1181,10 @@ AUTO_PYTHON_STEP_SECONDS = 4e-3
 """Cost of one RK4 step of :func:`ukdyn.control.rollout` in a study (s; 3.9 s per 1000-step rollout
 measured with the EKF on a 2-core machine), for ``engine="auto"``."""
 AUTO_COMPILE_SECONDS = 30.0
-"""Cost of numba's first compile of the study loop for one plan and controller (s; 25-50 s measured
-from an empty cache), for ``engine="auto"``: a study whose Python rollouts cost less runs in Python."""
+"""Compile cost (s) a plan and controller's Python rollouts must exceed for ``engine="auto"`` to take the
+compiled loop: a study whose Python rollouts cost less runs in Python.  From an empty cache the loop
+compiles once per plant (~20 s) and each law module in ~3-6 s, in parallel workers (load 1-2), so the
+rule is conservative: it keeps small studies (a few runs, as in tests) off the first compile."""
 
 
 def _resolve_engine(engine: str, setups: list, rollout_fn: Callable, runs: int | None = None) -> tuple[str, str]:

@@ -277,6 +277,12 @@ def run_robustness(
 
     out = check_output_dir(out, overwrite=overwrite)
     staging = out.with_name(out.name + ".sweep")
+    if not scheduler:  # this process builds the study first (the workers inherit it): compile its kernels in parallel
+        from .engines import RobustnessJob, get_job
+
+        job = get_job(scenario.data, scenario.fingerprint)
+        if isinstance(job, RobustnessJob):
+            job.precompile(workers)
     run_sweep(
         scenario,
         staging,
