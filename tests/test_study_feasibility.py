@@ -32,6 +32,9 @@ def test_planned_torque_scales_with_the_true_plant():
     assert 2.0 < nominal < 3.0 and heavy > nominal
     with pytest.raises(ValueError, match="non-empty array of finite times"):
         ur.planned_torque(plan, plant, np.array([np.nan]))
+    bad = plant.parameters(scale={"m": float("nan")})  # a NaN torque is reported, not lost behind later samples
+    peak, at = ur.planned_torque(plan, plant, ts, bad)
+    assert np.isnan(peak) and at == ts[0]
 
 
 def test_study_warns_and_records_an_infeasible_plan():

@@ -229,7 +229,8 @@ which the ``-bounded`` designs switch to their low-bandwidth noisy gains (:data:
 :data:`NOISY_LQR_Q`).  They have no integral action: a lower bandwidth passes less pose noise to the
 wheels but rejects a model error less.  With 5 mm noise and an exact model the noisy ``lqr-bounded``
 tracks the spiral to 1.1 mm against 3.6 mm with the default Q; with m and I_zz 10 % off and 1 mm noise
-(the combined perturbation) it tracks the ellipse to 14.7 mm against 0.81 mm (8 runs each)."""
+(the combined perturbation) it tracks the ellipse to 14.7 mm against 0.81 mm (medians of 20 runs; the
+spiral: means of 8)."""
 
 SLOW_PLAN_GAINS: dict[str, float] = {"max_speed": 0.5, "tangent_blend": 0.0, "max_heading_correction": 1.3, "kappa_rate": 20.0}
 """``regular-bounded`` on slow plans (median planned speed at most ``max_speed``, m/s): the tangential
@@ -1168,7 +1169,9 @@ def planned_torque(
         qd = np.array([r["xi_d"], r["eta_d"], r["w"]])
         u = computed_torque(plant, float(t), q, qd, r["v_d"], r["w_d"], parameters)
         m = float(np.max(np.abs(u)))
-        if not m <= peak:  # also a NaN, which the caller sees
+        if m != m:  # NaN: the feedforward is undefined there; the caller's `peak <= limit` check fails
+            return m, float(t)
+        if m > peak:
             peak, at = m, float(t)
     return peak, at
 
