@@ -136,9 +136,8 @@ def regular_law(
         max_heading_correction,
         tangent_blend,
     )
-    try:
-        hash(key)
-    except TypeError:
+
+    def build() -> TrackingLaw:
         return _regular_law(
             parameters,
             direction=direction,
@@ -148,18 +147,14 @@ def regular_law(
             max_heading_correction=max_heading_correction,
             tangent_blend=tangent_blend,
         )
+
+    try:
+        hash(key)
+    except TypeError:  # unhashable options: built every time, not cached
+        return build()
     law = _LAWS.get(key)
     if law is None:
-        law = _regular_law(
-            parameters,
-            direction=direction,
-            omega=omega,
-            zeta=zeta,
-            kappa=kappa,
-            max_heading_correction=max_heading_correction,
-            tangent_blend=tangent_blend,
-        )
-        _LAWS[key] = law
+        law = _LAWS[key] = build()
     return law
 
 

@@ -892,11 +892,7 @@ def robustness_study(
     times: dict = {}
     t_grid = None
     try:
-        if ctx.engine == "fast":  # from a cold kernel cache: the loop and the laws compile in parallel first
-            from ..fast.study.warm import precompile
-
-            items = [(ctx.plant, c, *su.plan.initial_state(), su.plan.t0) for su in setups for c in su.ctrls.values()]
-            precompile(items, dt=ctx.dt, workers=workers)
+        precompile_study(ctx, workers)
         # The first case of each trajectory runs here: the laws finish their lazy symbolic derivation in it,
         # and the forked workers inherit that instead of each repeating it (cases are independent and
         # deterministic, so where a case runs does not change its result).
@@ -1174,6 +1170,25 @@ def planned_torque(
         if m > peak:
             peak, at = m, float(t)
     return peak, at
+
+
+def precompile_study(context: StudyContext, workers: int | None = None) -> None:
+    """From a cold kernel cache, compile the study's loop and laws in forked workers before its first case
+    (:func:`ukdyn.fast.study.warm.precompile`); nothing for the Python engine or a warm cache.
+
+    Parameters
+    ----------
+    context : StudyContext
+        From :func:`build_study_context`.
+    workers : int, optional
+        Processes (default one per CPU; 1: nothing is forked).
+    """
+    if context.engine != "fast":
+        return
+    from ..fast.study.warm import precompile
+
+    items = [(context.plant, c, *su.plan.initial_state(), su.plan.t0) for su in context.setups for c in su.ctrls.values()]
+    precompile(items, dt=context.dt, workers=workers)
 
 
 ENGINES = ("auto", "fast", "python")

@@ -361,14 +361,11 @@ class RobustnessJob:
         self.metrics = list(st["metrics"])
 
     def precompile(self, workers: int | None) -> None:
-        """From a cold kernel cache, compile the study's loop and laws in forked workers first
-        (:func:`ukdyn.fast.study.warm.precompile`; nothing on the Python engine or a warm cache)."""
-        if getattr(self.ctx, "engine", "python") != "fast":
-            return
-        from ..fast.study.warm import precompile
+        """Compile the study's kernels in forked workers first when the cache is cold
+        (:func:`~ukdyn.robots.unicycle_robustness.precompile_study`)."""
+        from ..robots.unicycle_robustness import precompile_study
 
-        items = [(self.ctx.plant, c, *su.plan.initial_state(), su.plan.t0) for su in self.ctx.setups for c in su.ctrls.values()]
-        precompile(items, dt=self.ctx.dt, workers=workers)
+        precompile_study(self.ctx, workers)
 
     def run(self, layout: Layout, cases: range, report: Report) -> dict:
         from ..robots.unicycle_robustness import run_case
