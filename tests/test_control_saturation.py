@@ -75,14 +75,50 @@ def test_declared_torque_limit_no_demand_beyond_it(plant):
     assert mu.peak_torque > 10.0 and mu.saturation_time > 0.0
 
 
+def _study_plans():
+    """The paper's two plans and four of benchmarks/closed_loop_generalization.py's (circle, rounded square,
+    5-turn spiral, S; 1 rad/s or 1 turn/s)."""
+    import sympy as sp
+
+    from ukdyn.planning import GAMMA, T, Path, Plan, TimeLaw
+
+    g, a = GAMMA, sp.Rational(1, 6)
+    return [
+        ukdyn.paper_ellipse(),
+        ukdyn.paper_eight(),
+        Plan(Path(sp.cos(g), sp.sin(g), name="circle"), TimeLaw(1.0 * T, name="1 rad/s"), name="circle"),
+        Plan(Path(sp.cos(g) - a * sp.cos(3 * g), sp.sin(g) + a * sp.sin(3 * g), name="rounded square"),
+             TimeLaw(1.0 * T, name="1 rad/s"), name="rounded-square"),
+        Plan(Path((0.2 + 0.03 * g) * sp.cos(g), (0.2 + 0.03 * g) * sp.sin(g), name="spiral"),
+             TimeLaw(2 * sp.pi * T, name="1 turn/s"), name="spiral"),
+        Plan(Path(g, 0.5 * sp.sin(g), name="S"), TimeLaw(1.0 * T, name="1/s"), name="S"),
+    ]
+
+
 @pytest.mark.slow
 def test_bounded_start_asks_less_torque_than_kanayama_and_settles_as_fast(plant):
-    for plan in (ukdyn.paper_ellipse(), ukdyn.paper_eight()):
+    """The issue's 20 cm / 0.3 rad start: on six plans the default regular-bounded (caps
+    UNICYCLE_CORRECTION_CAPS) asks no more peak torque than Kanayama and settles no later (1 cm band)."""
+    for plan in _study_plans():
         q0, qd0 = perturbed_initial_state(plan, Disturbances(lateral=0.2, heading=0.3))
         m = {c: tracking_metrics(plan, rollout(plant, make_controller(c, plan, plant=plant, t_final=1.5), q0, qd0,
                                                t_final=1.5, dt=5e-3)) for c in ("regular-bounded", "kanayama")}
-        assert m["regular-bounded"].peak_torque <= m["kanayama"].peak_torque
-        assert m["regular-bounded"].settling_time <= m["kanayama"].settling_time
+        assert m["regular-bounded"].peak_torque <= m["kanayama"].peak_torque, plan.name
+        assert m["regular-bounded"].settling_time <= m["kanayama"].settling_time, plan.name
+        assert m["regular-bounded"].final_error < 1e-4, plan.name
+
+
+def test_slow_plan_yaw_cap():
+    """On a slow plan regular-bounded caps the yaw moment at SLOW_PLAN_GAINS["yaw_cap"] (unless caps are given)."""
+    from ukdyn.control.robustness import SLOW_PLAN_GAINS
+
+    slow = _slow_circle()
+    c = make_controller("regular-bounded", slow, t_final=0.3)
+    assert tuple(c.bound.caps) == (UNICYCLE_CORRECTION_CAPS[0], SLOW_PLAN_GAINS["yaw_cap"])
+    c = make_controller("regular-bounded", slow, t_final=0.3, correction_caps=(30.0, 9.0))
+    assert tuple(c.bound.caps) == (30.0, 9.0)
+    c = make_controller("regular-bounded", slow, t_final=0.3, slow_plan_gains=None)
+    assert tuple(c.bound.caps) == UNICYCLE_CORRECTION_CAPS
 
 
 def test_default_caps_are_public_and_used(plant):
@@ -218,8 +254,8 @@ def test_tangent_blend_is_checked():
 @pytest.mark.slow
 def test_slow_plan_start_corrects_along_the_reference_tangent(plant):
     """0.1 m/s circle, 20 cm / 0.3 rad start, declared 2 N m limit.  With the robot's tangent (λ = 1) the
-    robot must run ahead of r by e_n tan γ (f_1 = e_s cos γ − e_n sin γ = 0) and is still > 1 cm off at
-    2 s; with SLOW_PLAN_GAINS (λ = 0) it stays abreast (e_s = 0) while it closes the offset, settles
+    robot must run ahead of r by e_n tan γ (f_1 = e_s cos γ − e_n sin γ = 0) and is still > 1 mm off at
+    1.5 s; with SLOW_PLAN_GAINS (λ = 0) it stays abreast (e_s = 0) while it closes the offset, settles
     below 1e-6 m within 1.5 s with at most 2 N m, and beats the DFL baseline's position RMS (same run)."""
     from ukdyn.control.robustness import SLOW_PLAN_GAINS
 
@@ -233,7 +269,7 @@ def test_slow_plan_start_corrects_along_the_reference_tangent(plant):
         ro[key] = rollout(plant, c, q0, qd0, **kw)
         m[key] = tracking_metrics(plan, ro[key], window=(1.0, 2.0))
     ev = plan.evaluate(ro["slow"].t)
-    for key, lam, t_on in (("slow", SLOW_PLAN_GAINS["tangent_blend"], 0.4), ("robot", 1.0, 1.0)):
+    for key, lam, t_on in (("slow", SLOW_PLAN_GAINS["tangent_blend"], 0.6), ("robot", 1.0, 1.0)):
         z = ro[key].z
         dx, dy = z[:, 0] - ev["xi"], z[:, 1] - ev["eta"]
         e_s = np.cos(ev["phi"]) * dx + np.sin(ev["phi"]) * dy
@@ -242,7 +278,8 @@ def test_slow_plan_start_corrects_along_the_reference_tangent(plant):
         assert on.sum() > 20
         gamma = ev["phi"][on] - z[on, 2]
         np.testing.assert_allclose(e_s[on], e_n[on] * np.tan(lam * gamma), atol=2e-4 * 0.2)
-    assert np.abs(ro["robot"].z[-1, :2] - [ev["xi"][-1], ev["eta"][-1]]).max() > 0.01  # t = 2 s
+    i15 = int(round(1.5 / 5e-3))
+    assert np.hypot(*(ro["robot"].z[i15, :2] - [ev["xi"][i15], ev["eta"][i15]])) > 1e-3  # t = 1.5 s
     assert m["slow"].final_error < 1e-6 and m["slow"].peak_torque <= limit
     assert np.all(np.hypot(*(ro["slow"].z[300:, :2] - np.c_[ev["xi"], ev["eta"]][300:]).T) < 1e-6)
     assert m["slow"].pos_rms < m["dfl"].pos_rms

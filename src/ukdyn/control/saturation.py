@@ -63,10 +63,17 @@ RELATIVE_CAP = 0.5
 """ρ of the caps c_i + ρ |V u_ff|_i: a correction may add up to 50 % of the planned force and moment
 (covers ±30 % mass and inertia errors with margin)."""
 
-UNICYCLE_CORRECTION_CAPS: tuple[float, float] = (60.0, 8.0)
-"""Default caps of the unicycle's correction: forward force 60 N and yaw moment 8 N m
-(with Table 1's R, L: at most 0.75 + 0.67 N m per wheel), chosen so that a 20 cm / 0.3 rad
-start on the paper's plans asks less torque than the Kanayama baseline and settles faster."""
+UNICYCLE_CORRECTION_CAPS: tuple[float, float] = (25.0, 10.0)
+"""Default caps of the unicycle's correction: forward force 25 N and yaw moment 10 N m (with Table 1's
+R, L: at most 0.31 + 0.83 N m per wheel).  Measured after a 20 cm / 0.3 rad start
+(benchmarks/closed_loop_generalization.py, T = 2.5 s): on the circle, rounded square, spiral and S
+``regular-bounded`` asks 1.2–2.6 N m where Kanayama asks 3.9–5.3 N m and settles in 0.32–0.44 s
+against 0.48–0.59 s; on the paper's ellipse and eight too.  The earlier (60 N, 8 N m) settled 25 ms
+after Kanayama on the rounded square.  Measured there: a smaller force cap settles sooner with less
+torque (40 / 30 / 20 N at 10 N m: 0.455 / 0.435 / 0.395 s, 3.0 / 2.7 / 2.4 N m), a larger moment cap
+sooner with more (60 N at 10 / 12 / 16 N m: 0.485 / 0.465 / 0.445 s, 3.6 / 3.9 / 4.7 N m); 25 N keeps a
+margin for forward disturbances, and above 10 N m the slow path asks more than Kanayama (13 N m: 1.21
+against 1.15 N m)."""
 
 
 @refuses_text()

@@ -232,7 +232,13 @@ tracks the spiral to 1.1 mm against 3.6 mm with the default Q; with m and I_zz 1
 (the combined perturbation) it tracks the ellipse to 14.7 mm against 0.81 mm (medians of 20 runs; the
 spiral: means of 8)."""
 
-SLOW_PLAN_GAINS: dict[str, float] = {"max_speed": 0.5, "tangent_blend": 0.0, "max_heading_correction": 1.3, "kappa_rate": 20.0}
+SLOW_PLAN_GAINS: dict[str, float] = {
+    "max_speed": 0.5,
+    "tangent_blend": 0.0,
+    "max_heading_correction": 1.3,
+    "kappa_rate": 20.0,
+    "yaw_cap": 6.0,
+}
 """``regular-bounded`` on slow plans (median planned speed at most ``max_speed``, m/s): the tangential
 error is measured along the reference tangent (``tangent_blend`` λ = 0 of :func:`regular_law`), the
 heading correction is bounded by ``max_heading_correction`` c (rad, when none is given) and the lateral
@@ -240,7 +246,11 @@ rate is at least ``kappa_rate`` (1/s).  With the robot's tangent (λ = 1) the ro
 reference by e_n tan γ to correct a lateral error e_n, which caps the correction at ≈ v/(2√2) whatever
 κ (a 20 cm offset at 0.1 m/s takes > 5 s); along the reference tangent it drives at v / cos γ and
 corrects at up to v tan c (0.36 m/s for c = 1.3 rad at 0.1 m/s).  c stays below π/2 with a margin for
-the heading transient (the first two rows of A_t are singular at |θ − φ| = π/2 for λ = 0)."""
+the heading transient (the first two rows of A_t are singular at |θ − φ| = π/2 for λ = 0).  The yaw-moment
+cap of the correction is ``yaw_cap`` (N m, when no ``correction_caps`` are given; the force cap stays
+UNICYCLE_CORRECTION_CAPS's): after a 20 cm / 0.3 rad start on the 0.1 m/s circle (benchmarks/
+closed_loop_generalization.py) it settles in 0.735 s with 0.81 N m, against 0.93 s with 1.0 N m at the
+default 10 N m (yaw caps 5 / 7 / 8 N m: 0.86 / 0.71 / 0.85 s)."""
 
 _PLANT: list = []
 
@@ -335,8 +345,9 @@ def make_controller(
     slow_plan_gains : mapping, optional
         ``regular-bounded`` only: on a plan whose median planned speed is at
         most its ``max_speed`` (m/s), its ``tangent_blend`` (unless given),
-        ``max_heading_correction`` (unless given) and at least its
-        ``kappa_rate`` (1/s, before the noise caps) are used (default
+        ``max_heading_correction`` (unless given), at least its
+        ``kappa_rate`` (1/s, before the noise caps) and its optional
+        ``yaw_cap`` (N m, unless ``correction_caps`` are given) are used (default
         :data:`SLOW_PLAN_GAINS`; None disables).
 
     Returns
@@ -388,6 +399,8 @@ def make_controller(
         tangent_blend = sg["tangent_blend"] if tangent_blend is None else tangent_blend
         max_heading_correction = sg["max_heading_correction"] if max_heading_correction is None else max_heading_correction
         kappa_rate = None if kappa_rate is None else max(kappa_rate, sg["kappa_rate"])
+        if correction_caps is None and "yaw_cap" in sg:
+            correction_caps = (UNICYCLE_CORRECTION_CAPS[0], sg["yaw_cap"])
     if name == "regular-bounded" and noisy and speed <= NOISY_REGULAR_GAINS["max_speed"]:
         g = NOISY_REGULAR_GAINS
         omega = (
