@@ -67,9 +67,10 @@ def test_shared_loop_equals_a_separately_compiled_loop_bit_for_bit(ctx, monkeypa
         _same(shared[c], solo)
 
 
-def _jobs(ctx, monkeypatch, *, cached=False, workers=2):
+def _jobs(ctx, monkeypatch, *, cached=False, laws_cached=None, workers=2):
     got = []
     monkeypatch.setattr(W, "_loop_cached", lambda plant: cached)
+    monkeypatch.setattr(W, "_law_cached", lambda law, plant: cached if laws_cached is None else laws_cached)
     monkeypatch.setattr(W, "fork_map", lambda fn, items, n: got.extend(W._JOBS[i] for i in items) or iter(()))
     items = [(ctx.plant, c, *su.plan.initial_state(), su.plan.t0) for su in ctx.setups for c in su.ctrls.values()]
     W.precompile(items, dt=ctx.dt, workers=workers)
@@ -85,7 +86,25 @@ def test_precompile_jobs_one_loop_per_plant_and_one_per_generated_law(ctx, monke
     assert jobs[0][2] is su.ctrls["kanayama"]
     assert {id(j[2]) for j in jobs[1:]} == {id(su.ctrls["paper"]), id(su.ctrls["regular"].law)}
     assert _jobs(ctx, monkeypatch, cached=True) == []  # a warm cache: nothing to do
+    warm_loop = _jobs(ctx, monkeypatch, cached=True, laws_cached=False)  # the loop cached, a new plan's laws not
+    assert [j[0] for j in warm_loop] == ["law", "law"]
+    assert {id(j[2]) for j in warm_loop} == {id(j[2]) for j in jobs[1:]}
     assert _jobs(ctx, monkeypatch, workers=1) == []  # one process: the study compiles as it goes
+
+
+def test_law_cache_state_follows_compile_law(ctx, tmp_path, monkeypatch):
+    """law_cache_key is the key compile_law's module gets; _law_cached is False in an empty cache and True
+    once the law is compiled (generated module in the private cache, its rhs in numba's disk cache)."""
+    from ukdyn.fast.study import law_kernel as LK
+
+    su = ctx.setups[0]
+    law = su.ctrls["paper"]
+    assert LK.law_cache_key(law, ctx.plant) == LK.compile_law(law, ctx.plant).key
+    assert W._law_cached(law, ctx.plant)  # compiled above, in this process
+    monkeypatch.setenv("UKDYN_CACHE_DIR", str(tmp_path / "empty"))
+    (tmp_path / "empty").mkdir(mode=0o700)
+    monkeypatch.setattr(LK, "_MEMO", {})
+    assert not W._law_cached(law, ctx.plant)
 
 
 def test_precompile_refuses_a_bad_step(ctx):

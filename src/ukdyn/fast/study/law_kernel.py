@@ -20,7 +20,7 @@ from ...errors import ArgumentError
 from ...planning import Plan
 from ...validation import refuses_text
 
-__all__ = ["LawKernel", "compile_law", "law_plan", "law_signature", "first_class"]
+__all__ = ["LawKernel", "compile_law", "law_cache_key", "law_plan", "law_signature", "first_class"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -134,6 +134,42 @@ def first_class(rhs: Any) -> Any:
 _MEMO: dict[tuple[int, int], tuple[FastLaw, LawKernel]] = {}
 
 
+def _bound_plan(law: FastLaw) -> Plan:
+    if not isinstance(law, FastLaw):
+        raise ArgumentError(f"law must be a FastLaw, got {type(law).__name__}")
+    plan = law_plan(law)
+    if plan is None:
+        raise ArgumentError("the compiled law needs a FastLaw bound to a ukdyn.Plan (FastLaw(law, plan.reference))")
+    return plan
+
+
+@refuses_text()
+def law_cache_key(law: FastLaw, plant: ParametricPlant) -> str:
+    """Cache key of the module :func:`compile_law` generates for ``law`` on ``plant`` (without generating it).
+
+    Parameters
+    ----------
+    law : FastLaw
+        A :class:`~ukdyn.TrackingLaw` bound to a :class:`~ukdyn.Plan`.
+    plant : ParametricPlant
+        The model the law was derived for.
+
+    Returns
+    -------
+    str
+        The key of :func:`ukdyn.fast.compile_system` for the same inputs (:attr:`LawKernel.key`).
+
+    Raises
+    ------
+    ArgumentError
+        For a law that is not bound to a Plan.
+    """
+    from ...integrators import RK4
+    from ..build import cache_key
+
+    return cache_key(plant.system, law.law, _bound_plan(law), None, RK4, "uk")
+
+
 @refuses_text()
 def compile_law(law: FastLaw, plant: ParametricPlant) -> LawKernel:
     """The compiled law of ``law`` on the plant model of ``plant`` (kept in the private kernel cache).
@@ -156,15 +192,13 @@ def compile_law(law: FastLaw, plant: ParametricPlant) -> LawKernel:
     """
     from .. import compile_system
 
-    if not isinstance(law, FastLaw):
-        raise ArgumentError(f"law must be a FastLaw, got {type(law).__name__}")
-    plan = law_plan(law)
-    if plan is None:
-        raise ArgumentError("the compiled law needs a FastLaw bound to a ukdyn.Plan (FastLaw(law, plan.reference))")
+    from ...integrators import RK4
+
+    plan = _bound_plan(law)
     memo = _MEMO.get((id(law), id(plant)))
     if memo is not None and memo[0] is law:
         return memo[1]
-    cs = compile_system(plant.system, law=law.law, reference=plan, backend="numba")
+    cs = compile_system(plant.system, law=law.law, reference=plan, method=RK4, solve="uk", backend="numba")  # law_cache_key
     nb = cs._numba_module()
     mod = nb or cs._m
     p = cs.default_parameters.copy()

@@ -53,17 +53,32 @@ def _module_inputs(law: FastLaw, plant: ParametricPlant) -> tuple[int, int, int]
     return id(plant.system), id(law.law), id(law_plan(law))
 
 
-def _loop_cached(plant: ParametricPlant) -> bool:
-    """True when numba's disk cache already holds the plant's loop (then the study's kernels are warm)."""
-    from .engine import _engine
-    from .plant_kernel import compile_plant
-
-    disp = _engine(compile_plant(plant)).rollout_kernel
-    cache = getattr(disp, "_cache", None)
+def _disk_cached(dispatcher: Any) -> bool:
+    """True when numba's disk cache holds a compiled version of ``dispatcher``."""
+    cache = getattr(dispatcher, "_cache", None)
     try:
         return bool(cache._cache_file._load_index())  # type: ignore[union-attr]
     except Exception:  # no disk cache (refused directory, in-memory module): nothing to share between processes
         return True
+
+
+def _loop_cached(plant: ParametricPlant) -> bool:
+    """True when numba's disk cache already holds the plant's loop."""
+    from .engine import _engine
+    from .plant_kernel import compile_plant
+
+    return _disk_cached(_engine(compile_plant(plant)).rollout_kernel)
+
+
+def _law_cached(law: FastLaw, plant: ParametricPlant) -> bool:
+    """True when the law's generated module is in the private cache and numba's disk cache holds its rhs."""
+    from .. import cache as _cache
+    from .law_kernel import _MEMO, law_cache_key
+
+    if (id(law), id(plant)) in _MEMO:  # compiled in this process already
+        return True
+    mod = _cache.load_module(law_cache_key(law, plant), "numba")
+    return mod is not None and _disk_cached(mod.rhs)
 
 
 def _run_job(i: int) -> tuple[str, float]:
@@ -98,10 +113,12 @@ def precompile(
 ) -> dict[str, float]:
     """Compile the kernels of a study's controllers in ``workers`` forked processes when the cache is cold.
 
-    Does nothing when numba is missing, one worker is asked for, or the loop of every plant is
-    already in numba's disk cache (a warm cache: each law then loads or compiles on first use, as
-    without this call).  Results do not depend on it: the kernels are the ones the study would
-    compile, loaded from the private cache instead.
+    Does nothing when numba is missing, one worker is asked for, or fewer than two kernels are
+    missing from the caches: each plant's loop is checked in numba's disk cache and each law's
+    generated module in the private cache and its ``rhs`` in numba's (a warm loop does not mean a
+    new plan's laws are compiled).  Kernels found there load on first use, as without this call.
+    Results do not depend on it: the kernels are the ones the study would compile, loaded from
+    the private cache instead.
 
     Parameters
     ----------
@@ -144,13 +161,17 @@ def precompile(
             loops[id(plant)] = ("loop", plant, controller, q0, qd0, float(t0), dt)  # prefer one without a law
         if law is not None:  # one job per generated module: the inputs of compile_system
             laws.setdefault(_module_inputs(law, plant), ("law", plant, law))
-    for job in loops.values():  # the loop's own controller compiles its law in the loop's job
+    if resolve_workers(workers, len(loops) + len(laws)) < 2:
+        return {}
+    cold = [job for job in loops.values() if not _loop_cached(job[1])]
+    for job in cold:  # a cold loop's own controller compiles its law in the loop's job
         own = _compiled_law(job[2])
         if own is not None:
             laws.pop(_module_inputs(own, job[1]), None)
-    jobs = list(loops.values()) + list(laws.values())  # the longest (the loops) first
+    # laws not yet compiled: a warm loop does not mean that a new plan's laws are (each is checked)
+    jobs = cold + [job for job in laws.values() if not _law_cached(job[2], job[1])]  # the longest (loops) first
     n = resolve_workers(workers, len(jobs))
-    if n < 2 or all(_loop_cached(job[1]) for job in loops.values()):
+    if n < 2:
         return {}
     w0 = time.perf_counter()
     _JOBS = jobs
