@@ -175,3 +175,42 @@ def test_sigkill_and_rerun_is_bit_identical(tmp_path):
     assert f"{40 - partial} chunks computed, {partial} resumed" in r.stdout
     assert _bytes(out) == _bytes(ref.out)
     assert not list(out.rglob(".*.tmp"))  # temporaries of the killed run are removed on resume
+
+
+UNGUARDED = """\
+import sys
+from ukdyn.sweep import run_sweep
+print("imported as", __name__, flush=True)
+out = run_sweep(sys.argv[1], sys.argv[2], backend="dask", workers=2, processes=True, progress=False, figures=False)
+print("rollouts", out.rollouts, flush=True)
+"""
+
+
+@pytest.mark.slow
+def test_unguarded_script_with_worker_processes_says_what_to_do(tmp_path):
+    """A script that calls run_sweep(processes=True) at module level: the worker processes import it as
+    __mp_main__, where run_sweep refuses to start a second sweep (multiprocessing's bootstrapping check)
+    with the fix in its message; a worker that died of it makes the script's sweep stop with the same
+    fix in its SweepError (before: a nested cluster in every worker and 'Nanny failed to start' alone).
+    Under the guard the same script completes."""
+    sc = tmp_path / "s.toml"
+    sc.write_text(HEAVY.format(runs=40, chunk=20))
+    env = {**os.environ, "PYTHONPATH": SRC + os.pathsep + os.environ.get("PYTHONPATH", "")}
+    fix = 'call run_sweep under `if __name__ == "__main__":`'
+    for guarded in (False, True):
+        script = tmp_path / f"script_{guarded}.py"
+        body = UNGUARDED.replace("out = run_sweep", "if __name__ == '__main__':\n    out = run_sweep").replace(
+            'print("rollouts"', '    print("rollouts"') if guarded else UNGUARDED
+        script.write_text(body)
+        r = subprocess.run([sys.executable, str(script), str(sc), str(tmp_path / f"out_{guarded}")], env=env,
+                           capture_output=True, text=True, timeout=300)
+        if guarded:
+            assert r.returncode == 0, r.stderr[-3000:]
+            assert fix not in r.stderr and "rollouts 40" in r.stdout
+            continue
+        assert "imported as __mp_main__" in r.stdout
+        assert fix in r.stderr  # the workers' refusal
+        if r.returncode != 0:  # the sweep lost its workers: its own error names the fix too
+            assert "SweepError" in r.stderr and "or pass processes=False" in r.stderr, r.stderr[-3000:]
+        else:
+            assert "rollouts 40" in r.stdout

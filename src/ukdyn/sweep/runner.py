@@ -119,7 +119,11 @@ def run_sweep(
         to start or serialize), processes for Python rollouts (robustness
         studies, Python controllers), which hold the GIL.  Ask for processes
         to keep a crashing worker from taking the sweep down with it (the
-        chunks on disk are kept either way).
+        chunks on disk are kept either way).  Worker processes start from a
+        fork server and import the calling script as ``__mp_main__`` (as
+        multiprocessing's spawn and forkserver methods do), so a script that
+        calls ``run_sweep`` with processes must do so under
+        ``if __name__ == "__main__":``.
     client : distributed.Client, optional
     chunk_size : int, optional
         Cases per chunk (default: the scenario's, else chosen from the study size).
@@ -143,8 +147,16 @@ def run_sweep(
         ``out`` holds something else.
     SweepError
         A chunk failed after its retries or the cluster was lost; the chunks
-        on disk are kept and the same call resumes.
+        on disk are kept and the same call resumes; also when called while a worker process
+        imports the calling script (a call not under ``if __name__ == "__main__":``).
     """
+    import multiprocessing
+
+    if getattr(multiprocessing.current_process(), "_inheriting", False):  # multiprocessing's own check
+        raise SweepError(
+            "run_sweep was called while a worker process was importing the calling script (as __mp_main__): "
+            'call run_sweep under `if __name__ == "__main__":` in the script (worker processes import it)'
+        )
     if backend not in ("auto", "dask", "local"):
         raise ValueError(f"backend must be 'auto', 'dask' or 'local', got {backend!r}")
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
@@ -231,8 +243,14 @@ def run_sweep(
                 raise
             # a chunk that failed after its retries, a lost cluster
             on_disk = len(store.done())
+            hint = ""
+            if procs and "Nanny failed to start" in str(exc):  # the workers re-ran an unguarded script
+                hint = (
+                    " (worker processes import the calling script as __mp_main__: a script must call "
+                    'run_sweep under `if __name__ == "__main__":`, or pass processes=False)'
+                )
             raise SweepError(
-                f"the sweep stopped: {type(exc).__name__}: {exc}. {on_disk} of {layout.n_chunks} "
+                f"the sweep stopped: {type(exc).__name__}: {exc}{hint}. {on_disk} of {layout.n_chunks} "
                 f"chunks are on disk in {store.out}; rerun the same command to compute the rest"
             ) from exc
         bar.close()
