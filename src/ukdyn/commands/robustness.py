@@ -48,6 +48,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "regular-continuous, lqr (feedforward + sampled discrete LQR), regular-bounded, "
         "lqr-bounded (capped corrections), kanayama, dfl (classic baselines), or all",
     )
+    parser.add_argument(
+        "--param",
+        type=_robot_param,
+        action="append",
+        default=[],
+        help="the robot's nominal parameter NAME=VALUE (L, R, m, I_zz, sigma; others from Table 1); repeatable",
+    )
     parser.add_argument("--mass-error", type=_relative_error, default=0.10, help="relative plant error of m")
     parser.add_argument("--inertia-error", type=_relative_error, default=0.10, help="relative plant error of I_zz")
     parser.add_argument("--sigma-error", type=_relative_error, default=0.0, help="relative plant error of sigma")
@@ -132,6 +139,17 @@ def _controller_list(text: str) -> tuple[str, ...]:
     if len(set(names)) != len(names):
         raise argparse.ArgumentTypeError(f"controller listed twice in {text!r}")
     return tuple(names)
+
+
+def _robot_param(text: str) -> tuple[str, float]:
+    """NAME=VALUE of one of the unicycle's parameters (as ``ukdyn simulate --param``)."""
+    from ..robots.unicycle import TABLE1
+    from .simulate import _param
+
+    k, v = _param(text)
+    if k not in TABLE1:
+        raise argparse.ArgumentTypeError(f"{text!r}: unknown parameter {k!r}; the unicycle's are {', '.join(TABLE1)}")
+    return k, v
 
 
 def _relative_error(text: str) -> float:
@@ -240,6 +258,7 @@ def run(args: argparse.Namespace) -> int:
         max_heading_correction=args.max_heading_correction,
         window=_window(args.window),
         engine=args.engine,
+        parameters=dict(args.param) or None,
     )
     n_cases = len(trajs) * (args.runs + 1)
     phase(

@@ -33,7 +33,7 @@ from ..control.plant import FastLaw, ParametricPlant
 from ..control.sampled import SampledFeedback
 from ..errors import ArgumentError, UnrealizableTrajectoryWarning
 from ..validation import refuses_text
-from .unicycle import unicycle
+from .unicycle import TABLE1, unicycle
 from .unicycle_laws import paper_law, regular_law, travel_direction
 
 __all__ = [
@@ -50,6 +50,7 @@ __all__ = [
     "make_controller",
     "planned_torque",
     "default_plant",
+    "law_parameters",
     "TRAJECTORIES",
     "CONTROLLERS",
     "BASELINES",
@@ -266,11 +267,61 @@ def _typical_speed(plan: Plan, t_final: float) -> float:
     return max(float(np.median(np.hypot(ev["xi_d"], ev["eta_d"]))), 1e-6)
 
 
-def default_plant() -> ParametricPlant:
-    """The unicycle of Table 1 with the rolling constraint eliminated (Sect. 3.3), built once."""
-    if not _PLANT:
-        _PLANT.append(ParametricPlant(unicycle().eliminate_constraints(on_manifold=True)))
-    return _PLANT[0]
+_PLANTS: dict[tuple, ParametricPlant] = {}
+
+
+def _full_parameters(parameters: Mapping[str, float] | None) -> dict[str, float] | None:
+    """Table 1 with ``parameters`` replacing some values (None: Table 1 itself), names checked."""
+    if parameters is None:
+        return None
+    if not isinstance(parameters, Mapping):
+        raise ArgumentError(f"parameters must be a mapping NAME -> value of {sorted(TABLE1)}, got {type(parameters).__name__}")
+    unknown = sorted(set(parameters) - set(TABLE1))
+    if unknown:
+        raise ArgumentError(f"unknown unicycle parameter(s) {unknown}; the parameters are {sorted(TABLE1)} (Table 1)")
+    bad = {k: v for k, v in parameters.items() if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v)}
+    if bad:
+        raise ArgumentError(f"unicycle parameters must be finite numbers, got {bad}")
+    full = {**TABLE1, **{k: float(v) for k, v in parameters.items()}}
+    return None if full == TABLE1 else full
+
+
+@refuses_text(keyed=("parameters",))
+def default_plant(parameters: Mapping[str, float] | None = None) -> ParametricPlant:
+    """The unicycle with the rolling constraint eliminated (Sect. 3.3), built once per parameter set.
+
+    Parameters
+    ----------
+    parameters : mapping, optional
+        Nominal values of some of ``L, R, m, I_zz, sigma, H`` (the others from
+        Table 1, :data:`~ukdyn.robots.unicycle.TABLE1`); default Table 1.
+    """
+    full = _full_parameters(parameters)
+    if full is None:
+        if not _PLANT:
+            _PLANT.append(ParametricPlant(unicycle().eliminate_constraints(on_manifold=True)))
+        return _PLANT[0]
+    key = tuple(sorted(full.items()))
+    if key not in _PLANTS:
+        _PLANTS[key] = ParametricPlant(unicycle(full).eliminate_constraints(on_manifold=True))
+    return _PLANTS[key]
+
+
+def law_parameters(plant: ParametricPlant) -> dict[str, float] | None:
+    """The ``parameters`` of :func:`regular_law` / :func:`paper_law` for the plant's nominal model (None: Table 1).
+
+    Parameters
+    ----------
+    plant : ParametricPlant
+        A unicycle model (:func:`default_plant`).
+    """
+    if plant is default_plant():
+        return None
+    nominal = dict(zip(plant.parameter_names, (float(v) for v in plant.nominal)))
+    unknown = sorted(set(nominal) - set(TABLE1))
+    if unknown:
+        raise ArgumentError(f"the controllers of this study are built for the unicycle; the plant has parameters {unknown}")
+    return _full_parameters(nominal)
 
 
 @refuses_text(text=("name",), keyed=("slow_plan_gains",))
@@ -303,8 +354,11 @@ def make_controller(
     name : str
     plan : Plan
     plant : ParametricPlant, optional
-        Model of the LQR design, the predictions and the baselines' inner loop
-        (default :func:`default_plant`).
+        Model of every design: the laws' feedforward and feedback (derived for
+        its nominal parameters, :func:`law_parameters`), the LQR design, the
+        predictions, the caps' channels and the baselines' inner loop (default
+        :func:`default_plant`, Table 1; ``default_plant(parameters)`` for another
+        unicycle).
     dt : float
         Sampling period of the sampled designs (the rollout's step).
     t_final : float, optional
@@ -372,9 +426,9 @@ def make_controller(
     plant = default_plant() if plant is None else plant
     t_final = plan.t0 + 5.0 if t_final is None else t_final
     if name == "paper":
-        return FastLaw(paper_law(), plan.reference)
+        return FastLaw(paper_law(law_parameters(plant)), plan.reference)
     if name == "paper-stabilized":
-        return FastLaw(paper_law(omega=omega, zeta=zeta), plan.reference)
+        return FastLaw(paper_law(law_parameters(plant), omega=omega, zeta=zeta), plan.reference)
     if name == "kanayama":
         return KanayamaTracking(plant, plan)
     if name == "dfl":
@@ -428,6 +482,7 @@ def make_controller(
     if name in ("regular", "regular-continuous", "regular-bounded"):
         law = FastLaw(
             regular_law(
+                law_parameters(plant),
                 direction=travel_direction(plan),
                 omega=omega,
                 zeta=zeta,
@@ -438,7 +493,7 @@ def make_controller(
             plan.reference,
         )
         return law if name == "regular-continuous" else SampledFeedback(law, plan.state, **opts)
-    ff = FastLaw(regular_law(direction=travel_direction(plan)), plan.reference)
+    ff = FastLaw(regular_law(law_parameters(plant), direction=travel_direction(plan)), plan.reference)
     if Q is None:
         Q = LQR_Q
         if name == "lqr-bounded" and noisy:
@@ -547,7 +602,7 @@ class StudyContext:
     Attributes
     ----------
     plant : ParametricPlant
-        The controllers' model, the unicycle of Table 1 (Sect. 3.3).
+        The controllers' model, the unicycle of Table 1 (Sect. 3.3) or of the study's ``parameters``.
     p_true : ndarray
         Parameters of the perturbed plant (model values × ``parameter_scale``).
     setups : list of StudySetup
@@ -763,7 +818,7 @@ def _resolve_trajectories(trajectories, t_final: float) -> list[tuple[str, Plan,
     return out
 
 
-@refuses_text(text=("trajectories", "controllers", "engine"))
+@refuses_text(text=("trajectories", "controllers", "engine"), keyed=("parameters",))
 def robustness_study(
     *,
     trajectories: Sequence = ("ellipse", "eight"),
@@ -789,6 +844,7 @@ def robustness_study(
     declare_noise: bool = True,
     engine: str = "auto",
     declare_mismatch: bool = True,
+    parameters: Mapping[str, float] | None = None,
 ) -> StudyResult:
     """Run every controller on the ideal case and on ``runs`` perturbed cases per trajectory.
 
@@ -848,6 +904,11 @@ def robustness_study(
         Tell the designs how far the plant's parameters are off (the largest
         |scale − 1| of ``disturbances.parameter_scale``, ``model_uncertainty``
         of :func:`make_controller`); False designs as if the model were exact.
+    parameters : mapping, optional
+        The robot: nominal values of some of ``L, R, m, I_zz, sigma, H`` (the
+        others from Table 1), for the model every controller is designed on
+        (:func:`default_plant`) and, scaled by ``disturbances.parameter_scale``,
+        for the true plant (default Table 1).
 
     Returns
     -------
@@ -892,6 +953,7 @@ def robustness_study(
         engine=engine,
         runs=runs,
         declare_mismatch=declare_mismatch,
+        parameters=parameters,
     )
     setups = ctx.setups
     global _CASE_CONTEXT
@@ -946,7 +1008,7 @@ def robustness_study(
     )
 
 
-@refuses_text(text=("trajectories", "controllers", "engine"))
+@refuses_text(text=("trajectories", "controllers", "engine"), keyed=("parameters",))
 def build_study_context(
     *,
     trajectories: Sequence = ("ellipse", "eight"),
@@ -970,6 +1032,7 @@ def build_study_context(
     engine: str = "auto",
     runs: int | None = None,
     declare_mismatch: bool = True,
+    parameters: Mapping[str, float] | None = None,
 ) -> StudyContext:
     """Validate the options of a robustness study and build its plant, estimators and controllers.
 
@@ -1015,7 +1078,7 @@ def build_study_context(
         (:data:`AUTO_PYTHON_STEP_SECONDS` per RK4 step against
         :data:`AUTO_COMPILE_SECONDS` per plan and controller) runs in Python.
         None: a large study.
-    declare_mismatch : bool
+    declare_mismatch, parameters
         As :func:`robustness_study`.
 
     Returns
@@ -1046,7 +1109,7 @@ def build_study_context(
                 f"of {nm!r}; pass window=(start, end) or leave the default (the last 60 % of the run)"
             )
         windows[nm] = w
-    plant = default_plant()
+    plant = default_plant(parameters)
     p_true = plant.parameters(scale=disturbances.parameter_scale)
     declared: dict[str, Any] = {
         "torque_limit": disturbances.torque_limit if declare_torque_limit else None,
@@ -1098,6 +1161,8 @@ def build_study_context(
         "accel_std": accel_std,
         "declared": declared,
     }
+    if _full_parameters(parameters) is not None:
+        options["parameters"] = dict(zip(plant.parameter_names, (float(v) for v in plant.nominal)))
     if runs is not None and (isinstance(runs, bool) or not isinstance(runs, (int, np.integer)) or runs < 0):
         raise ArgumentError(f"runs must be an integer >= 0 or None, got {runs!r:.40}")
     if disturbances.torque_limit is not None:
@@ -1282,6 +1347,8 @@ def study_settings(context: StudyContext, runs: int) -> dict:
     }
     if o.get("engine_note"):
         settings["engine_note"] = o["engine_note"]
+    if "parameters" in o:  # a robot other than Table 1's
+        settings["parameters"] = dict(o["parameters"])
     if "planned_peak_torque" in o:  # with a torque limit: what each plan needs, and the plans it makes infeasible
         settings["planned_peak_torque"] = dict(o["planned_peak_torque"])
         settings["infeasible"] = list(o["infeasible"])

@@ -357,6 +357,7 @@ class RobustnessJob:
             max_heading_correction=ct.get("max_heading_correction"),
             runs=int(st["runs"]),
             engine=st.get("engine", "auto"),
+            parameters=data.get("model", {}).get("parameters") or None,
         )
         self.metrics = list(st["metrics"])
 

@@ -85,6 +85,7 @@ def robustness_scenario(
     histories: bool = True,
     chunk_size: int | None = None,
     engine: str = "auto",
+    parameters: Mapping[str, float] | None = None,
 ) -> Scenario:
     """The robustness scenario of these study options (validated in full).
 
@@ -116,6 +117,10 @@ def robustness_scenario(
         (:mod:`ukdyn.fast.study`), the Python rollouts, or ``"auto"`` (as
         :func:`ukdyn.control.robustness_study`).  Written to the scenario only
         when it is not ``"auto"``.
+    parameters : mapping, optional
+        The robot's nominal parameters, some of ``L, R, m, I_zz, sigma, H``
+        (``[model] parameters``; default Table 1), as
+        :func:`ukdyn.control.robustness_study`.
 
     Returns
     -------
@@ -178,7 +183,7 @@ def robustness_scenario(
         ctrl["max_heading_correction"] = float(max_heading_correction)
     data = {
         "study": study,
-        "model": {"robot": "unicycle"},
+        "model": {"robot": "unicycle", **({"parameters": {k: float(v) for k, v in parameters.items()}} if parameters else {})},
         "trajectory": trs,
         "controller": ctrl,
         "disturbances": _disturbance_table(dist),

@@ -494,10 +494,6 @@ def _check(data: dict, ck: _Checker) -> None:
         ck.number(pars, k, f"model.parameters.{k}")
     if kind == "robustness" and (given and given != ["robot"]):
         ck.bad("model", "a robustness study runs the paper's robot: robot = \"unicycle\"")
-    if kind == "robustness" and pars:
-        ck.bad(
-            "model.parameters", "a robustness study uses Table 1's robot; perturb the plant with [disturbances] parameter_scale"
-        )
 
     trajs = data.get("trajectory", [])
     if not isinstance(trajs, list) or not all(isinstance(t, dict) for t in trajs):
