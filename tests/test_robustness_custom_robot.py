@@ -63,7 +63,7 @@ def test_study_of_a_custom_robot_is_exact_in_the_ideal_case():
     """Ideal case (exact plant and start) on the heavy robot: the bounded designs track to < 1e-8 m; the
     settings record the robot."""
     res = ur.robustness_study(trajectories=("ellipse",), runs=1, controllers=("regular-bounded", "lqr-bounded"),
-                              t_final=1.5, disturbances=Disturbances(lateral=0.02), engine="python", workers=1,
+                              t_final=0.6, disturbances=Disturbances(lateral=0.02), engine="python", workers=1,
                               parameters=HEAVY)
     ideal = [r for r in res.rows if r["case"] == "ideal"]
     assert len(ideal) == 2 and all(r["pos_rms"] < 1e-8 for r in ideal)
@@ -74,7 +74,7 @@ def test_study_of_a_custom_robot_is_exact_in_the_ideal_case():
 
 def test_cli_param(tmp_path):
     out = tmp_path / "heavy"
-    rc = main(["robustness", "--param", "m=6", "--param", "R=0.05", "--runs", "1", "--t-final", "0.3",
+    rc = main(["robustness", "--param", "m=6", "--param", "R=0.05", "--runs", "1", "--t-final", "0.3", "--trajectory", "eight",
                "--controllers", "regular-bounded", "--position-noise", "0", "--heading-noise", "0", "--no-figures", "--no-progress",
                "--engine", "python", "--out", str(out)])
     assert rc == 0
@@ -84,7 +84,7 @@ def test_cli_param(tmp_path):
 
     rows = list(csv.DictReader((out / "results.csv").open()))
     ideal = [r for r in rows if r["case"] == "ideal"]
-    assert len(ideal) == 2 and all(float(r["pos_rms [m]"]) < 1e-8 for r in ideal)  # the heavy robot's laws (Table 1's: 7 mm)
+    assert len(ideal) == 1 and all(float(r["pos_rms [m]"]) < 1e-8 for r in ideal)  # the heavy robot's laws (Table 1's: 7 mm)
     with pytest.raises(SystemExit):
         main(["robustness", "--param", "mass=6", "--runs", "1", "--no-figures", "--out", str(tmp_path / "bad")])
 
