@@ -301,6 +301,46 @@ def test_declared_noise_lqr_weights_by_speed(plant):
     np.testing.assert_allclose(a.gain(0.1), b.gain(0.1), rtol=1e-6, atol=1e-9 * np.abs(b.gain(0.1)).max())
 
 
+def _fast_eight():
+    from ukdyn.planning import T, Plan, TimeLaw, eight_path
+
+    return Plan(eight_path(), TimeLaw(1.5 * T, name="1.5 rad/s"), name="fast-eight")  # ~18 m/s
+
+
+def test_declared_noise_lqr_input_weight_by_speed(plant):
+    """Under declared pose noise lqr-bounded on a fast plan (> 5 m/s) uses NOISY_LQR_Q's and NOISY_LQR_R's
+    fast band (forward force weighed 39x the yaw moment); slow plans keep LQR_R; a given R is used."""
+    from ukdyn.robots import unicycle_robustness as ur
+
+    fast = _lqr_of(ur.make_controller("lqr-bounded", _fast_eight(), plant=plant, position_noise=5e-3, t_final=0.2))
+    np.testing.assert_array_equal(fast.Q, ur.NOISY_LQR_Q[1][1])
+    np.testing.assert_array_equal(fast.R, ur.NOISY_LQR_R[1][1])
+    w = np.linalg.eigvalsh(fast.R)  # common (forward) and differential (yaw) modes of the wheel torques
+    assert w.max() / w.min() == pytest.approx(39.0)
+    slow = _lqr_of(ur.make_controller("lqr-bounded", ukdyn.paper_ellipse(), plant=plant, position_noise=5e-3, t_final=0.2))
+    np.testing.assert_array_equal(slow.R, ur.LQR_R)
+    given = _lqr_of(ur.make_controller("lqr-bounded", _fast_eight(), plant=plant, position_noise=5e-3, t_final=0.2,
+                                       R=2.0 * ur.LQR_R))
+    np.testing.assert_array_equal(given.R, 2.0 * ur.LQR_R)
+    exact = _lqr_of(ur.make_controller("lqr-bounded", _fast_eight(), plant=plant, t_final=0.2))
+    np.testing.assert_array_equal(exact.R, ur.LQR_R)  # no noise declared
+
+
+@pytest.mark.slow
+def test_fast_eight_under_pose_noise_ours_no_worse_than_kanayama():
+    """The ~18 m/s eight under 5 mm / 5 mrad pose noise (EKF), 8 runs (seed 21, not used for the tuning):
+    lqr-bounded's mean position RMS is below Kanayama's (measured 2.64 vs 2.70 mm; with the earlier fast-band
+    weights 2.97 mm)."""
+    from ukdyn.robots import unicycle_robustness as ur
+
+    res = ur.robustness_study(trajectories=[(_fast_eight(), 2.5)], runs=8, seed=21, t_final=2.5, include_ideal=False,
+                              disturbances=Disturbances(position_noise=5e-3, heading_noise=5e-3),
+                              controllers=("lqr-bounded", "kanayama"), engine="auto")
+    m = {c: np.mean([r["pos_rms"] for r in res.rows if r["controller"] == c]) for c in ("lqr-bounded", "kanayama")}
+    assert m["lqr-bounded"] < m["kanayama"]
+    assert m["lqr-bounded"] < 2.8e-3
+
+
 def _lqr_of(controller):
     law = controller.law
     return getattr(law, "law", law)  # SampledFeedback(LateralErrorBound(LQRTracking)) or of LQRTracking

@@ -63,6 +63,7 @@ __all__ = [
     "BOUNDED_LATERAL_RATE",
     "NOISY_REGULAR_GAINS",
     "NOISY_LQR_Q",
+    "NOISY_LQR_R",
     "NOISY_MAX_UNCERTAINTY",
     "SLOW_PLAN_GAINS",
 ]
@@ -97,7 +98,7 @@ lateral error clipped so that the heading correction it implies stays within
 :data:`~ukdyn.control.saturation.LQR_HEADING_CORRECTION`
 (:class:`~ukdyn.control.saturation.LateralErrorBound`, no wind-up of the heading loop).  On slow plans
 ``regular-bounded`` uses :data:`SLOW_PLAN_GAINS`; under declared pose noise ``regular-bounded`` and
-``lqr-bounded`` use :data:`NOISY_REGULAR_GAINS` and :data:`NOISY_LQR_Q`, unless a model error above
+``lqr-bounded`` use :data:`NOISY_REGULAR_GAINS` and :data:`NOISY_LQR_Q` / :data:`NOISY_LQR_R`, unless a model error above
 :data:`NOISY_MAX_UNCERTAINTY` is declared too.  ``kanayama``, ``dfl``:
 :data:`BASELINES`."""
 COMBINED = Disturbances(
@@ -215,14 +216,28 @@ at ~18 m/s, ω = 10 rad/s tracks worse under 5 mm noise than ω = 40 rad/s)."""
 
 NOISY_LQR_Q: tuple[tuple[float, np.ndarray], ...] = (
     (5.0, LQR_Q / 3e5),
-    (math.inf, np.diag([200.0, 200.0, 1.0, 1.0, 1.0, 0.1])),
+    (math.inf, np.diag([150.0, 150.0, 1.0, 0.1, 0.1, 0.6])),
 )
 """State weights of ``lqr-bounded`` under declared pose noise, by speed band: pairs (v_max, Q), the
-first whose v_max (m/s) is at least the plan's median planned speed is used (R stays :data:`LQR_R`).
-Up to 5 m/s: :data:`LQR_Q` / 3·10⁵, the gain of R = 3·10⁵ · :data:`LQR_R` (the position loop's
-bandwidth scales as (Q/R)^(1/4), ≈ 23× lower) but better conditioned (with R scaled instead, the
-Schur reordering of the discrete Riccati solve fails on a 0.1 m/s plan).  Faster plans: 10³× lower
-position and heading weights and 100× higher velocity weights relative to the position weights (more damping)."""
+first whose v_max (m/s) is at least the plan's median planned speed is used (with the input weight of
+:data:`NOISY_LQR_R` for the same band).  Up to 5 m/s: :data:`LQR_Q` / 3·10⁵, the gain of R = 3·10⁵ ·
+:data:`LQR_R` (the position loop's bandwidth scales as (Q/R)^(1/4), ≈ 23× lower) but better conditioned
+(with R scaled instead, the Schur reordering of the discrete Riccati solve fails on a 0.1 m/s plan).
+Faster plans: ≈ 10³× lower position and heading weights, low velocity weights and a yaw-rate weight
+of 0.6 (the ~18 m/s eight under 5 mm noise, 8 runs, R = :data:`LQR_R`: the earlier diag(200, 200, 1, 1,
+1, 0.1) 2.96 mm, diag(200, 200, 1, 1, 1, 1) 2.79 mm, diag(200, 200, 1, 1, 1, 3) 3.10 mm, this Q 2.74 mm)."""
+
+NOISY_LQR_R: tuple[tuple[float, np.ndarray], ...] = (
+    (5.0, LQR_R),
+    (math.inf, np.array([[1.0, 0.95], [0.95, 1.0]])),
+)
+"""Input weights of ``lqr-bounded`` under declared pose noise, by the speed bands of :data:`NOISY_LQR_Q`.
+On faster plans the common mode of the wheel torques (the forward force) weighs 1.95 and the
+differential mode (the yaw moment) 0.05: a 39× lower along-track bandwidth, which passes less pose
+noise to the forward force while the heading loop keeps correcting the cross-track error (the
+Kanayama baseline's K_x = 10 s⁻¹ is low in the same way).  On the ~18 m/s eight under 5 mm noise: 2.74 →
+2.59 mm over 8 runs (Kanayama 2.73 mm) and 2.90 mm over 16 others (Kanayama 2.90 mm).  On the slow band
+the same split is worse (5-turn spiral: 1.18 → 1.86 mm), so it keeps :data:`LQR_R`."""
 
 NOISY_MAX_UNCERTAINTY = 0.02
 """Largest declared relative model uncertainty (``model_uncertainty`` of :func:`make_controller`) under
@@ -385,8 +400,9 @@ def make_controller(
         Declared standard deviation (m) of the pose measurement.  If > 0,
         ``regular-bounded`` caps ω, κ and ``kappa_rate`` at
         :data:`NOISY_REGULAR_GAINS` on plans up to its ``max_speed`` (less
-        noise passed to the wheels), and ``lqr-bounded`` uses the state
-        weight of :data:`NOISY_LQR_Q` for the plan's speed (unless Q is given),
+        noise passed to the wheels), and ``lqr-bounded`` uses the weights
+        :data:`NOISY_LQR_Q` and :data:`NOISY_LQR_R` for the plan's speed
+        (unless Q, R are given),
         both only while ``model_uncertainty`` is at most :data:`NOISY_MAX_UNCERTAINTY`.
     model_uncertainty : float
         Declared relative error of the model's parameters (e.g. 0.1 for m and
@@ -498,12 +514,16 @@ def make_controller(
         Q = LQR_Q
         if name == "lqr-bounded" and noisy:
             Q = next(Qb for vmax, Qb in NOISY_LQR_Q if speed <= vmax)
+    if R is None:
+        R = LQR_R
+        if name == "lqr-bounded" and noisy:
+            R = next(Rb for vmax, Rb in NOISY_LQR_R if speed <= vmax)
     lqr = LQRTracking(
         plant=plant,
         feedforward=ff,
         plan=plan,
         Q=Q,
-        R=LQR_R if R is None else R,
+        R=R,
         t_final=t_final,
         sample_time=dt,
     )
