@@ -221,7 +221,25 @@ def test_robustness_names_match_the_study():
     """The schema keeps its own copy of the study's controller and metric names (so that validating a
     scenario imports no model code); the copies must stay equal to the study's."""
     from ukdyn.robots import unicycle_robustness as ur
+    from ukdyn.robots.unicycle import TABLE1
     from ukdyn.sweep import schema
 
     assert schema.ROBUSTNESS_CONTROLLERS == ur.ALL_CONTROLLERS
+    assert set(schema.UNICYCLE_PARAMETERS) == set(TABLE1)
     assert schema.ROBUSTNESS_METRICS + schema.ROBUSTNESS_EXTRA_METRICS == ur.METRICS
+
+
+def test_robustness_scenario_of_a_custom_robot():
+    """[model] parameters of a robustness scenario (ukdyn robustness --param): written by robustness_scenario,
+    read back, and an unknown name is refused with the known ones, before any work."""
+    from ukdyn.sweep.robustness import robustness_scenario
+    from ukdyn.sweep.schema import scenario_text
+
+    sc = robustness_scenario(trajectories=("ellipse",), runs=1, controllers=("kanayama",), t_final=0.2,
+                             parameters={"m": 6.0, "R": 0.05})
+    assert sc.data["model"] == {"robot": "unicycle", "parameters": {"m": 6.0, "R": 0.05}}
+    assert parse_scenario(scenario_text(sc.data)).data == sc.data
+    assert "parameters" not in robustness_scenario(trajectories=("ellipse",), runs=1, controllers=("kanayama",),
+                                                   t_final=0.2).data["model"]
+    with pytest.raises(ScenarioError, match=r"model.parameters: unknown unicycle parameter\(s\) \['mass'\]"):
+        parse_scenario(sc.text.replace("m = 6.0", "mass = 6.0"))

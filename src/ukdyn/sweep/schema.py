@@ -148,6 +148,9 @@ KINDS = ("tracking", "robustness")
 STUDY_ENGINES = ("auto", "fast", "python")
 """Engines of a robustness study (:func:`ukdyn.robots.unicycle_robustness.build_study_context`'s ``engine``)."""
 ROBOTS = ("unicycle",)
+UNICYCLE_PARAMETERS = ("L", "H", "R", "m", "I_zz", "sigma")
+"""Names of ``[model] parameters`` of the unicycle: the keys of :data:`ukdyn.robots.unicycle.TABLE1` (a copy,
+so that validating a scenario imports no model code; tests/test_sweep_schema.py keeps the two equal)."""
 BUILTIN_TRAJECTORIES = ("ellipse", "eight")
 
 
@@ -492,6 +495,9 @@ def _check(data: dict, ck: _Checker) -> None:
     pars = ck.table(md, "parameters", "model.parameters")
     for k in pars:
         ck.number(pars, k, f"model.parameters.{k}")
+    unknown = sorted(set(pars) - set(UNICYCLE_PARAMETERS)) if md.get("robot") == "unicycle" else []
+    if unknown:
+        ck.bad("model.parameters", f"unknown unicycle parameter(s) {unknown}; Table 1 has {list(UNICYCLE_PARAMETERS)}")
     if kind == "robustness" and (given and given != ["robot"]):
         ck.bad("model", "a robustness study runs the paper's robot: robot = \"unicycle\"")
 
