@@ -358,6 +358,9 @@ def test_noisy_gains_only_without_a_declared_model_error(plant):
     off = ur.make_controller("lqr-bounded", plan, plant=plant, position_noise=5e-3, t_final=0.2, model_uncertainty=0.1)
     np.testing.assert_array_equal(_lqr_of(noisy).Q, ur.NOISY_LQR_Q[0][1])
     np.testing.assert_array_equal(_lqr_of(exact).Q, ur.NOISY_LQR_Q[0][1])
+    edge = ur.make_controller("lqr-bounded", plan, plant=plant, position_noise=5e-3, t_final=0.2,
+                              model_uncertainty=1.02 - 1.0)  # 0.020000000000000018: a declared m + 2 % is "at most 2 %"
+    np.testing.assert_array_equal(_lqr_of(edge).Q, ur.NOISY_LQR_Q[0][1])
     np.testing.assert_array_equal(_lqr_of(off).Q, ur.LQR_Q)
     with pytest.raises(ukdyn.errors.ArgumentError, match="model_uncertainty must be a relative error >= 0"):
         ur.make_controller("lqr-bounded", plan, plant=plant, model_uncertainty=-0.1)

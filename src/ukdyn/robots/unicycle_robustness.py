@@ -457,7 +457,8 @@ def make_controller(
         isinstance(model_uncertainty, (int, float)) and math.isfinite(model_uncertainty) and model_uncertainty >= 0
     ):
         raise ArgumentError(f"model_uncertainty must be a relative error >= 0 (0.1 = ±10 %), got {model_uncertainty!r}")
-    noisy = position_noise > 0 and model_uncertainty <= NOISY_MAX_UNCERTAINTY  # the low-bandwidth gains apply
+    # the low-bandwidth gains apply; the tolerance keeps a declared scale of 1.02 (|1.02 - 1| = 0.020000000000000018) in
+    noisy = position_noise > 0 and model_uncertainty <= NOISY_MAX_UNCERTAINTY * (1 + 1e-9)
     if slow_plan_gains is not None and not (
         isinstance(slow_plan_gains, Mapping) and set(SLOW_PLAN_GAINS) <= set(slow_plan_gains)
     ):
